@@ -1,0 +1,357 @@
+"""The one batched simulator behind every environment view.
+
+State arrays carry a leading batch axis B (B scenarios simulated by one numpy expression per quantity). All the
+randomness an episode needs (jitter, tasks, random-move actions, sampled fading) is drawn from the episode's
+own generator at reset, in a fixed order, onto per-episode "tapes"; a step only reads its slot's row. So B
+batched scenarios give exactly the trajectories of B single environments seeded alike, and the schemes see
+common random numbers (a jitter level scales the same standard-normal draws).
+
+Slot order (SPEC.md §1): observe q^[n]; decide; communicate and compute at q[n] = q^[n] + dq[n]; fly
+q^[n+1] = clip(q^[n] + d^[n]); draw dq[n+1] and the next tasks.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from marl_mec import model
+from marl_mec.config import ScenarioConfig
+
+Array = NDArray[np.float64]
+
+
+class Decisions(NamedTuple):
+    """Raw actions in [0, 1] (already validated and clipped), batch first."""
+
+    trajectory: Array  # (B, M, 3)
+    cpu_weights: Array  # (B, K)
+    alpha: Array  # (B, K)
+    gamma: Array  # (B, K)
+
+
+class SlotResult(NamedTuple):
+    """One simulated slot, batch first; the fields are SPEC.md §5's ``info["slot"]`` keys (plus the reward)."""
+
+    n: NDArray[np.int64]
+    uav_planned: Array
+    uav_actual: Array
+    uav_next_planned: Array
+    user_positions: Array
+    task_bits: Array
+    task_density: Array
+    gamma: Array
+    alpha: Array
+    cpu_hz: Array
+    association: NDArray[np.int64]
+    rate_up: Array
+    rate_relay: Array
+    delay: Array
+    compression_energy: Array
+    offload_energy: Array
+    user_energy: Array
+    flight_energy: Array
+    uav_energy: Array
+    uav_energy_cumulative: Array
+    speed_ok_probability: Array
+    speed_violation: NDArray[np.bool_]
+    penalty_delay: Array
+    penalty_energy: Array
+    penalty_jitter: Array
+    energy_sum: Array
+    reward: Array
+
+
+SLOT_KEYS = tuple(k for k in SlotResult._fields if k != "reward")
+
+
+class EpisodeStats(NamedTuple):
+    """Totals of the episode that just ended, per batch element."""
+
+    energy_j: Array
+    deadline_violation_rate: Array
+    outage_rate: Array
+    battery_violation: NDArray[np.bool_]
+    mean_speed_ok_probability: Array
+    episode_return: Array
+    length: NDArray[np.int64]
+
+
+def user_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Array:
+    """User positions w_k = [x_k, y_k, 0] drawn uniformly over the region, shape (K, 3)."""
+    out = np.zeros((cfg.num_users, 3))
+    out[:, 0] = rng.uniform(*cfg.region_x_m, size=cfg.num_users)
+    out[:, 1] = rng.uniform(*cfg.region_y_m, size=cfg.num_users)
+    return out
+
+
+class MecCore:
+    """B copies of the scenario, stepped together.
+
+    :param scenario: the validated scenario configuration.
+    :param batch_size: B, the number of scenarios simulated together.
+    """
+
+    def __init__(self, scenario: ScenarioConfig, batch_size: int = 1) -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size: {batch_size} must be >= 1")
+        c = self.cfg = scenario
+        self.B, self.K, self.M, self.N = batch_size, c.num_users, c.num_uavs, c.num_slots
+        self.box_lo = np.array([c.region_x_m[0], c.region_y_m[0], c.altitude_m[0]])
+        self.box_hi = np.array([c.region_x_m[1], c.region_y_m[1], c.altitude_m[1]])
+        self.box_span = self.box_hi - self.box_lo
+        self.start = np.array(c.uav_start_m, dtype=float)  # (M, 3)
+        self.bs = np.array(c.bs_position_m, dtype=float)
+        self.max_step = c.max_step_m
+        self.world_std = c.world_jitter_std_m
+        self.model_std = c.modelled_jitter_std_m
+        self.safe_radius = (
+            model.max_safe_displacement(self.max_step, self.model_std, c.rho_trj) if c.scheme == "projection" else np.inf
+        )
+        self.bits_lo, self.bits_hi = c.task_bits_range
+        self.dens_lo, self.dens_hi = c.task_density_range
+        self.sampled = c.fading == "sampled"
+        self._propulsion = dict(
+            blade_power_w=c.blade_power_w,
+            induced_power_w=c.induced_power_w,
+            rotor_tip_speed_mps=c.rotor_tip_speed_mps,
+            hover_induced_velocity_mps=c.hover_induced_velocity_mps,
+            fuselage_drag_ratio=c.fuselage_drag_ratio,
+            air_density_kg_m3=c.air_density_kg_m3,
+            rotor_solidity=c.rotor_solidity,
+            rotor_disc_area_m2=c.rotor_disc_area_m2,
+            climb_power_w_per_mps=c.climb_power_w_per_mps,
+        )
+        self._link = dict(
+            gain_ref=c.channel_gain_ref, noise_psd_w_per_hz=c.noise_psd_w_per_hz, path_loss_exponent=c.path_loss_exponent
+        )
+        self._fading = (c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
+        self._costs = dict(
+            eps=c.compression_eps,
+            user_cpu_hz=c.user_cpu_hz,
+            bs_cpu_hz=c.bs_cpu_hz,
+            kappa_user=c.kappa_user,
+            kappa_uav=c.kappa_uav,
+            user_tx_power_w=c.user_tx_power_w,
+            uav_tx_power_w=c.uav_tx_power_w,
+        )
+        self._bw = c.user_bandwidth_hz
+        self._ar = np.arange(batch_size)
+        B, K, M, N = self.B, self.K, self.M, self.N
+        layout = user_layout(c, np.random.default_rng(c.layout_seed))
+        self.nodes = np.empty((B, K + 1, 3))  # users, then the BS: every link in one array
+        self.nodes[:, :K] = layout
+        self.nodes[:, K] = self.bs
+        self._node_tx_power = np.array([c.user_tx_power_w] * K + [c.uav_tx_power_w])[:, None]
+        self._assoc0 = np.zeros((B, K), dtype=np.int64)
+        self._slot_index = np.repeat(np.arange(N + 1)[:, None], B, axis=1)
+        self._limit = min(self.max_step, self.safe_radius)
+        # Tapes are slot-major, (N + 1, B, ...), so that a slot's row is a cheap view.
+        self.tape_jitter = np.zeros((N + 1, B, M, 3))
+        self.tape_bits = np.zeros((N + 1, B, K))
+        self.tape_density = np.zeros((N + 1, B, K))
+        self.tape_move = np.zeros((N, B, M, 3))
+        self.tape_fading = np.zeros((N, B, K * M + M, 2)) if self.sampled else None
+        self.reset([np.random.default_rng(0) for _ in range(B)])
+        self.n = self.N  # not started: step() refuses until reset()
+
+    # ----------------------------------------------------------------------------------------- reset
+    def reset(self, rngs: list[np.random.Generator]) -> None:
+        """Start new episodes in every batch element, element ``b`` drawing from ``rngs[b]``.
+
+        The batch runs in lockstep (every episode has N slots), so all elements start together. The order of the
+        draws below is part of the API: it is what makes B batched scenarios equal B single ones.
+        """
+        if len(rngs) != self.B:
+            raise ValueError(f"rngs: {len(rngs)} generators for batch size {self.B}")
+        c, K, M, N = self.cfg, self.K, self.M, self.N
+        if c.randomize_layout:
+            self.nodes = self.nodes.copy()  # earlier slots' infos keep their layout
+        for b, rng in enumerate(rngs):
+            if c.randomize_layout:
+                self.nodes[b, :K] = user_layout(c, rng)
+            self.tape_jitter[:, b] = rng.standard_normal((N + 1, M, 3))
+            self.tape_bits[:, b] = rng.random((N + 1, K))
+            self.tape_density[:, b] = rng.random((N + 1, K))
+            self.tape_move[:, b] = rng.random((N, M, 3))
+            if self.tape_fading is not None:
+                self.tape_fading[:, b] = rng.standard_normal((N, K * M + M, 2))
+        self.jitter = self.world_std * self.tape_jitter
+        self.bits = self.bits_lo + (self.bits_hi - self.bits_lo) * self.tape_bits
+        self.density = self.dens_lo + (self.dens_hi - self.dens_lo) * self.tape_density
+        self.planned = np.broadcast_to(self.start, (self.B, M, 3)).copy()
+        self.energy_cum = np.zeros((self.B, M))
+        self.n = 0
+        self._acc = np.zeros((5, self.B))  # energy, deadline misses, outages, sum P_ok, return
+
+    # -------------------------------------------------------------------------------------- observe
+    @property
+    def users(self) -> Array:
+        """User positions w_k, (B, K, 3)."""
+        return self.nodes[:, : self.K]
+
+    @property
+    def slot(self) -> int:
+        return self.n
+
+    def current_tasks(self) -> tuple[Array, Array]:
+        """(D_k[n], C_k[n]) in bits and cycles/bit, shape (B, K)."""
+        return self.bits[self.n], self.density[self.n]
+
+    @property
+    def state_dim(self) -> int:
+        """Size of ``observe_state`` without the slot index: 3M + M + 2K (+ 2K user positions)."""
+        return 4 * self.M + 2 * self.K + (2 * self.K if self.cfg.randomize_layout else 0)
+
+    def observe_state(self, with_slot: bool) -> Array:
+        """The paper's state scaled to [0, 1], (B, state_dim (+1)): q^, battery left, D_k, C_k, [w_k], [n/N]."""
+        B, M, K = self.B, self.M, self.K
+        out = np.empty((B, self.state_dim + with_slot))
+        out[:, : 3 * M] = ((self.planned - self.box_lo) / self.box_span).reshape(B, 3 * M)
+        battery = self.cfg.uav_battery_j
+        out[:, 3 * M : 4 * M] = np.maximum(battery - self.energy_cum, 0.0) / battery
+        i = 4 * M
+        out[:, i : i + K] = self.tape_bits[self.n]
+        out[:, i + K : i + 2 * K] = self.tape_density[self.n]
+        if self.cfg.randomize_layout:
+            out[:, i + 2 * K : i + 4 * K] = ((self.users[..., :2] - self.box_lo[:2]) / self.box_span[:2]).reshape(B, 2 * K)
+        if with_slot:
+            out[:, -1] = self.n / self.N
+        return out
+
+    # ------------------------------------------------------------------------------------------ step
+    def map_decisions(self, d: Decisions) -> tuple[Array, Array, Array, Array]:
+        """Raw [0, 1] actions -> (planned displacement (B, M, 3), CPU Hz (B, K), alpha, gamma) (SPEC.md §3)."""
+        c = self.cfg
+        traj = self.tape_move[self.n] if c.scheme == "random_move" else d.trajectory
+        disp = traj * (2.0 * self.max_step) - self.max_step
+        norm = np.sqrt(np.add.reduce(disp * disp, axis=-1))
+        disp *= (self._limit / np.maximum(norm, self._limit))[..., None]  # onto the ball of radius limit
+        w = d.cpu_weights
+        total = np.add.reduce(w, axis=-1, keepdims=True)
+        if total.all():
+            share = w / total
+        else:  # an all-zero weight vector means an equal split
+            share = np.where(total > 0.0, w / np.maximum(total, 1e-300), 1.0 / self.K)
+        if c.scheme == "no_compression":
+            gamma = np.ones_like(d.gamma)
+        else:
+            gamma = d.gamma * (1.0 - c.gamma_min) + c.gamma_min
+        return disp, share * c.uav_cpu_hz, d.alpha, gamma
+
+    def step(self, decisions: Decisions) -> SlotResult:
+        """Simulate one slot for every batch element; returns its results and advances the state."""
+        if self.n >= self.N:
+            raise RuntimeError("the episodes are over; reset() first")
+        c, n, B, K, M = self.cfg, self.n, self.B, self.K, self.M
+        disp, cpu_hz, alpha, gamma = self.map_decisions(decisions)
+        bits, dens = self.bits[n], self.density[n]
+        planned = self.planned
+        actual = planned + self.jitter[n]  # (B, M, 3)
+
+        # Links node -> UAV m at the actual positions, nodes = K users then the BS, in one expression; each user
+        # is served by its best UAV.
+        nodes = self.nodes
+        diff = actual[:, None, :, :] - nodes[:, :, None, :]  # (B, K+1, M, 3)
+        dist = np.sqrt(np.add.reduce(diff * diff, axis=-1))  # (B, K+1, M)
+        u = model.elevation_sine(diff[..., 2], dist)
+        if self.tape_fading is None:
+            gain = model.logistic_fading(u, *self._fading)
+        else:
+            k_factor = model.rician_k_factor(u, c.rician_k_min_db, c.rician_k_max_db)
+            gain = model.rician_power(k_factor, self.tape_fading[n].reshape(B, K + 1, M, 2))
+        rates = model.link_rate(self._bw, self._node_tx_power, gain, dist, **self._link)  # (B, K+1, M)
+        if M == 1:
+            assoc = self._assoc0
+            rate_up = rates[:, :K, 0]
+            rate_relay = np.broadcast_to(rates[:, K], (B, K))
+        else:  # pragma: no cover - num_uavs > 1 is rejected by the config until the multi-UAV extension
+            assoc = np.argmax(rates[:, :K], axis=-1)
+            rate_up = np.take_along_axis(rates[:, :K], assoc[..., None], axis=-1)[..., 0]
+            rate_relay = np.take_along_axis(rates[:, K], assoc, axis=-1)
+
+        costs = model.task_costs(
+            task_bits=bits, task_density=dens, gamma=gamma, alpha=alpha, uav_cpu_hz=cpu_hz,
+            rate_up=rate_up, rate_relay=rate_relay, **self._costs,
+        )  # fmt: skip
+
+        # Flight: clip into the box; the commanded displacement is what was actually flown.
+        nxt = np.minimum(np.maximum(planned + disp, self.box_lo), self.box_hi)
+        cmd = nxt - planned
+        v_h, v_v = model.flight_speeds(cmd, c.slot_s)
+        e_fly = model.flight_energy(model.propulsion_power(v_h, v_v, **self._propulsion), c.slot_s)
+        if M == 1:
+            e_uav_sum = model.uav_slot_energy(costs.e_relay, costs.e_uav, e_fly[:, 0])[:, None]
+        else:  # pragma: no cover
+            per_uav = np.zeros((B, M))
+            np.add.at(per_uav, (np.repeat(self._ar, K), assoc.ravel()), (costs.e_relay + costs.e_uav).ravel())
+            e_uav_sum = per_uav + e_fly
+        energy_cum = self.energy_cum + e_uav_sum
+        cmd_norm = np.sqrt(np.add.reduce(cmd * cmd, axis=-1))
+        p_ok = model.speed_ok_probability(cmd_norm, self.max_step, self.model_std)
+
+        moved = (nxt + self.jitter[n + 1]) - actual
+        violation = np.add.reduce(moved * moved, axis=-1) > self.max_step**2
+
+        p_t = model.delay_penalty(costs.delay, c.deadline_s)
+        p_e = model.energy_penalty(energy_cum, c.uav_battery_j)
+        p_j = model.jitter_penalty(p_ok, c.rho_trj)
+        if M == 1:
+            p_e, p_j = p_e[:, 0], p_j[:, 0]
+        else:  # pragma: no cover
+            p_e, p_j = np.prod(p_e, axis=-1), np.prod(p_j, axis=-1)
+        e_sum = np.add.reduce(costs.user_energy, axis=-1)
+        r = model.reward(e_sum, p_t, p_e, p_j, c.reward_scale)
+
+        result = SlotResult(
+            self._slot_index[n], planned, actual, nxt, self.users, bits, dens, gamma, alpha, cpu_hz, assoc, rate_up,
+            rate_relay, costs.delay, costs.e_lr, costs.e_off, costs.user_energy, e_fly, e_uav_sum, energy_cum, p_ok,
+            violation, p_t, p_e, p_j, e_sum, r,
+        )  # fmt: skip
+
+        acc = self._acc
+        acc[0] += e_sum
+        acc[1] += np.add.reduce(costs.delay > c.deadline_s, axis=-1)
+        acc[2] += violation[:, 0] if M == 1 else violation.sum(axis=-1)
+        acc[3] += p_ok[:, 0] if M == 1 else p_ok.sum(axis=-1)
+        acc[4] += r
+        self.planned = nxt
+        self.energy_cum = energy_cum
+        self.n = n + 1
+        return result
+
+    @property
+    def truncated(self) -> bool:
+        return self.n >= self.N
+
+    def episode_stats(self) -> EpisodeStats:
+        """Totals over the slots simulated so far in each batch element's episode."""
+        length = max(self.n, 1)
+        acc = self._acc
+        return EpisodeStats(
+            energy_j=acc[0].copy(),
+            deadline_violation_rate=acc[1] / (length * self.K),
+            outage_rate=acc[2] / (length * self.M),
+            battery_violation=(self.energy_cum > self.cfg.uav_battery_j).any(axis=-1),
+            mean_speed_ok_probability=acc[3] / (length * self.M),
+            episode_return=acc[4].copy(),
+            length=np.full(self.B, self.n),
+        )
+
+    # --------------------------------------------------------------------------------------- helpers
+    def split_flat_actions(self, flat: Array) -> Decisions:
+        """(B, 3M + 3K) in SPEC.md §3's order -> Decisions."""
+        B, K, M = self.B, self.K, self.M
+        t = 3 * M
+        return Decisions(
+            trajectory=flat[:, :t].reshape(B, M, 3),
+            cpu_weights=flat[:, t : t + K],
+            alpha=flat[:, t + K : t + 2 * K],
+            gamma=flat[:, t + 2 * K : t + 3 * K],
+        )
+
+    @property
+    def action_dim(self) -> int:
+        return 3 * self.M + 3 * self.K

@@ -1,0 +1,217 @@
+"""PettingZoo parallel view of the simulator (SPEC.md §4): every user and every UAV is an agent."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from marl_mec.config import Config, ScenarioConfig, scenario_from
+from marl_mec.envs.actions import checked_action
+from marl_mec.envs.core import SLOT_KEYS, EpisodeStats, MecCore, SlotResult
+
+Array = NDArray[np.float64]
+
+
+def slot_info(result: SlotResult, b: int) -> dict[str, np.ndarray]:
+    """SPEC.md §5's ``info["slot"]`` for batch element ``b`` (the reward is the step's own return value)."""
+    return {k: v[b] for k, v in zip(SLOT_KEYS, result, strict=False)}
+
+
+def episode_info(stats: EpisodeStats, b: int) -> dict[str, float]:
+    """``info["episode"]`` at truncation: totals in joules and rates, plain floats."""
+    return {
+        "energy_J": float(stats.energy_j[b]),
+        "deadline_violation_rate": float(stats.deadline_violation_rate[b]),
+        "outage_rate": float(stats.outage_rate[b]),
+        "battery_violation": bool(stats.battery_violation[b]),
+        "mean_speed_ok_probability": float(stats.mean_speed_ok_probability[b]),
+        "return": float(stats.episode_return[b]),
+        "length": int(stats.length[b]),
+    }
+
+
+class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
+    """Users ``user_k`` act (gamma_k, alpha_k); UAVs ``uav_m`` act (3 trajectory, K CPU weights); shared reward.
+
+    :param config: scenario config object, a full ``Config``, a YAML path, or ``None`` for the paper defaults.
+    :param render_mode: ``"rgb_array"``, ``"human"`` or ``None``.
+    :param overrides: scenario fields to override, e.g. ``num_users=9``.
+    """
+
+    metadata = {"name": "marl_mec_v0", "render_modes": ["rgb_array", "human"], "is_parallelizable": True, "render_fps": 4}
+
+    def __init__(
+        self,
+        config: ScenarioConfig | Config | str | Path | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}")
+        self.scenario = scenario_from(config, **overrides)
+        self.render_mode = render_mode
+        self.core = MecCore(self.scenario, batch_size=1)
+        K, M = self.core.K, self.core.M
+        self.uav_agents = [f"uav_{m}" for m in range(M)]
+        self.user_agents = [f"user_{k}" for k in range(K)]
+        self.possible_agents = self.uav_agents + self.user_agents
+        self.agents: list[str] = []
+        extra = 2 * K if self.scenario.randomize_layout else 0
+        self.state_space = spaces.Box(0.0, 1.0, (self.core.state_dim + 1,), np.float64)
+        self.user_obs_dim = 2 + 2 + 3 * M + 1 + 1
+        user_obs = spaces.Box(0.0, 1.0, (self.user_obs_dim,), np.float64)
+        uav_obs = spaces.Box(0.0, 1.0, (self.core.state_dim + 1,), np.float64)
+        assert uav_obs.shape[0] == 4 * M + 2 * K + extra + 1
+        self.observation_spaces = {a: uav_obs for a in self.uav_agents} | {a: user_obs for a in self.user_agents}
+        uav_act = spaces.Box(0.0, 1.0, (3 + K,), np.float64)
+        user_act = spaces.Box(0.0, 1.0, (2,), np.float64)
+        self.action_spaces = {a: uav_act for a in self.uav_agents} | {a: user_act for a in self.user_agents}
+        self._shape_uav, self._shape_user = uav_act.shape, user_act.shape
+        self.np_random: np.random.Generator | None = None
+        self.np_random_seed: int | None = None
+        self._diag = float(np.linalg.norm(self.core.box_span[:2]) ** 2 + self.core.box_hi[2] ** 2) ** 0.5
+        self._history_planned: list[Array] = []
+        self._history_actual: list[Array] = []
+        self._fig: Any = None
+        self.clipped_actions = 0
+
+    # ------------------------------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    # ----------------------------------------------------------------------------------------- observe
+    def state(self) -> Array:
+        """Global state: the single-agent state plus n/N."""
+        return self.core.observe_state(with_slot=True)[0]
+
+    def _observations(self) -> dict[str, Array]:
+        core = self.core
+        s = core.observe_state(with_slot=True)[0]
+        obs: dict[str, Array] = {a: s for a in self.uav_agents}
+        K, M = core.K, core.M
+        users = core.users[0]
+        planned = core.planned[0]  # (M, 3)
+        dist = np.sqrt(((users[:, None, :] - planned[None]) ** 2).sum(-1))  # (K, M)
+        u = np.empty((K, self.user_obs_dim))
+        u[:, 0] = core.tape_bits[core.n, 0]
+        u[:, 1] = core.tape_density[core.n, 0]
+        u[:, 2:4] = (users[:, :2] - core.box_lo[:2]) / core.box_span[:2]
+        u[:, 4 : 4 + 3 * M] = s[: 3 * M]
+        u[:, 4 + 3 * M] = np.minimum(dist.min(axis=1) / self._diag, 1.0)
+        u[:, 5 + 3 * M] = s[-1]
+        obs.update(zip(self.user_agents, u, strict=True))
+        return obs
+
+    # --------------------------------------------------------------------------------------- lifecycle
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Array], dict[str, dict]]:
+        if seed is not None or self.np_random is None:
+            self.np_random, self.np_random_seed = seeding.np_random(seed)
+        self.core.reset([self.np_random])
+        self.agents = list(self.possible_agents)
+        self.clipped_actions = 0
+        self._history_planned = [self.core.planned[0].copy()]
+        self._history_actual = []
+        return self._observations(), {a: {} for a in self.agents}
+
+    def joint_action(self, actions: dict[str, Any]) -> tuple[Array, int]:
+        """Check every agent's action and flatten them in SPEC.md §3's order; (flat action, components clipped)."""
+        if not self.agents:
+            raise RuntimeError("the episode is over (or reset() was never called); call reset() first")
+        if actions.keys() != set(self.agents):
+            missing = [a for a in self.agents if a not in actions]
+            unknown = [a for a in actions if a not in self.agents]
+            parts = []
+            if missing:
+                parts.append(f"missing actions for agents {missing}")
+            if unknown:
+                parts.append(f"unknown agents {unknown} (agents are {self.agents[0]} ... {self.agents[-1]})")
+            raise ValueError("; ".join(parts))
+        K, M = self.core.K, self.core.M
+        flat = np.empty(self.core.action_dim)
+        clipped = 0
+        for m, agent in enumerate(self.uav_agents):
+            a, c = checked_action(agent, actions[agent], self._shape_uav)
+            flat[3 * m : 3 * m + 3] = a[:3]
+            flat[3 * M : 3 * M + K] = a[3:]  # M = 1: the UAV owns the CPU split
+            clipped += c
+        base = 3 * M
+        for k, agent in enumerate(self.user_agents):
+            a, c = checked_action(agent, actions[agent], self._shape_user)
+            flat[base + 2 * K + k] = a[0]  # gamma
+            flat[base + K + k] = a[1]  # alpha
+            clipped += c
+        return flat, clipped
+
+    def step_joint(self, flat: Array, clipped: int = 0) -> tuple[SlotResult, dict[str, Any]]:
+        """Advance one slot with a checked flat joint action; returns the slot and the shared info dict."""
+        if not self.agents:
+            raise RuntimeError("the episode is over (or reset() was never called); call reset() first")
+        core = self.core
+        result = core.step(core.split_flat_actions(flat[None]))
+        self.clipped_actions += clipped
+        info: dict[str, Any] = {"slot": slot_info(result, 0), "clipped_actions": clipped}
+        self._history_actual.append(result.uav_actual[0])
+        self._history_planned.append(result.uav_next_planned[0])
+        if core.truncated:
+            info["episode"] = episode_info(core.episode_stats(), 0) | {"clipped_actions": self.clipped_actions}
+            self.agents = []
+        return result, info
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[dict[str, Array], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict]]:
+        agents = self.agents
+        flat, clipped = self.joint_action(actions)
+        result, info = self.step_joint(flat, clipped)
+        r = float(result.reward[0])
+        truncated = not self.agents
+        obs = self._observations()
+        if self.render_mode == "human":
+            self.render()
+        return (
+            obs,
+            dict.fromkeys(agents, r),
+            dict.fromkeys(agents, False),
+            dict.fromkeys(agents, truncated),
+            dict.fromkeys(agents, info),
+        )
+
+    # ------------------------------------------------------------------------------------------ render
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            return None
+        import matplotlib
+
+        if self.render_mode == "rgb_array":
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        from marl_mec.envs.render import draw_trajectory, figure_to_rgb
+
+        if self._fig is None:
+            self._fig = plt.figure(figsize=(10, 4.5), dpi=80)
+        core = self.core
+        draw_trajectory(
+            self._fig, self._history_planned or [core.planned[0]], self._history_actual, core.users[0], core.bs,
+            core.box_lo, core.box_hi, title=f"slot {core.n}/{core.N}  scheme {self.scenario.scheme}",
+        )  # fmt: skip
+        if self.render_mode == "human":
+            plt.pause(0.001)
+            return None
+        return figure_to_rgb(self._fig)
+
+    def close(self) -> None:
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None

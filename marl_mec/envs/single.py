@@ -1,0 +1,64 @@
+"""The paper's single-agent MDP (SPEC.md §3): the parallel environment with its joint action flattened."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from marl_mec.config import Config, ScenarioConfig
+from marl_mec.envs.actions import checked_action
+from marl_mec.envs.parallel import MecParallelEnv
+
+Array = NDArray[np.float64]
+
+
+class MecEnv(gym.Env[Array, Array]):
+    """Observation: 2K+4 values in [0, 1] (plus 2K user positions with ``randomize_layout``); action: 3K+3 in
+    [0, 1] ordered [trajectory (3), CPU weights (K), alpha (K), gamma (K)].
+
+    :param config: scenario config object, a full ``Config``, a YAML path, or ``None`` for the paper defaults.
+    :param render_mode: ``"rgb_array"``, ``"human"`` or ``None``.
+    :param overrides: scenario fields to override, e.g. ``num_users=9``.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+
+    def __init__(
+        self, config: ScenarioConfig | Config | str | Path | None = None, render_mode: str | None = None, **overrides: Any
+    ) -> None:
+        self.parallel = MecParallelEnv(config, render_mode=render_mode, **overrides)
+        self.scenario = self.parallel.scenario
+        self.render_mode = render_mode
+        core = self.parallel.core
+        self.observation_space = spaces.Box(0.0, 1.0, (core.state_dim,), np.float64)
+        self.action_space = spaces.Box(0.0, 1.0, (core.action_dim,), np.float64)
+        self._shape = self.action_space.shape
+
+    def _obs(self) -> Array:
+        return self.parallel.core.observe_state(with_slot=False)[0]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Array, dict[str, Any]]:
+        super().reset(seed=seed)
+        # One generator for both views: seeding here seeds the parallel env's np_random identically.
+        self.parallel.np_random = self.np_random
+        self.parallel.reset(seed=None, options=options)
+        return self._obs(), {}
+
+    def step(self, action: Array) -> tuple[Array, float, bool, bool, dict[str, Any]]:
+        flat, clipped = checked_action("agent", action, self._shape)  # type: ignore[arg-type]
+        result, info = self.parallel.step_joint(flat, clipped)
+        truncated = not self.parallel.agents
+        if self.render_mode == "human":
+            self.parallel.render()
+        return self._obs(), float(result.reward[0]), False, truncated, info
+
+    def render(self) -> NDArray[np.uint8] | None:
+        return self.parallel.render()
+
+    def close(self) -> None:
+        self.parallel.close()

@@ -1,0 +1,102 @@
+"""B scenarios in one ``gymnasium.vector.VectorEnv``: one call of the batched core per step, no loop over envs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from marl_mec.config import Config, ScenarioConfig, scenario_from
+from marl_mec.envs.core import MecCore
+
+Array = NDArray[np.float64]
+
+
+class MecVectorEnv(VectorEnv):  # type: ignore[misc]
+    """``num_envs`` copies of the single-agent MDP; sub-env ``i`` behaves exactly like ``MecEnv`` seeded alike.
+
+    Autoreset follows Gymnasium 1.x's default, next-step mode: the step after a truncation resets the envs and
+    ignores their actions. All episodes have N slots, so the sub-envs always truncate together.
+
+    :param num_envs: B, the number of scenarios.
+    :param config: scenario config object, a full ``Config``, a YAML path, or ``None`` for the paper defaults.
+    :param overrides: scenario fields to override.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self, num_envs: int, config: ScenarioConfig | Config | str | Path | None = None, **overrides: Any
+    ) -> None:
+        self.scenario = scenario_from(config, **overrides)
+        self.core = MecCore(self.scenario, batch_size=num_envs)
+        self.num_envs = num_envs
+        self.single_observation_space = spaces.Box(0.0, 1.0, (self.core.state_dim,), np.float64)
+        self.single_action_space = spaces.Box(0.0, 1.0, (self.core.action_dim,), np.float64)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.render_mode = None
+        self._rngs: list[np.random.Generator] | None = None
+        self._needs_reset = True
+
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Array, dict[str, Any]]:
+        B = self.num_envs
+        if seed is None:
+            seeds: Sequence[int | None] = [None] * B
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(B)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != B:
+                raise ValueError(f"seed: {len(seeds)} seeds given for num_envs = {B}")
+        if self._rngs is None or seed is not None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self.core.reset(self._rngs)
+        self._needs_reset = False
+        return self.core.observe_state(with_slot=False), {}
+
+    def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        B = self.num_envs
+        if self._needs_reset:
+            if self._rngs is None:
+                raise RuntimeError("call reset() before step()")
+            obs, _ = self.reset()
+            zeros = np.zeros(B, dtype=bool)
+            return obs, np.zeros(B), zeros, zeros.copy(), {}
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions: shape {a.shape}, expected {self.action_space.shape}")
+        finite = np.isfinite(a)
+        if not finite.all():
+            bad = np.flatnonzero(~finite.all(axis=1))
+            raise ValueError(f"actions: NaN or inf in the actions of sub-envs {bad.tolist()[:8]}")
+        clipped = ((a < 0.0) | (a > 1.0)).sum(axis=1)
+        if clipped.any():
+            a = np.clip(a, 0.0, 1.0)
+        result = self.core.step(self.core.split_flat_actions(a))
+        truncated = np.full(B, self.core.truncated)
+        infos: dict[str, Any] = {"slot": result._asdict(), "clipped_actions": clipped}
+        if truncated.any():
+            stats = self.core.episode_stats()
+            infos["episode"] = {
+                "energy_J": stats.energy_j,
+                "deadline_violation_rate": stats.deadline_violation_rate,
+                "outage_rate": stats.outage_rate,
+                "battery_violation": stats.battery_violation,
+                "mean_speed_ok_probability": stats.mean_speed_ok_probability,
+                "return": stats.episode_return,
+                "length": stats.length,
+            }
+            infos["_episode"] = truncated
+            self._needs_reset = bool(truncated.all())
+        obs = self.core.observe_state(with_slot=False)
+        return obs, result.reward, np.zeros(B, dtype=bool), truncated, infos

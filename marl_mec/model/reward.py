@@ -1,0 +1,35 @@
+"""The constraint penalty and the paper's reward (SPEC.md §3)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+def penalty(x: ArrayLike, a: ArrayLike, b: ArrayLike) -> Array:
+    """P(x, a, b) = 2 - exp(-max((x - a) / b, 0)): 1 when the constraint x <= a holds, rising to 2."""
+    excess = np.subtract(x, a) / b
+    return 2.0 - np.exp(-np.maximum(excess, 0.0))
+
+
+def delay_penalty(delay_s: ArrayLike, deadline_s: float) -> Array:
+    """P_T = mean_k P(t_k, t_max, t_max); users on the last axis."""
+    p = penalty(delay_s, deadline_s, deadline_s)
+    return np.add.reduce(p, axis=-1) / p.shape[-1]
+
+
+def energy_penalty(cumulative_j: ArrayLike, battery_j: float) -> Array:
+    """P_E = P(E_u,cum, E_u,max, E_u,max)."""
+    return penalty(cumulative_j, battery_j, battery_j)
+
+
+def jitter_penalty(speed_ok_probability: ArrayLike, rho: float) -> Array:
+    """P_dq = P(1 - P_ok, rho, rho)."""
+    return penalty(np.subtract(1.0, speed_ok_probability), rho, rho)
+
+
+def reward(energy_sum_j: ArrayLike, p_delay: ArrayLike, p_energy: ArrayLike, p_jitter: ArrayLike, scale: float) -> Array:
+    """r = -E_sum P_T P_E P_dq scale."""
+    return np.multiply(energy_sum_j, -scale) * p_delay * p_energy * p_jitter
