@@ -145,9 +145,9 @@ class MecCore:
         self.nodes[:, :K] = layout
         self.nodes[:, K] = self.bs
         self._node_tx_power = np.array([c.user_tx_power_w] * K + [c.uav_tx_power_w])[:, None]
-        self._assoc0 = np.zeros((B, K), dtype=np.int64)
         self._slot_index = np.repeat(np.arange(N + 1)[:, None], B, axis=1)
         self._limit = min(self.max_step, self.safe_radius)
+        self._violation_sq = (self.max_step * (1.0 + 1e-9)) ** 2  # rounding on the ball's surface is no outage
         # Tapes are slot-major, (N + 1, B, ...), so that a slot's row is a cheap view.
         self.tape_jitter = np.zeros((N + 1, B, M, 3))
         self.tape_bits = np.zeros((N + 1, B, K))
@@ -257,14 +257,14 @@ class MecCore:
         diff = actual[:, None, :, :] - nodes[:, :, None, :]  # (B, K+1, M, 3)
         dist = np.sqrt(np.add.reduce(diff * diff, axis=-1))  # (B, K+1, M)
         u = model.elevation_sine(diff[..., 2], dist)
-        if self.tape_fading is None:
-            gain = model.logistic_fading(u, *self._fading)
-        else:
+        gain = model.logistic_fading(u, *self._fading)
+        if self.tape_fading is not None:
+            # Sampled: a unit-mean Rician draw on top of the logistic mean power, so both modes agree on average.
             k_factor = model.rician_k_factor(u, c.rician_k_min_db, c.rician_k_max_db)
-            gain = model.rician_power(k_factor, self.tape_fading[n].reshape(B, K + 1, M, 2))
+            gain = gain * model.rician_power(k_factor, self.tape_fading[n].reshape(B, K + 1, M, 2))
         rates = model.link_rate(self._bw, self._node_tx_power, gain, dist, **self._link)  # (B, K+1, M)
         if M == 1:
-            assoc = self._assoc0
+            assoc = np.zeros((B, K), dtype=np.int64)
             rate_up = rates[:, :K, 0]
             rate_relay = np.broadcast_to(rates[:, K], (B, K))
         else:  # pragma: no cover - num_uavs > 1 is rejected by the config until the multi-UAV extension
@@ -293,7 +293,7 @@ class MecCore:
         p_ok = model.speed_ok_probability(cmd_norm, self.max_step, self.model_std)
 
         moved = (nxt + self.jitter[n + 1]) - actual
-        violation = np.add.reduce(moved * moved, axis=-1) > self.max_step**2
+        violation = np.add.reduce(moved * moved, axis=-1) > self._violation_sq
 
         p_t = model.delay_penalty(costs.delay, c.deadline_s)
         p_e = model.energy_penalty(energy_cum, c.uav_battery_j)
@@ -306,7 +306,7 @@ class MecCore:
         r = model.reward(e_sum, p_t, p_e, p_j, c.reward_scale)
 
         result = SlotResult(
-            self._slot_index[n], planned, actual, nxt, self.users, bits, dens, gamma, alpha, cpu_hz, assoc, rate_up,
+            self._slot_index[n], planned, actual, nxt, self.users.copy(), bits, dens, gamma, alpha, cpu_hz, assoc, rate_up,
             rate_relay, costs.delay, costs.e_lr, costs.e_off, costs.user_energy, e_fly, e_uav_sum, energy_cum, p_ok,
             violation, p_t, p_e, p_j, e_sum, r,
         )  # fmt: skip

@@ -22,11 +22,12 @@ def draw_jitter(rng: np.random.Generator, std_m: float, shape: tuple[int, ...]) 
 def speed_ok_probability(displacement_norm_m: ArrayLike, max_step_m: float, jitter_std_m: float) -> Array:
     """P_ok(d^) = F_ncx2((v_max delta)^2 / sigma^2; 3, ||d^||^2 / sigma^2), sigma^2 = 2 eps0^2.
 
-    With no jitter it is the indicator of ||d^|| <= v_max delta.
+    With no jitter it is the indicator of ||d^|| <= v_max delta (to a relative 1e-9, so that a displacement
+    scaled onto the ball's surface counts as inside).
     """
     r = np.asarray(displacement_norm_m, dtype=float)
     if jitter_std_m == 0.0:
-        return (r <= max_step_m).astype(float)
+        return (r <= max_step_m * (1.0 + 1e-9)).astype(float)
     var = 2.0 * jitter_std_m**2
     return special.chndtr(max_step_m**2 / var, 3.0, r * r / var)  # type: ignore[no-any-return]
 
