@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -17,8 +19,8 @@ def checked_action(name: str, value: object, shape: tuple[int, ...]) -> tuple[ND
         raise ValueError(f"{name}: action {value!r} is not numeric; expected an array of shape {shape}") from None
     if a.shape != shape:
         raise ValueError(f"{name}: action has shape {a.shape}, expected {shape}")
-    finite = np.isfinite(a)
-    if not finite.all():
+    # One reduction for the common case: a sum is finite iff every term is (barring overflow, checked below).
+    if not math.isfinite(a.sum()) and not (finite := np.isfinite(a)).all():
         bad = np.flatnonzero(~finite.ravel())
         raise ValueError(
             f"{name}: action has NaN or inf at index {bad.tolist()[:8]}; every component must be finite, in [0, 1]"

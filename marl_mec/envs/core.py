@@ -147,6 +147,7 @@ class MecCore:
         self._node_tx_power = np.array([c.user_tx_power_w] * K + [c.uav_tx_power_w])[:, None]
         self._slot_index = np.repeat(np.arange(N + 1)[:, None], B, axis=1)
         self._limit = min(self.max_step, self.safe_radius)
+        self._ones_k = np.ones((1, K))
         self._violation_sq = (self.max_step * (1.0 + 1e-9)) ** 2  # rounding on the ball's surface is no outage
         # Tapes are slot-major, (N + 1, B, ...), so that a slot's row is a cheap view.
         self.tape_jitter = np.zeros((N + 1, B, M, 3))
@@ -184,7 +185,7 @@ class MecCore:
         self.planned = np.broadcast_to(self.start, (self.B, M, 3)).copy()
         self.energy_cum = np.zeros((self.B, M))
         self.n = 0
-        self._acc = np.zeros((5, self.B))  # energy, deadline misses, outages, sum P_ok, return
+        self._episode: list[SlotResult] = []
 
     # -------------------------------------------------------------------------------------- observe
     @property
@@ -266,7 +267,7 @@ class MecCore:
         if M == 1:
             assoc = np.zeros((B, K), dtype=np.int64)
             rate_up = rates[:, :K, 0]
-            rate_relay = np.broadcast_to(rates[:, K], (B, K))
+            rate_relay = rates[:, K] * self._ones_k  # (B, K): every user relays over the one UAV-BS link
         else:  # pragma: no cover - num_uavs > 1 is rejected by the config until the multi-UAV extension
             assoc = np.argmax(rates[:, :K], axis=-1)
             rate_up = np.take_along_axis(rates[:, :K], assoc[..., None], axis=-1)[..., 0]
@@ -311,12 +312,7 @@ class MecCore:
             violation, p_t, p_e, p_j, e_sum, r,
         )  # fmt: skip
 
-        acc = self._acc
-        acc[0] += e_sum
-        acc[1] += np.add.reduce(costs.delay > c.deadline_s, axis=-1)
-        acc[2] += violation[:, 0] if M == 1 else violation.sum(axis=-1)
-        acc[3] += p_ok[:, 0] if M == 1 else p_ok.sum(axis=-1)
-        acc[4] += r
+        self._episode.append(result)  # totals are summed once, at episode_stats()
         self.planned = nxt
         self.energy_cum = energy_cum
         self.n = n + 1
@@ -328,16 +324,20 @@ class MecCore:
 
     def episode_stats(self) -> EpisodeStats:
         """Totals over the slots simulated so far in each batch element's episode."""
-        length = max(self.n, 1)
-        acc = self._acc
+        slots = self._episode
+        if not slots:
+            zeros = np.zeros(self.B)
+            return EpisodeStats(zeros, zeros, zeros, np.zeros(self.B, bool), zeros, zeros, np.zeros(self.B, np.int64))
+        n = len(slots)
+        misses = sum(np.count_nonzero(s.delay > self.cfg.deadline_s, axis=-1) for s in slots)
         return EpisodeStats(
-            energy_j=acc[0].copy(),
-            deadline_violation_rate=acc[1] / (length * self.K),
-            outage_rate=acc[2] / (length * self.M),
+            energy_j=np.sum([s.energy_sum for s in slots], axis=0),
+            deadline_violation_rate=misses / (n * self.K),
+            outage_rate=np.sum([s.speed_violation for s in slots], axis=(0, 2)) / (n * self.M),
             battery_violation=(self.energy_cum > self.cfg.uav_battery_j).any(axis=-1),
-            mean_speed_ok_probability=acc[3] / (length * self.M),
-            episode_return=acc[4].copy(),
-            length=np.full(self.B, self.n),
+            mean_speed_ok_probability=np.sum([s.speed_ok_probability for s in slots], axis=(0, 2)) / (n * self.M),
+            episode_return=np.sum([s.reward for s in slots], axis=0),
+            length=np.full(self.B, n),
         )
 
     # --------------------------------------------------------------------------------------- helpers
