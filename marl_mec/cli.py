@@ -6,10 +6,10 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from typing import Any
 
 from marl_mec import __version__
 from marl_mec.config import ConfigError, describe_fields, load_config
+from marl_mec.experiments.cli_verbs import add_bench_verbs, add_verbs
 
 
 class UsageError(Exception):
@@ -105,18 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--steps", type=_positive_int("--steps"), default=5000, help="single-env steps per repeat")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=_cmd_bench_env)
-
-    _extend_parser(verbs)
-    return parser
-
-
-def _extend_parser(verbs: Any) -> None:
-    """Verbs of the learning pipeline (train, evaluate, bench redq)."""
-    try:
-        from marl_mec.experiments.cli_verbs import add_verbs
-    except ImportError:  # pragma: no cover - learning extras are part of the package
-        return
+    add_bench_verbs(bench_verbs)
     add_verbs(verbs)
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -341,6 +341,7 @@ class RunConfig:
     """What a training run does: budget, evaluation, checkpoints, logging, device."""
 
     algo: str = param("redq", choices=("redq",), doc="learner")
+    env: str = param("marl_mec", doc="'marl_mec' (the scenario above, single-agent MDP) or a Gymnasium id")
     total_steps: int = param(40000, lo=1, doc="environment steps")
     seed: int = param(0, lo=0, hi=2**31 - 1, doc="run seed")
     eval_every: int = param(5000, lo=1, doc="environment steps between evaluations")
@@ -350,6 +351,7 @@ class RunConfig:
     log_every: int = param(1000, lo=1, doc="environment steps between loss logs")
     device: str = param("cpu", choices=("cpu", "cuda", "auto"), doc="torch device")
     threads: int = param(1, lo=0, hi=256, doc="torch threads (0 keeps torch's default)")
+    progress: bool = param(True, doc="show a tqdm progress bar")
     redq: RedqConfig = field(default_factory=RedqConfig)
 
 

@@ -55,7 +55,8 @@ _registered = False
 
 
 def register_envs() -> None:
-    """Register ``marl_mec/UavMec-v0`` with Gymnasium and ``marl_mec/UavMec-v0`` with PettingZoo's registries."""
+    """Register ``marl_mec/UavMec-v0`` (and the learning check ``marl_mec/TargetBandit-v0``) with Gymnasium, and
+    ``marl_mec/UavMec-v0`` with PettingZoo's registries."""
     global _registered
     if _registered:
         return
@@ -69,6 +70,8 @@ def register_envs() -> None:
             vector_entry_point="marl_mec.envs.vector:MecVectorEnv",
             disable_env_checker=False,
         )
+    if "marl_mec/TargetBandit-v0" not in gymnasium.registry:
+        gymnasium.register(id="marl_mec/TargetBandit-v0", entry_point="marl_mec.envs.toy:TargetBandit")
     try:
         import pettingzoo
 

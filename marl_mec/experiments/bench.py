@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -66,4 +67,109 @@ def bench_env(num_users: int = 15, batch: int = 1024, repeats: int = 5, steps: i
         "num_users": num_users,
         "batch": batch,
         "repeats": repeats,
+    }
+
+
+# ------------------------------------------------------------------------------------------------ REDQ
+class _ReferenceEnsemble:
+    """The public REDQ implementation's structure: X separate ``nn.Module`` critics, X Adam optimisers, and
+    per-module polyak loops; the same target (min over a random Y-subset) and the same losses."""
+
+    def __init__(self, obs_dim: int, act_dim: int, cfg: Any, actor: Any, device: Any) -> None:
+        import torch
+
+        from marl_mec.algos.networks import mlp
+
+        self.cfg, self.actor, self.device = cfg, actor, device
+        self.qs = [mlp(obs_dim + act_dim, 1, cfg.hidden_sizes, cfg.num_hidden_layers).to(device) for _ in range(cfg.num_critics)]
+        self.targets = [mlp(obs_dim + act_dim, 1, cfg.hidden_sizes, cfg.num_hidden_layers).to(device) for _ in range(cfg.num_critics)]
+        for q, t in zip(self.qs, self.targets, strict=True):
+            t.load_state_dict(q.state_dict())
+        self.opts = [torch.optim.Adam(q.parameters(), lr=cfg.critic_lr) for q in self.qs]
+        self.alpha = 0.2
+
+    def critic_update(self, batch: Any) -> float:
+        import numpy as np
+        import torch
+
+        cfg = self.cfg
+        with torch.no_grad():
+            a2, logp2 = self.actor(batch.next_obs)
+            x2 = torch.cat([batch.next_obs, a2], 1)
+            idx = np.random.choice(cfg.num_critics, cfg.num_target_min, replace=False)
+            q2 = torch.cat([self.targets[i](x2) for i in idx], 1).min(dim=1).values
+            y = batch.rew + cfg.discount * (1 - batch.terminated) * (q2 - self.alpha * logp2)
+        x = torch.cat([batch.obs, batch.act], 1)
+        preds = torch.cat([q(x) for q in self.qs], 1)
+        loss = ((preds - y.unsqueeze(1)) ** 2).mean() * cfg.num_critics
+        for opt in self.opts:
+            opt.zero_grad()
+        loss.backward()
+        for opt in self.opts:
+            opt.step()
+        with torch.no_grad():
+            for q, t in zip(self.qs, self.targets, strict=True):
+                for p, tp in zip(q.parameters(), t.parameters(), strict=True):
+                    tp.data.mul_(cfg.polyak)
+                    tp.data.add_((1 - cfg.polyak) * p.data)
+        return float(loss.detach())
+
+
+def bench_redq(
+    repeats: int = 5, updates: int = 100, threads: Sequence[int] = (1, 2), device: str = "cpu", num_users: int = 15
+) -> dict[str, Any]:
+    """Critic-ensemble updates/s (ours: stacked weights, one fused Adam, foreach polyak; reference: X modules)
+    and full REDQ steps/s (G critic updates + actor + alpha), at the paper's sizes, repeats interleaved."""
+    import torch
+
+    from marl_mec.algos.buffer import ReplayBuffer
+    from marl_mec.algos.redq import REDQ
+    from marl_mec.config import RedqConfig
+
+    cfg = RedqConfig()
+    obs_dim, act_dim = 2 * num_users + 4, 3 * num_users + 3
+    dev = torch.device(device)
+    rng = np.random.default_rng(0)
+    buffer = ReplayBuffer(obs_dim, act_dim, 20000, dev)
+    for _ in range(5000):
+        buffer.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), False)
+    ours = REDQ(obs_dim, act_dim, cfg, dev, seed=0)
+    ref = _ReferenceEnsemble(obs_dim, act_dim, cfg, ours.actor, dev)
+    sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
+
+    def timed(fn: Callable[[], object], n: int) -> float:
+        for _ in range(max(2, n // 10)):
+            fn()
+        sync()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        sync()
+        return n / (time.perf_counter() - t0)
+
+    def ours_update() -> None:
+        ours.critic_update(buffer.sample(cfg.batch_size, ours.generator))
+
+    def ref_update() -> None:
+        ref.critic_update(buffer.sample(cfg.batch_size, ours.generator))
+
+    steps = max(1, updates // cfg.utd_ratio)
+    results: dict[str, dict[str, list[float]]] = {}
+    for th in threads:
+        torch.set_num_threads(th)
+        r = results.setdefault(str(th), {"ours": [], "reference": [], "redq_steps": []})
+        for _ in range(repeats):
+            r["ours"].append(timed(ours_update, updates))
+            r["reference"].append(timed(ref_update, updates))
+            r["redq_steps"].append(timed(lambda: ours.train(buffer), steps))
+    med = {th: {k: float(statistics.median(v)) for k, v in r.items()} for th, r in results.items()}
+    return {
+        "device": str(dev),
+        "sizes": {"obs": obs_dim, "act": act_dim, "hidden": [cfg.hidden_sizes] * cfg.num_hidden_layers,
+                  "critics": cfg.num_critics, "target_min": cfg.num_target_min, "batch": cfg.batch_size,
+                  "utd": cfg.utd_ratio},  # fmt: skip
+        "repeats": repeats,
+        "updates_per_s": {th: {"ours": m["ours"], "reference": m["reference"]} for th, m in med.items()},
+        "redq_env_steps_per_s": {th: m["redq_steps"] for th, m in med.items()},
+        "speedup": {th: m["ours"] / m["reference"] for th, m in med.items()},
     }

@@ -1,0 +1,64 @@
+"""Policies (acting), kept apart from learners (updating): one ``act(observation) -> action`` shape."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+
+class Policy(Protocol):
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray: ...
+
+
+class ActorPolicy:
+    """A squashed-Gaussian actor acting in a ``Box`` space: [-1, 1] mapped affinely onto [low, high].
+
+    :param actor: module returning (action in [-1, 1], log-prob) for a batch of observations.
+    :param action_space: the environment's Box.
+    :param device: where the actor lives.
+    """
+
+    def __init__(self, actor: nn.Module, action_space: spaces.Box, device: torch.device | str = "cpu") -> None:
+        self.actor, self.device = actor, torch.device(device)
+        self.low = action_space.low.astype(np.float64)
+        self.scale = (action_space.high - action_space.low).astype(np.float64) / 2.0
+
+    def to_env(self, a: np.ndarray) -> np.ndarray:
+        return self.low + (a + 1.0) * self.scale
+
+    def from_env(self, a: np.ndarray) -> np.ndarray:
+        return (a - self.low) / self.scale - 1.0
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device)
+        squeeze = x.dim() == 1
+        a = self.actor(x.unsqueeze(0) if squeeze else x, deterministic=deterministic, with_log_prob=False)[0]
+        out = a.cpu().numpy().astype(np.float64)
+        return self.to_env(out[0] if squeeze else out)
+
+
+class RandomPolicy:
+    """Uniform random actions from the space, with its own generator."""
+
+    def __init__(self, action_space: spaces.Box, seed: int = 0) -> None:
+        self.space, self.rng = action_space, np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        return self.rng.uniform(self.space.low, self.space.high)
+
+
+class FixedPolicy:
+    """Wraps a policy and overrides some action components with constants (e.g. gamma = 1)."""
+
+    def __init__(self, inner: Policy, index: slice | np.ndarray, value: float) -> None:
+        self.inner, self.index, self.value = inner, index, value
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        a = np.array(self.inner.act(obs, deterministic))
+        a[..., self.index] = self.value
+        return a

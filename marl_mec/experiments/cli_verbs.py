@@ -1,0 +1,171 @@
+"""The learning pipeline's CLI verbs: ``train``, ``evaluate``, ``bench redq``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from marl_mec.config import ConfigError, config_from_dict, load_config, yaml_load
+
+
+def _int_at_least(name: str, lo: int):  # type: ignore[no-untyped-def]
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer >= {lo}, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"{name}: {value} is out of range; allowed [{lo}, inf)")
+        return value
+
+    return parse
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from marl_mec.experiments.checkpoint import CheckpointError
+    from marl_mec.experiments.train import TrainingInterrupted, train
+
+    overrides = list(args.overrides)
+    for flag, key in ((args.total_steps, "run.total_steps"), (args.seed, "run.seed"), (args.device, "run.device"),
+                      (args.threads, "run.threads")):  # fmt: skip
+        if flag is not None:
+            overrides.append(f"{key}={flag}")
+    if args.algo is not None:
+        overrides.append(f"run.algo={args.algo}")
+    if args.no_progress:
+        overrides.append("run.progress=false")
+    resume = Path(args.resume) if args.resume else None
+    if resume is not None:
+        run_dir = resume if resume.is_dir() else resume.parent.parent
+        base = _run_config(run_dir)
+        cfg = base.with_overrides(overrides) if overrides else base
+        if args.config is not None:
+            print("marl-mec: note: --resume uses the run's own config.yaml; CONFIG is ignored", file=sys.stderr)
+    else:
+        cfg = load_config(args.config, overrides)
+        run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / f"{cfg.run.algo}_{cfg.scenario.scheme}_K{cfg.scenario.num_users}_seed{cfg.run.seed}"
+        if (run_dir / "checkpoints").exists():
+            raise ConfigError(
+                f"--run-dir: {run_dir} already holds a run; continue it with --resume {run_dir} or pick another --run-dir"
+            )
+    try:
+        summary = train(cfg, run_dir, resume=resume)
+    except CheckpointError as exc:
+        raise ConfigError(f"--resume: {exc}") from None
+    except TrainingInterrupted as exc:
+        print(f"marl-mec: {exc}", file=sys.stderr)
+        return 128 + exc.signum
+    print(json.dumps(summary, indent=2))
+    print(f"run written to {run_dir} (tensorboard --logdir {run_dir})", file=sys.stderr)
+    return 0
+
+
+def _run_config(run_dir: Path) -> Any:
+    path = run_dir / "config.yaml"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir}: no config.yaml; is this a run directory?")
+    data = yaml_load(path.read_text())
+    data.pop("meta", None)
+    return config_from_dict(data)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from marl_mec.algos.networks import SquashedGaussianActor
+    from marl_mec.algos.policy import ActorPolicy
+    from marl_mec.experiments.evaluate import evaluate_policy, summarise
+    from marl_mec.experiments.train import make_env
+
+    run_dir = Path(args.run_dir)
+    cfg = _run_config(run_dir)
+    overrides = list(args.overrides)
+    if args.scheme:
+        overrides.append(f"scenario.scheme={args.scheme}")
+    if args.jitter is not None:
+        overrides.append(f"scenario.jitter_std_m={args.jitter}")
+    cfg = cfg.with_overrides(overrides) if overrides else cfg
+    actor_path = run_dir / "actor.pt"
+    if not actor_path.is_file():
+        raise ConfigError(f"{run_dir}: no actor.pt (the run has not finished; resume it first)")
+    saved = torch.load(actor_path, map_location="cpu", weights_only=False)
+    redq = cfg.run.redq
+    actor = SquashedGaussianActor(saved["obs_dim"], saved["act_dim"], redq.hidden_sizes, redq.num_hidden_layers)
+    actor.load_state_dict(saved["actor"])
+    env = make_env(cfg)
+    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
+        raise ConfigError(
+            f"the overrides change the spaces to {env.observation_space.shape}/{env.action_space.shape}; "
+            f"the actor was trained on ({saved['obs_dim']},)/({saved['act_dim']},)"
+        )
+    policy = ActorPolicy(actor.eval(), env.action_space)
+    episodes = args.episodes or cfg.run.eval_episodes
+    seeds = [cfg.run.eval_seed + i for i in range(episodes)]
+    rows = evaluate_policy(lambda: make_env(cfg), policy, seeds)
+    summary = {"run_dir": str(run_dir), "scheme": cfg.scenario.scheme, "jitter_std_m": cfg.scenario.jitter_std_m} | summarise(rows)
+    name = args.out or f"evaluate_{cfg.scenario.scheme}_eps{cfg.scenario.jitter_std_m:g}"
+    (run_dir / f"{name}.json").write_text(json.dumps({"summary": summary, "episodes": rows}, indent=2) + "\n")
+    keys = sorted({k for r in rows for k in r})
+    lines = [",".join(keys)] + [",".join(str(r.get(k, "")) for k in keys) for r in rows]
+    (run_dir / f"{name}.csv").write_text("\n".join(lines) + "\n")
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _cmd_bench_redq(args: argparse.Namespace) -> int:
+    from marl_mec.experiments.bench import bench_redq
+
+    result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, device=args.device,
+                        num_users=args.num_users)  # fmt: skip
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+def add_verbs(verbs: Any) -> None:
+    tr = verbs.add_parser("train", help="train a learner; writes a run directory (TensorBoard, CSV, checkpoints)")
+    tr.add_argument("config", nargs="?", default=None, help="YAML config (default: the paper scenario)")
+    tr.add_argument("--config", dest="config_opt", default=None, help=argparse.SUPPRESS)
+    tr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    tr.add_argument("--algo", choices=["redq"], default=None)
+    tr.add_argument("--total-steps", type=_int_at_least("--total-steps", 1), default=None)
+    tr.add_argument("--seed", type=_int_at_least("--seed", 0), default=None)
+    tr.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None)
+    tr.add_argument("--threads", type=_int_at_least("--threads", 0), default=None)
+    tr.add_argument("--run-dir", default=None, help="default runs/{algo}_{scheme}_K{K}_seed{seed}")
+    tr.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run from its latest checkpoint")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.set_defaults(func=_train_entry)
+
+    ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
+    ev.add_argument("run_dir")
+    ev.add_argument("--episodes", type=_int_at_least("--episodes", 1), default=None)
+    ev.add_argument("--scheme", default=None)
+    ev.add_argument("--jitter", type=float, default=None, help="scenario.jitter_std_m for the evaluation")
+    ev.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ev.add_argument("--out", default=None, help="file stem inside the run dir")
+    ev.set_defaults(func=_cmd_evaluate)
+
+
+def add_bench_verbs(bench_verbs: Any) -> None:
+    br = bench_verbs.add_parser("redq", help="critic-ensemble updates/s and REDQ steps/s, ours vs a per-module reference")
+    br.add_argument("--repeats", type=_int_at_least("--repeats", 1), default=5)
+    br.add_argument("--updates", type=_int_at_least("--updates", 1), default=100, help="critic updates per repeat")
+    br.add_argument("--threads", type=_int_at_least("--threads", 1), nargs="+", default=[1, 2])
+    br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    br.add_argument("--num-users", type=_int_at_least("--num-users", 1), default=15)
+    br.add_argument("--json", action="store_true")
+    br.set_defaults(func=_cmd_bench_redq)
+
+
+def _train_entry(args: argparse.Namespace) -> int:
+    if args.config_opt is not None:
+        if args.config is not None:
+            raise ConfigError("give the config once: either CONFIG or --config CONFIG")
+        args.config = args.config_opt
+    return _cmd_train(args)

@@ -1,0 +1,154 @@
+"""The training pipeline as a user runs it: CLI, TensorBoard, eval.csv, checkpoints, resume, determinism."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from marl_mec.cli import main
+from marl_mec.config import load_config
+from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint
+from marl_mec.experiments.train import read_eval_csv, train
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke.yaml"
+
+TINY = ["scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=2", "run.log_every=20", "run.progress=false",
+        "redq.random_steps=60", "redq.utd_ratio=2", "redq.batch_size=32", "redq.hidden_sizes=32", "redq.buffer_size=1000",
+        "redq.num_critics=4"]
+
+
+def eval_rows(run_dir):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(run_dir / "eval.csv")]
+
+
+def tiny(steps, **kw):
+    return load_config(None, TINY + [f"run.total_steps={steps}"] + [f"{k}={v}" for k, v in kw.items()])
+
+
+def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
+    run = tmp_path / "smoke"
+    assert main(["train", str(SMOKE), "--run-dir", str(run), "--no-progress"]) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["steps"] == 400 and summary["critic_updates"] > 0 and summary["energy_J_mean"] > 0
+    assert {"energy_J_ci95", "deadline_violation_rate_mean", "outage_rate_mean", "wall_s"} <= summary.keys()
+    rows = read_eval_csv(run / "eval.csv")
+    assert [r["step"] for r in rows] == [200, 400]
+    cfg_text = (run / "config.yaml").read_text()
+    assert "version:" in cfg_text and "git_revision" in cfg_text and "num_users: 15" in cfg_text
+    assert (run / "checkpoints" / "latest.pt").is_file() and (run / "actor.pt").is_file()
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    need = {"charts/episodic_energy_J", "charts/episodic_return", "charts/outage_rate", "charts/deadline_violation_rate",
+            "charts/SPS", "eval/energy_J", "losses/critic", "losses/actor", "losses/alpha", "charts/alpha"}
+    assert need <= tags, need - tags
+    assert [e.step for e in acc.Scalars("eval/energy_J")] == [200, 400]
+    assert "hyperparameters/text_summary" in acc.Tags()["tensors"]
+
+    # the run dir is refused a second time; evaluate re-runs the actor under another scheme
+    assert main(["train", str(SMOKE), "--run-dir", str(run), "--no-progress"]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert main(["evaluate", str(run), "--episodes", "2", "--scheme", "no_compression"]) == 0
+    out = json.loads((run / "evaluate_no_compression_eps2.json").read_text())
+    assert out["summary"]["scheme"] == "no_compression" and len(out["episodes"]) == 2
+    assert (run / "evaluate_no_compression_eps2.csv").is_file()
+
+
+def test_same_seed_same_numbers(tmp_path):
+    a = train(tiny(1000, **{"run.eval_every": 500}), tmp_path / "a")
+    b = train(tiny(1000, **{"run.eval_every": 500}), tmp_path / "b")
+    assert a["actor_checksum"] == b["actor_checksum"]
+    assert eval_rows(tmp_path / "a") == eval_rows(tmp_path / "b")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    def losses(d):
+        acc = EventAccumulator(str(d))
+        acc.Reload()
+        return [(e.step, e.value) for e in acc.Scalars("losses/critic")]
+
+    assert losses(tmp_path / "a") == losses(tmp_path / "b") and len(losses(tmp_path / "a")) > 10
+    c = train(tiny(1000, **{"run.eval_every": 500, "run.seed": 1}), tmp_path / "c")
+    assert c["actor_checksum"] != a["actor_checksum"]
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    full = train(tiny(300, **{"run.eval_every": 100, "run.checkpoint_every": 150}), tmp_path / "full")
+    part = tiny(150, **{"run.eval_every": 100, "run.checkpoint_every": 150})
+    train(part, tmp_path / "part")
+    resumed = train(tiny(300, **{"run.eval_every": 100, "run.checkpoint_every": 150}), tmp_path / "part",
+                    resume=tmp_path / "part")
+    assert resumed["steps"] == 300 and resumed["actor_checksum"] == full["actor_checksum"]
+    # the interrupted run also evaluated at its own last step, 150
+    assert [r for r in eval_rows(tmp_path / "part") if r["step"] != 150] == eval_rows(tmp_path / "full")
+
+
+def test_sigkill_then_resume_finishes(tmp_path):
+    run = tmp_path / "killed"
+    args = [sys.executable, "-m", "marl_mec.cli", "train", str(SMOKE), "--run-dir", str(run), "--no-progress",
+            "--total-steps", "3000", "--set", "run.checkpoint_every=100", "--set", "run.eval_every=1000"]
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    p = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ck = run / "checkpoints" / "latest.pt"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (run / "checkpoints" / "previous.pt").exists():
+        time.sleep(0.2)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert ck.exists()
+    step_at_kill = load_checkpoint(run)["loop"]["step"]
+    assert 0 < step_at_kill < 3000
+    r = subprocess.run([sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(run), "--no-progress"],
+                       env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((run / "summary.json").read_text())["steps"] == 3000
+
+
+def test_sigterm_writes_checkpoint_and_exits_clearly(tmp_path):
+    run = tmp_path / "term"
+    args = [sys.executable, "-m", "marl_mec.cli", "train", str(SMOKE), "--run-dir", str(run), "--no-progress",
+            "--total-steps", "100000", "--set", "run.checkpoint_every=100000", "--set", "run.eval_every=100000"]
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(run.glob("events.out.tfevents.*")):
+        time.sleep(0.2)
+    time.sleep(2.0)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 128 + signal.SIGTERM
+    assert "interrupted by signal" in err and "--resume" in err and "Traceback" not in err
+    step = load_checkpoint(run)["loop"]["step"]
+    assert step > 0
+
+
+def test_corrupt_and_mismatched_checkpoints_refused(tmp_path, capsys):
+    cfg = tiny(100, **{"run.eval_every": 100, "run.checkpoint_every": 100})
+    train(cfg, tmp_path / "r")
+    latest = tmp_path / "r" / "checkpoints" / "latest.pt"
+    data = latest.read_bytes()
+    latest.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupt or truncated"):
+        load_checkpoint(tmp_path / "r")
+    assert main(["train", "--resume", str(tmp_path / "r"), "--no-progress"]) == 2
+    assert "corrupt" in capsys.readouterr().err
+    latest.write_bytes(data)
+    other = tiny(200, **{"scenario.num_users": 4})
+    with pytest.raises(CheckpointError, match="another configuration"):
+        train(other, tmp_path / "r", resume=tmp_path / "r")
+
+
+def test_cli_flag_errors(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--total-steps", "0"])
+    assert exc.value.code == 2
+    assert "--total-steps: 0 is out of range" in capsys.readouterr().err
+    assert main(["train", "--set", "run.device=gpu", "--no-progress"]) == 2
+    assert "run.device" in capsys.readouterr().err

@@ -1,0 +1,178 @@
+"""REDQ: the stacked ensemble against separate MLPs, the update rules, and learning on a known optimum."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from marl_mec.algos import REDQ, EnsembleCritic, ReplayBuffer
+from marl_mec.algos.networks import SquashedGaussianActor
+from marl_mec.config import RedqConfig, load_config
+
+
+def separate_mlps(ens: EnsembleCritic) -> list[nn.Sequential]:
+    nets = []
+    for i in range(ens.members):
+        mods = []
+        for j, layer in enumerate(ens.layers):
+            lin = nn.Linear(layer.weight.shape[1], layer.weight.shape[2])
+            with torch.no_grad():
+                lin.weight.copy_(layer.weight[i].t())
+                lin.bias.copy_(layer.bias[i, 0])
+            mods.append(lin)
+            if j < len(ens.layers) - 1:
+                mods.append(nn.ReLU())
+        nets.append(nn.Sequential(*mods).double())
+    return nets
+
+
+def test_stacked_ensemble_equals_separate_mlps():
+    torch.manual_seed(0)
+    ens = EnsembleCritic(5, 3, members=4, hidden=16, layers=2).double()
+    nets = separate_mlps(ens)
+    obs, act = torch.randn(32, 5, dtype=torch.float64), torch.randn(32, 3, dtype=torch.float64)
+    x = torch.cat([obs, act], 1)
+    q = ens(obs, act)
+    ref = torch.stack([n(x).squeeze(-1) for n in nets])
+    assert torch.allclose(q, ref, atol=1e-6)
+    # a subset of members
+    idx = torch.tensor([3, 1])
+    assert torch.allclose(ens(obs, act, idx), ref[idx], atol=1e-6)
+    # gradients of the summed per-member MSE
+    y = torch.randn(32, dtype=torch.float64)
+    ((q - y) ** 2).mean(1).sum().backward()
+    for n in nets:
+        ((n(x).squeeze(-1) - y) ** 2).mean().backward()
+    for i, n in enumerate(nets):
+        lin = [m for m in n if isinstance(m, nn.Linear)]
+        for layer, l in zip(ens.layers, lin):
+            assert torch.allclose(layer.weight.grad[i], l.weight.grad.t(), atol=1e-6)
+            assert torch.allclose(layer.bias.grad[i, 0], l.bias.grad, atol=1e-6)
+    # one Adam step: one optimiser over the stack equals X optimisers
+    opt = torch.optim.Adam(ens.parameters(), lr=1e-2)
+    opts = [torch.optim.Adam(n.parameters(), lr=1e-2) for n in nets]
+    opt.step()
+    for o in opts:
+        o.step()
+    q2 = ens(obs, act)
+    ref2 = torch.stack([n(x).squeeze(-1) for n in nets])
+    assert torch.allclose(q2, ref2, atol=1e-6)
+
+
+def test_ensemble_init_like_nn_linear():
+    torch.manual_seed(0)
+    ens = EnsembleCritic(30, 20, members=10, hidden=128, layers=2)
+    w = ens.layers[0].weight
+    bound = 1 / np.sqrt(50)
+    assert w.abs().max() <= bound + 1e-6 and w.std() > bound / 3
+    assert not torch.equal(w[0], w[1])  # members differ
+
+
+def filled_buffer(obs_dim=4, act_dim=2, n=500, seed=0):
+    rng = np.random.default_rng(seed)
+    b = ReplayBuffer(obs_dim, act_dim, 1000)
+    for _ in range(n):
+        b.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), rng.random() < 0.1)
+    return b
+
+
+def small_cfg(**kw):
+    base = dict(num_critics=5, num_target_min=2, utd_ratio=3, hidden_sizes=32, batch_size=16)
+    base.update(kw)
+    return RedqConfig(**base)
+
+
+def test_target_uses_min_over_a_subset_and_termination_mask():
+    r = REDQ(4, 2, small_cfg(), seed=0)
+    b = filled_buffer()
+    batch = b.sample(16, r.generator)
+    gen_state = r.generator.get_state()
+    torch_state = torch.get_rng_state()
+    y = r.critic_target_value(batch)
+    # recompute by hand with the same random draws
+    r.generator.set_state(gen_state)
+    torch.set_rng_state(torch_state)
+    with torch.no_grad():
+        a2, logp2 = r.actor(batch.next_obs)
+        idx = torch.randperm(5, generator=r.generator)[:2]
+        all_q = r.critic_target(batch.next_obs, a2)
+        q = torch.minimum(all_q[idx[0]], all_q[idx[1]])
+        expect = batch.rew + 0.9 * (1 - batch.terminated) * (q - r.alpha * logp2)
+    assert torch.allclose(y, expect, atol=1e-6)
+    term = batch.terminated.bool()
+    assert term.any()
+    assert torch.allclose(y[term], batch.rew[term])
+
+
+def test_polyak_and_actor_do_not_touch_critics():
+    r = REDQ(4, 2, small_cfg(polyak=0.5), seed=0)
+    b = filled_buffer()
+    target0 = copy.deepcopy(r.critic_target.state_dict())
+    r.critic_update(b.sample(16, r.generator))
+    online = r.critic.state_dict()
+    for k in target0:
+        assert torch.allclose(r.critic_target.state_dict()[k], 0.5 * target0[k] + 0.5 * online[k], atol=1e-6)
+    critic_before = copy.deepcopy(r.critic.state_dict())
+    actor_before = copy.deepcopy(r.actor.state_dict())
+    alpha_before = float(r.alpha)
+    r.actor_alpha_update(b.sample(16, r.generator))
+    for k, v in critic_before.items():
+        assert torch.equal(v, r.critic.state_dict()[k])
+    assert any(not torch.equal(v, r.actor.state_dict()[k]) for k, v in actor_before.items())
+    assert float(r.alpha) != alpha_before
+    assert r.target_entropy == -2
+
+
+def test_train_does_utd_critic_updates():
+    r = REDQ(4, 2, small_cfg(utd_ratio=7), seed=0)
+    stats = r.train(filled_buffer())
+    assert r.updates == 7 and np.isfinite(stats.critic_loss) and stats.alpha > 0
+
+
+def test_squashed_gaussian_log_prob_matches_change_of_variables():
+    torch.manual_seed(0)
+    actor = SquashedGaussianActor(3, 1, 16, 2)
+    obs = torch.randn(1, 3).repeat(200000, 1)
+    a, logp = actor(obs)
+    assert a.abs().max() < 1
+    # Monte Carlo: the density integrates to one -> E[1/p(a)] over the support [-1, 1] equals its length 2
+    assert torch.exp(-logp).mean().item() == pytest.approx(2.0, rel=0.05)
+
+
+def test_replay_buffer_ring_and_state_roundtrip():
+    b = ReplayBuffer(2, 1, 3)
+    for i in range(5):
+        b.add(np.full(2, i), np.full(1, i), i, np.full(2, i + 1), False)
+    assert b.size == 3 and b.ptr == 2
+    assert sorted(b.rew.tolist()) == [2.0, 3.0, 4.0]
+    c = ReplayBuffer(2, 1, 3)
+    c.load_state_dict(b.state_dict())
+    assert torch.equal(c.obs, b.obs) and c.ptr == 2
+    with pytest.raises(ValueError, match="replay buffer"):
+        ReplayBuffer(3, 1, 3).load_state_dict(b.state_dict())
+
+
+def bandit_config(steps=1500, **extra):
+    sets = ["run.env=marl_mec/TargetBandit-v0", f"run.total_steps={steps}", "run.eval_every=500", "run.eval_episodes=20",
+            "run.checkpoint_every=100000", "run.progress=false", "redq.random_steps=200", "redq.utd_ratio=2",
+            "redq.hidden_sizes=64", "redq.batch_size=64", "redq.discount=0.0", "redq.actor_lr=1e-3",
+            "redq.buffer_size=2000"]
+    return load_config(None, sets + [f"{k}={v}" for k, v in extra.items()])
+
+
+def test_redq_learns_a_known_optimum(tmp_path):
+    from marl_mec.experiments.train import train
+
+    summary = train(bandit_config(), tmp_path / "run")
+    # uniform random actions score about -0.2; the optimum is 0
+    assert summary["return_mean"] > -0.03, summary
+
+
+def test_broken_learning_is_caught(tmp_path):
+    """The same check with the critic's learning rate at ~zero must fail the threshold above."""
+    from marl_mec.experiments.train import train
+
+    summary = train(bandit_config(**{"redq.critic_lr": 1e-12}), tmp_path / "run")
+    assert summary["return_mean"] < -0.03
