@@ -47,9 +47,9 @@ def test_stacked_ensemble_equals_separate_mlps():
         ((n(x).squeeze(-1) - y) ** 2).mean().backward()
     for i, n in enumerate(nets):
         lin = [m for m in n if isinstance(m, nn.Linear)]
-        for layer, l in zip(ens.layers, lin):
-            assert torch.allclose(layer.weight.grad[i], l.weight.grad.t(), atol=1e-6)
-            assert torch.allclose(layer.bias.grad[i, 0], l.bias.grad, atol=1e-6)
+        for layer, single in zip(ens.layers, lin):
+            assert torch.allclose(layer.weight.grad[i], single.weight.grad.t(), atol=1e-6)
+            assert torch.allclose(layer.bias.grad[i, 0], single.bias.grad, atol=1e-6)
     # one Adam step: one optimiser over the stack equals X optimisers
     opt = torch.optim.Adam(ens.parameters(), lr=1e-2)
     opts = [torch.optim.Adam(n.parameters(), lr=1e-2) for n in nets]

@@ -11,6 +11,7 @@ import hashlib
 import json
 import os
 import pickle
+import shutil
 import signal
 import subprocess
 import time
@@ -66,10 +67,14 @@ def resolve_device(name: str) -> torch.device:
 
 
 def git_revision() -> str | None:
+    """The checkout's commit when the package runs from one (an editable install), else None."""
+    git = shutil.which("git")
+    if git is None:
+        return None
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+        out = subprocess.run([git, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,  # noqa: S603
                              cwd=Path(__file__).resolve().parent)  # fmt: skip
-        return out.stdout.strip() or None if out.returncode == 0 else None
+        return (out.stdout.strip() or None) if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None
 
