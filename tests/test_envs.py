@@ -402,3 +402,29 @@ def test_render_rgb_array(tmp_path):
     plt.imsave(tmp_path / "frame.png", frame)
     assert (tmp_path / "frame.png").stat().st_size > 1000
     par.close()
+
+
+def test_pettingzoo_registry():
+    import pettingzoo
+
+    if not hasattr(pettingzoo, "make"):
+        pytest.skip("this PettingZoo has no registry")
+    par = pettingzoo.make("parallel", "marl_mec/UavMec-v0", num_users=3)
+    assert par.possible_agents == ["uav_0", "user_0", "user_1", "user_2"]
+    aec = pettingzoo.make("aec", "marl_mec/UavMec-v0", num_users=3)
+    aec.reset(seed=0)
+    assert aec.agent_selection == "uav_0"
+
+
+def test_bench_env_cli_json(capsys):
+    import json
+
+    from marl_mec.cli import main
+
+    assert main(["bench", "env", "--num-users", "3", "--batch", "8", "--repeats", "1", "--steps", "60", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"single_steps_per_s", "parallel_steps_per_s", "vector_env_steps_per_s"} <= out.keys()
+    assert all(out[k] > 0 for k in ("single_steps_per_s", "parallel_steps_per_s", "vector_env_steps_per_s"))
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "env", "--batch", "0"])
+    assert exc.value.code == 2

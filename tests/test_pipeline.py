@@ -61,6 +61,17 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     out = json.loads((run / "evaluate_no_compression_eps2.json").read_text())
     assert out["summary"]["scheme"] == "no_compression" and len(out["episodes"]) == 2
     assert (run / "evaluate_no_compression_eps2.csv").is_file()
+    assert out["summary"]["energy_J_mean"] > 0
+    assert main(["evaluate", str(run), "--episodes", "2", "--policy", "random"]) == 0
+    rnd = json.loads((run / "evaluate_random_robust_eps2.json").read_text())
+    assert rnd["summary"]["policy"] == "random"
+
+
+def test_bench_redq_json(capsys):
+    assert main(["bench", "redq", "--repeats", "1", "--updates", "3", "--threads", "1", "--num-users", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["updates_per_s"]["1"]["ours"] > 0 and out["updates_per_s"]["1"]["reference"] > 0
+    assert out["speedup"]["1"] > 0 and out["sizes"]["obs"] == 8
 
 
 def test_same_seed_same_numbers(tmp_path):

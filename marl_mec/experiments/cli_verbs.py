@@ -76,7 +76,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     import torch
 
     from marl_mec.algos.networks import SquashedGaussianActor
-    from marl_mec.algos.policy import ActorPolicy
+    from marl_mec.algos.policy import ActorPolicy, RandomPolicy
     from marl_mec.experiments.evaluate import evaluate_policy, summarise
     from marl_mec.experiments.train import make_env
 
@@ -101,12 +101,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             f"the overrides change the spaces to {env.observation_space.shape}/{env.action_space.shape}; "
             f"the actor was trained on ({saved['obs_dim']},)/({saved['act_dim']},)"
         )
-    policy = ActorPolicy(actor.eval(), env.action_space)
+    policy = ActorPolicy(actor.eval(), env.action_space) if args.policy == "actor" else RandomPolicy(env.action_space, seed=0)
     episodes = args.episodes or cfg.run.eval_episodes
     seeds = [cfg.run.eval_seed + i for i in range(episodes)]
     rows = evaluate_policy(lambda: make_env(cfg), policy, seeds)
-    summary = {"run_dir": str(run_dir), "scheme": cfg.scenario.scheme, "jitter_std_m": cfg.scenario.jitter_std_m} | summarise(rows)
-    name = args.out or f"evaluate_{cfg.scenario.scheme}_eps{cfg.scenario.jitter_std_m:g}"
+    summary = {"run_dir": str(run_dir), "policy": args.policy, "scheme": cfg.scenario.scheme,
+               "jitter_std_m": cfg.scenario.jitter_std_m} | summarise(rows)  # fmt: skip
+    prefix = "evaluate" if args.policy == "actor" else "evaluate_random"
+    name = args.out or f"{prefix}_{cfg.scenario.scheme}_eps{cfg.scenario.jitter_std_m:g}"
     (run_dir / f"{name}.json").write_text(json.dumps({"summary": summary, "episodes": rows}, indent=2) + "\n")
     keys = sorted({k for r in rows for k in r})
     lines = [",".join(keys)] + [",".join(str(r.get(k, "")) for k in keys) for r in rows]
@@ -145,9 +147,11 @@ def add_verbs(verbs: Any) -> None:
     ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
     ev.add_argument("run_dir")
     ev.add_argument("--episodes", type=_int_at_least("--episodes", 1), default=None)
-    ev.add_argument("--scheme", default=None)
+    ev.add_argument("--scheme", default=None, help="evaluate under another scheme, e.g. no_compression (gamma = 1)")
     ev.add_argument("--jitter", type=float, default=None, help="scenario.jitter_std_m for the evaluation")
     ev.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ev.add_argument("--policy", choices=["actor", "random"], default="actor",
+                    help="the run's trained actor, or uniform random actions as a reference")  # fmt: skip
     ev.add_argument("--out", default=None, help="file stem inside the run dir")
     ev.set_defaults(func=_cmd_evaluate)
 
