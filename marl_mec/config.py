@@ -11,8 +11,7 @@ import difflib
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
-from dataclasses import Field as _Field
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
@@ -193,13 +192,12 @@ def _build(cls: type[T], data: Mapping[str, Any] | None, prefix: str) -> T:
     return obj
 
 
-def _field_default(f: _Field[Any]) -> Any:
-    if f.default is not MISSING:
-        return f.default
-    return f.default_factory()  # type: ignore[misc]
-
-
 # ----------------------------------------------------------------------------------------------- scenario
+_PROPULSION_FIELDS = (
+    "blade_power_w", "induced_power_w", "rotor_tip_speed_mps", "hover_induced_velocity_mps", "fuselage_drag_ratio",
+    "air_density_kg_m3", "rotor_solidity", "rotor_disc_area_m2", "climb_power_w_per_mps",
+)  # fmt: skip
+
 @dataclass(frozen=True)
 class ScenarioConfig:
     """The system model's parameters (SPEC.md §2), SI units, the paper's values as defaults."""
@@ -287,6 +285,10 @@ class ScenarioConfig:
             raise ConfigError(f"{p}rician_k_min_db: {self.rician_k_min_db:g} must be <= rician_k_max_db")
 
     # Derived quantities, in SI units, kept here so that every consumer derives them the same way.
+    def propulsion_params(self) -> dict[str, float]:
+        """The keyword arguments of ``marl_mec.model.propulsion_power``."""
+        return {name: getattr(self, name) for name in _PROPULSION_FIELDS}
+
     @property
     def noise_psd_w_per_hz(self) -> float:
         return 10.0 ** (self.noise_psd_dbm_per_hz / 10.0) * 1e-3

@@ -21,10 +21,7 @@ def uplink(horizontal_m, altitude_m=150.0):
 
 
 def prop(vh, vv=0.0):
-    kw = {k: getattr(C, k) for k in (
-        "blade_power_w", "induced_power_w", "rotor_tip_speed_mps", "hover_induced_velocity_mps",
-        "fuselage_drag_ratio", "air_density_kg_m3", "rotor_solidity", "rotor_disc_area_m2", "climb_power_w_per_mps")}
-    return model.propulsion_power(vh, vv, **kw)
+    return model.propulsion_power(vh, vv, **C.propulsion_params())
 
 
 def test_noise_and_gain_conversions():

@@ -113,17 +113,7 @@ class MecCore:
         self.bits_lo, self.bits_hi = c.task_bits_range
         self.dens_lo, self.dens_hi = c.task_density_range
         self.sampled = c.fading == "sampled"
-        self._propulsion = dict(
-            blade_power_w=c.blade_power_w,
-            induced_power_w=c.induced_power_w,
-            rotor_tip_speed_mps=c.rotor_tip_speed_mps,
-            hover_induced_velocity_mps=c.hover_induced_velocity_mps,
-            fuselage_drag_ratio=c.fuselage_drag_ratio,
-            air_density_kg_m3=c.air_density_kg_m3,
-            rotor_solidity=c.rotor_solidity,
-            rotor_disc_area_m2=c.rotor_disc_area_m2,
-            climb_power_w_per_mps=c.climb_power_w_per_mps,
-        )
+        self._propulsion = c.propulsion_params()
         self._link = dict(
             gain_ref=c.channel_gain_ref, noise_psd_w_per_hz=c.noise_psd_w_per_hz, path_loss_exponent=c.path_loss_exponent
         )
