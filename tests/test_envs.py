@@ -34,6 +34,7 @@ def test_parallel_seed_test():
     parallel_seed_test(lambda: parallel_env(**SMALL))
 
 
+@pytest.mark.filterwarnings("ignore:Agents have different:UserWarning", "ignore:Observations are different:UserWarning")
 def test_aec_api_and_state():
     from pettingzoo.test import api_test
 
