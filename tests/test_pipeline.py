@@ -36,6 +36,7 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     assert main(["train", str(SMOKE), "--run-dir", str(run), "--no-progress"]) == 0
     summary = json.loads((run / "summary.json").read_text())
     assert summary["steps"] == 400 and summary["critic_updates"] > 0 and summary["energy_J_mean"] > 0
+    assert summary["train_episodes"] == 8 and summary["eval_episodes"] == 2
     assert {"energy_J_ci95", "deadline_violation_rate_mean", "outage_rate_mean", "wall_s"} <= summary.keys()
     rows = read_eval_csv(run / "eval.csv")
     assert [r["step"] for r in rows] == [200, 400]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -144,12 +145,27 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             flat[3 * M : 3 * M + K] = a[3:]  # M = 1: the UAV owns the CPU split
             clipped += c
         base = 3 * M
-        for k, agent in enumerate(self.user_agents):
-            a, c = checked_action(agent, actions[agent], self._shape_user)
-            flat[base + 2 * K + k] = a[0]  # gamma
-            flat[base + K + k] = a[1]  # alpha
-            clipped += c
+        users = self._stacked_user_actions(actions)
+        if users is None:  # some action is malformed: check one by one, so that the error names the agent
+            users = np.stack([checked_action(a, actions[a], self._shape_user)[0] for a in self.user_agents])
+        else:
+            outside = int(np.count_nonzero((users < 0.0) | (users > 1.0)))
+            if outside:
+                users = np.clip(users, 0.0, 1.0)
+                clipped += outside
+        flat[base + 2 * K : base + 3 * K] = users[:, 0]  # gamma
+        flat[base + K : base + 2 * K] = users[:, 1]  # alpha
         return flat, clipped
+
+    def _stacked_user_actions(self, actions: dict[str, Any]) -> Array | None:
+        """All users' actions as one (K, 2) array when every one is well formed (one check instead of K)."""
+        try:
+            users = np.array([actions[a] for a in self.user_agents], dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if users.shape != (self.core.K, *self._shape_user) or not math.isfinite(users.sum()):
+            return None
+        return users
 
     def step_joint(self, flat: Array, clipped: int = 0) -> tuple[SlotResult, dict[str, Any]]:
         """Advance one slot with a checked flat joint action; returns the slot and the shared info dict."""

@@ -300,11 +300,11 @@ class Trainer:
         final = st.eval_rows[-1] if st.eval_rows else {}
         summary = {
             "algo": run.algo, "env": run.env, "scheme": cfg.scenario.scheme, "num_users": cfg.scenario.num_users,
-            "seed": run.seed, "steps": st.step, "episodes": st.episodes, "wall_s": st.wall_s,
+            "seed": run.seed, "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
             "steps_this_session": st.step - step_at_start, "threads": torch.get_num_threads(),
             "device": str(self.device), "eval_episodes": run.eval_episodes,
             "actor_checksum": params_checksum(learner.actor), "critic_updates": learner.updates,
-        } | {k: v for k, v in final.items() if k not in ("step", "wall_s")}  # fmt: skip
+        } | {k: v for k, v in final.items() if k not in ("step", "wall_s", "episodes")}  # fmt: skip
         _atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
 
