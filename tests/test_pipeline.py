@@ -66,6 +66,8 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     assert main(["evaluate", str(run), "--episodes", "2", "--policy", "random"]) == 0
     rnd = json.loads((run / "evaluate_random_robust_eps2.json").read_text())
     assert rnd["summary"]["policy"] == "random"
+    assert main(["plot", str(run)]) == 0
+    assert (run / "eval_curve.png").stat().st_size > 5000 and (run / "eval_curve.pdf").stat().st_size > 1000
 
 
 def test_bench_redq_json(capsys):

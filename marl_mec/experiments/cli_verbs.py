@@ -117,6 +117,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from marl_mec.experiments.plots import plot_run
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "eval.csv").is_file():
+        raise ConfigError(f"{run_dir}: no eval.csv; is this a run directory?")
+    for path in plot_run(run_dir):
+        print(path)
+    return 0
+
+
 def _cmd_bench_redq(args: argparse.Namespace) -> int:
     from marl_mec.experiments.bench import bench_redq
 
@@ -154,6 +165,10 @@ def add_verbs(verbs: Any) -> None:
                     help="the run's trained actor, or uniform random actions as a reference")  # fmt: skip
     ev.add_argument("--out", default=None, help="file stem inside the run dir")
     ev.set_defaults(func=_cmd_evaluate)
+
+    pl = verbs.add_parser("plot", help="figures of a run (PNG and PDF): the evaluation curve with reference lines")
+    pl.add_argument("run_dir")
+    pl.set_defaults(func=_cmd_plot)
 
 
 def add_bench_verbs(bench_verbs: Any) -> None:

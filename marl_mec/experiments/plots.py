@@ -1,0 +1,44 @@
+"""Figures of a run: the evaluation curve (energy in joules and return against environment steps)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from marl_mec.experiments.train import read_eval_csv
+
+
+def plot_run(run_dir: str | Path) -> list[Path]:
+    """Write ``eval_curve.png`` and ``eval_curve.pdf`` into the run dir; reference lines from any
+    ``evaluate_*.json`` beside it (e.g. the random policy, or the actor under ``no_compression``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    rows = read_eval_csv(run_dir / "eval.csv")
+    steps = [r["step"] for r in rows]
+    energy = [r["energy_J_mean"] for r in rows]
+    half = [r["energy_J_ci95"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    if all(e == e for e in energy):  # energy is NaN for envs other than the scenario
+        ax.plot(steps, energy, "o-", label="REDQ (deterministic eval)")
+        ax.fill_between(steps, [e - h for e, h in zip(energy, half)], [e + h for e, h in zip(energy, half)], alpha=0.25)
+        ax.set_ylabel("total user energy per episode (J)")
+        for i, path in enumerate(sorted(run_dir.glob("evaluate_*.json"))):
+            s = json.loads(path.read_text())["summary"]
+            label = f"{s.get('policy', 'actor')} policy, scheme {s['scheme']}, eps0 {s['jitter_std_m']:g} m"
+            ax.axhline(s["energy_J_mean"], ls="--", lw=1, label=label, color=f"C{i + 1}")
+    else:
+        ax.plot(steps, [r["return_mean"] for r in rows], "o-", label="deterministic eval")
+        ax.set_ylabel("episode return")
+    ax.set_xlabel("environment steps")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = [run_dir / "eval_curve.png", run_dir / "eval_curve.pdf"]
+    for p in out:
+        fig.savefig(p)
+    plt.close(fig)
+    return out
