@@ -336,6 +336,10 @@ class RedqConfig:
     init_alpha: float = param(1.0, lo=0, lo_open=True, doc="initial entropy weight", source="[decision]")
     random_steps: int = param(5000, lo=0, doc="initial uniform-random steps", source="REDQ default [decision]")
     target_entropy_scale: float = param(1.0, lo=0, doc="target entropy = -scale * dim(A)", source="REDQ default")
+    precision: str = param(
+        "float32", choices=("float32", "bfloat16"),
+        doc="matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser)",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)

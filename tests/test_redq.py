@@ -162,10 +162,11 @@ def bandit_config(steps=1500, **extra):
     return load_config(None, sets + [f"{k}={v}" for k, v in extra.items()])
 
 
-def test_redq_learns_a_known_optimum(tmp_path):
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_redq_learns_a_known_optimum(tmp_path, precision):
     from marl_mec.experiments.train import train
 
-    summary = train(bandit_config(), tmp_path / "run")
+    summary = train(bandit_config(**{"redq.precision": precision}), tmp_path / "run")
     # uniform random actions score about -0.2; the optimum is 0
     assert summary["return_mean"] > -0.03, summary
 

@@ -7,6 +7,7 @@ The learner owns only its update (``train``); collection, evaluation, checkpoint
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any, NamedTuple
 
 import torch
@@ -63,6 +64,8 @@ class REDQ:
         # Fused Adam: one kernel over the stacked tensors (about 1.3x the critic step on CPU and GPU alike).
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
+        # bfloat16 autocast: matmuls in bf16 with fp32 accumulation, weights and Adam state stay fp32.
+        self._autocast = cfg.precision == "bfloat16"
         self._online = list(self.critic.parameters())
         self._target = list(self.critic_target.parameters())
         self.updates = 0
@@ -80,12 +83,18 @@ class REDQ:
             q_next = self.critic_target(batch.next_obs, next_a, idx).min(dim=0).values
             return batch.rew + self.cfg.discount * (1.0 - batch.terminated) * (q_next - self.alpha * next_logp)
 
+    def _precision(self) -> torch.autocast | contextlib.nullcontext[None]:
+        if self._autocast:
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
     def critic_update(self, batch: Batch) -> float:
         """One gradient step of every critic towards the shared target, then the polyak step."""
-        y = self.critic_target_value(batch)
-        q = self.critic(batch.obs, batch.act)  # [X, batch]
+        with self._precision():
+            y = self.critic_target_value(batch)
+            q = self.critic(batch.obs, batch.act)  # [X, batch]
         # Sum over members of each member's MSE: the gradient each critic would get from its own loss.
-        loss = ((q - y.unsqueeze(0)) ** 2).mean(dim=1).sum()
+        loss = ((q.float() - y.float().unsqueeze(0)) ** 2).mean(dim=1).sum()
         self.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.critic_opt.step()
@@ -96,10 +105,12 @@ class REDQ:
 
     def actor_alpha_update(self, batch: Batch) -> tuple[float, float, float, float]:
         """The actor against the mean of all X critics (critic gradients blocked), then the entropy weight."""
-        a, logp = self.actor(batch.obs)
-        self.critic.requires_grad_(False)
-        q = self.critic(batch.obs, a).mean(dim=0)
-        self.critic.requires_grad_(True)
+        with self._precision():
+            a, logp = self.actor(batch.obs)
+            self.critic.requires_grad_(False)
+            q = self.critic(batch.obs, a).mean(dim=0)
+            self.critic.requires_grad_(True)
+        q, logp = q.float(), logp.float()
         actor_loss = (self.alpha * logp - q).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -118,8 +119,9 @@ class _ReferenceEnsemble:
 def bench_redq(
     repeats: int = 5, updates: int = 100, threads: Sequence[int] = (1, 2), device: str = "cpu", num_users: int = 15
 ) -> dict[str, Any]:
-    """Critic-ensemble updates/s (ours: stacked weights, one fused Adam, foreach polyak; reference: X modules)
-    and full REDQ steps/s (G critic updates + actor + alpha), at the paper's sizes, repeats interleaved."""
+    """Critic-ensemble updates/s (ours: stacked weights, one fused Adam, foreach polyak, in float32 and with
+    bfloat16 autocast; reference: X modules, float32) and full REDQ steps/s (G critic updates + actor + alpha,
+    float32), at the paper's sizes, repeats interleaved. ``speedup`` compares float32 with float32."""
     import torch
 
     from marl_mec.algos.buffer import ReplayBuffer
@@ -134,6 +136,7 @@ def bench_redq(
     for _ in range(5000):
         buffer.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), False)
     ours = REDQ(obs_dim, act_dim, cfg, dev, seed=0)
+    ours_bf16 = REDQ(obs_dim, act_dim, replace(cfg, precision="bfloat16"), dev, seed=0)
     ref = _ReferenceEnsemble(obs_dim, act_dim, cfg, ours.actor, dev)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
 
@@ -150,6 +153,9 @@ def bench_redq(
     def ours_update() -> None:
         ours.critic_update(buffer.sample(cfg.batch_size, ours.generator))
 
+    def bf16_update() -> None:
+        ours_bf16.critic_update(buffer.sample(cfg.batch_size, ours_bf16.generator))
+
     def ref_update() -> None:
         ref.critic_update(buffer.sample(cfg.batch_size, ours.generator))
 
@@ -157,9 +163,10 @@ def bench_redq(
     results: dict[str, dict[str, list[float]]] = {}
     for th in threads:
         torch.set_num_threads(th)
-        r = results.setdefault(str(th), {"ours": [], "reference": [], "redq_steps": []})
+        r = results.setdefault(str(th), {"ours": [], "ours_bf16": [], "reference": [], "redq_steps": []})
         for _ in range(repeats):
             r["ours"].append(timed(ours_update, updates))
+            r["ours_bf16"].append(timed(bf16_update, updates))
             r["reference"].append(timed(ref_update, updates))
             r["redq_steps"].append(timed(lambda: ours.train(buffer), steps))
     med = {th: {k: float(statistics.median(v)) for k, v in r.items()} for th, r in results.items()}
@@ -169,7 +176,9 @@ def bench_redq(
                   "critics": cfg.num_critics, "target_min": cfg.num_target_min, "batch": cfg.batch_size,
                   "utd": cfg.utd_ratio},  # fmt: skip
         "repeats": repeats,
-        "updates_per_s": {th: {"ours": m["ours"], "reference": m["reference"]} for th, m in med.items()},
+        "updates_per_s": {th: {"ours": m["ours"], "ours_bf16": m["ours_bf16"], "reference": m["reference"]}
+                          for th, m in med.items()},  # fmt: skip
         "redq_env_steps_per_s": {th: m["redq_steps"] for th, m in med.items()},
         "speedup": {th: m["ours"] / m["reference"] for th, m in med.items()},
+        "speedup_bf16": {th: m["ours_bf16"] / m["reference"] for th, m in med.items()},
     }
