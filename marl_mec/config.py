@@ -11,7 +11,7 @@ import difflib
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
@@ -499,8 +499,3 @@ def describe_fields(obj: Any, prefix: str = "") -> list[tuple[str, Any, str, str
         rng = "" if isinstance(value, bool) else _range_text(meta) if (meta.get("choices") or meta.get("lo") is not None or meta.get("hi") is not None) else ""
         rows.append((prefix + f.name, _plain(value), meta.get("unit", ""), rng, doc))
     return rows
-
-
-def replace_scenario(cfg: Config, **changes: Any) -> Config:
-    """A copy of ``cfg`` whose scenario has ``changes`` applied and validated."""
-    return replace(cfg, scenario=scenario_from(cfg.scenario, **changes))

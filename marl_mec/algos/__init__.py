@@ -2,7 +2,7 @@
 
 from marl_mec.algos.buffer import Batch, ReplayBuffer
 from marl_mec.algos.networks import EnsembleCritic, EnsembleLinear, SquashedGaussianActor
-from marl_mec.algos.policy import ActorPolicy, FixedPolicy, Policy, RandomPolicy
+from marl_mec.algos.policy import ActorPolicy, Policy, RandomPolicy
 from marl_mec.algos.redq import REDQ, TrainStats
 
 __all__ = [
@@ -11,7 +11,6 @@ __all__ = [
     "Batch",
     "EnsembleCritic",
     "EnsembleLinear",
-    "FixedPolicy",
     "Policy",
     "RandomPolicy",
     "ReplayBuffer",

@@ -50,15 +50,3 @@ class RandomPolicy:
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         return self.rng.uniform(self.space.low, self.space.high)
-
-
-class FixedPolicy:
-    """Wraps a policy and overrides some action components with constants (e.g. gamma = 1)."""
-
-    def __init__(self, inner: Policy, index: slice | np.ndarray, value: float) -> None:
-        self.inner, self.index, self.value = inner, index, value
-
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        a = np.array(self.inner.act(obs, deterministic))
-        a[..., self.index] = self.value
-        return a

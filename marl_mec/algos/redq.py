@@ -161,7 +161,7 @@ class REDQ:
 
 
 def actor_from_state(obs_dim: int, act_dim: int, cfg: RedqConfig, state: dict[str, Any]) -> nn.Module:
-    """A CPU actor rebuilt from a checkpoint's learner state (for evaluation)."""
+    """A CPU actor rebuilt from saved weights (``state["actor"]``), in eval mode."""
     actor = SquashedGaussianActor(obs_dim, act_dim, cfg.hidden_sizes, cfg.num_hidden_layers)
     actor.load_state_dict(state["actor"])
     return actor.eval()

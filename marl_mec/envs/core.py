@@ -184,14 +184,6 @@ class MecCore:
         return self.nodes[:, : self.K]
 
     @property
-    def slot(self) -> int:
-        return self.n
-
-    def current_tasks(self) -> tuple[Array, Array]:
-        """(D_k[n], C_k[n]) in bits and cycles/bit, shape (B, K)."""
-        return self.bits[self.n], self.density[self.n]
-
-    @property
     def state_dim(self) -> int:
         """Size of ``observe_state`` without the slot index: 3M + M + 2K (+ 2K user positions)."""
         return 4 * self.M + 2 * self.K + (2 * self.K if self.cfg.randomize_layout else 0)

@@ -75,8 +75,8 @@ def _run_config(run_dir: Path) -> Any:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from marl_mec.algos.networks import SquashedGaussianActor
     from marl_mec.algos.policy import ActorPolicy, RandomPolicy
+    from marl_mec.algos.redq import actor_from_state
     from marl_mec.experiments.evaluate import evaluate_policy, summarise
     from marl_mec.experiments.train import make_env
 
@@ -93,15 +93,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"{run_dir}: no actor.pt (the run has not finished; resume it first)")
     saved = torch.load(actor_path, map_location="cpu", weights_only=False)
     redq = cfg.run.redq
-    actor = SquashedGaussianActor(saved["obs_dim"], saved["act_dim"], redq.hidden_sizes, redq.num_hidden_layers)
-    actor.load_state_dict(saved["actor"])
+    actor = actor_from_state(saved["obs_dim"], saved["act_dim"], redq, saved)
     env = make_env(cfg)
     if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
         raise ConfigError(
             f"the overrides change the spaces to {env.observation_space.shape}/{env.action_space.shape}; "
             f"the actor was trained on ({saved['obs_dim']},)/({saved['act_dim']},)"
         )
-    policy = ActorPolicy(actor.eval(), env.action_space) if args.policy == "actor" else RandomPolicy(env.action_space, seed=0)
+    policy = ActorPolicy(actor, env.action_space) if args.policy == "actor" else RandomPolicy(env.action_space, seed=0)
     episodes = args.episodes or cfg.run.eval_episodes
     seeds = [cfg.run.eval_seed + i for i in range(episodes)]
     rows = evaluate_policy(lambda: make_env(cfg), policy, seeds)
