@@ -242,6 +242,18 @@ def test_bad_parallel_actions_rejected_and_state_unchanged(bad, match):
     assert np.array_equal(par.core.energy_cum, before[2])
 
 
+def test_parallel_clipping_is_counted():
+    par = parallel_env(**SMALL)
+    par.reset(seed=0)
+    actions = {a: np.full(par.action_space(a).shape, 0.5) for a in par.agents}
+    actions["user_0"] = np.array([1.5, -0.5])
+    actions["user_1"] = np.array([1e308, 1e308])  # finite but overflowing a sum: the one-by-one path
+    actions["uav_0"][0] = 2.0
+    _, _, _, _, infos = par.step(actions)
+    assert infos["uav_0"]["clipped_actions"] == 5
+    assert infos["uav_0"]["slot"]["gamma"][0] == 1.0 and infos["uav_0"]["slot"]["alpha"][0] == 0.0
+
+
 def test_missing_and_unknown_agents_rejected():
     par = parallel_env(**SMALL)
     par.reset(seed=0)

@@ -147,7 +147,9 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         base = 3 * M
         users = self._stacked_user_actions(actions)
         if users is None:  # some action is malformed: check one by one, so that the error names the agent
-            users = np.stack([checked_action(a, actions[a], self._shape_user)[0] for a in self.user_agents])
+            checked = [checked_action(a, actions[a], self._shape_user) for a in self.user_agents]
+            users = np.stack([a for a, _ in checked])
+            clipped += sum(c for _, c in checked)
         else:
             outside = int(np.count_nonzero((users < 0.0) | (users > 1.0)))
             if outside:
