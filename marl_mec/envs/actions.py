@@ -19,13 +19,15 @@ def checked_action(name: str, value: object, shape: tuple[int, ...]) -> tuple[ND
         raise ValueError(f"{name}: action {value!r} is not numeric; expected an array of shape {shape}") from None
     if a.shape != shape:
         raise ValueError(f"{name}: action has shape {a.shape}, expected {shape}")
-    # One reduction for the common case: a sum is finite iff every term is (barring overflow, checked below).
-    if not math.isfinite(a.sum()) and not (finite := np.isfinite(a)).all():
-        bad = np.flatnonzero(~finite.ravel())
+    # min and max find NaN/inf (they propagate) and out-of-box values in two reductions, with no overflow.
+    lo, hi = float(a.min()), float(a.max())
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        bad = np.flatnonzero(~np.isfinite(a).ravel())
         raise ValueError(
             f"{name}: action has NaN or inf at index {bad.tolist()[:8]}; every component must be finite, in [0, 1]"
         )
-    outside = int(np.count_nonzero((a < 0.0) | (a > 1.0)))
-    if outside:
+    outside = 0
+    if lo < 0.0 or hi > 1.0:
+        outside = int(np.count_nonzero((a < 0.0) | (a > 1.0)))
         a = np.clip(a, 0.0, 1.0)
     return a, outside

@@ -165,7 +165,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             users = np.array([actions[a] for a in self.user_agents], dtype=np.float64)
         except (TypeError, ValueError):
             return None
-        if users.shape != (self.core.K, *self._shape_user) or not math.isfinite(users.sum()):
+        if users.shape != (self.core.K, *self._shape_user) or not (math.isfinite(users.min()) and math.isfinite(users.max())):
             return None
         return users
 
