@@ -9,24 +9,11 @@ from collections.abc import Sequence
 
 from marl_mec import __version__
 from marl_mec.config import ConfigError, describe_fields, load_config
-from marl_mec.experiments.cli_verbs import add_bench_verbs, add_verbs
+from marl_mec.experiments.cli_verbs import add_bench_verbs, add_verbs, int_at_least
 
 
 class UsageError(Exception):
     """A user error: printed as one line, exit status 2, no traceback."""
-
-
-def _positive_int(name: str):  # type: ignore[no-untyped-def]
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected an integer >= 1, got {text!r}") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{name}: {value} is out of range; allowed [1, inf)")
-        return value
-
-    return parse
 
 
 def _add_config_args(p: argparse.ArgumentParser, required: bool = False) -> None:
@@ -99,10 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench_verbs = bench.add_subparsers(dest="what", metavar="WHAT")
     bench_verbs.required = True
     be = bench_verbs.add_parser("env", help="steps/s of the single, parallel and vector envs")
-    be.add_argument("--num-users", type=_positive_int("--num-users"), default=15)
-    be.add_argument("--batch", type=_positive_int("--batch"), default=1024)
-    be.add_argument("--repeats", type=_positive_int("--repeats"), default=5)
-    be.add_argument("--steps", type=_positive_int("--steps"), default=5000, help="single-env steps per repeat")
+    be.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
+    be.add_argument("--batch", type=int_at_least("--batch", 1), default=1024)
+    be.add_argument("--repeats", type=int_at_least("--repeats", 1), default=5)
+    be.add_argument("--steps", type=int_at_least("--steps", 1), default=5000, help="single-env steps per repeat")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=_cmd_bench_env)
     add_bench_verbs(bench_verbs)

@@ -78,6 +78,18 @@ class EpisodeStats(NamedTuple):
     episode_return: Array
     length: NDArray[np.int64]
 
+    def as_info(self) -> dict[str, np.ndarray]:
+        """``info["episode"]``'s keys (energy in J, rates, battery violation, mean P_ok, return, length), batched."""
+        return {
+            "energy_J": self.energy_j,
+            "deadline_violation_rate": self.deadline_violation_rate,
+            "outage_rate": self.outage_rate,
+            "battery_violation": self.battery_violation,
+            "mean_speed_ok_probability": self.mean_speed_ok_probability,
+            "return": self.episode_return,
+            "length": self.length,
+        }
+
 
 def user_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Array:
     """User positions w_k = [x_k, y_k, 0] drawn uniformly over the region, shape (K, 3)."""

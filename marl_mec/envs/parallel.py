@@ -25,16 +25,8 @@ def slot_info(result: SlotResult, b: int) -> dict[str, np.ndarray]:
 
 
 def episode_info(stats: EpisodeStats, b: int) -> dict[str, float]:
-    """``info["episode"]`` at truncation: totals in joules and rates, plain floats."""
-    return {
-        "energy_J": float(stats.energy_j[b]),
-        "deadline_violation_rate": float(stats.deadline_violation_rate[b]),
-        "outage_rate": float(stats.outage_rate[b]),
-        "battery_violation": bool(stats.battery_violation[b]),
-        "mean_speed_ok_probability": float(stats.mean_speed_ok_probability[b]),
-        "return": float(stats.episode_return[b]),
-        "length": int(stats.length[b]),
-    }
+    """``info["episode"]`` at truncation for batch element ``b``, as plain Python numbers."""
+    return {k: v[b].item() for k, v in stats.as_info().items()}
 
 
 class MecParallelEnv(ParallelEnv):  # type: ignore[misc]

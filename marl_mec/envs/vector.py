@@ -86,16 +86,7 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
         truncated = np.full(B, self.core.truncated)
         infos: dict[str, Any] = {"slot": result._asdict(), "clipped_actions": clipped}
         if truncated.any():
-            stats = self.core.episode_stats()
-            infos["episode"] = {
-                "energy_J": stats.energy_j,
-                "deadline_violation_rate": stats.deadline_violation_rate,
-                "outage_rate": stats.outage_rate,
-                "battery_violation": stats.battery_violation,
-                "mean_speed_ok_probability": stats.mean_speed_ok_probability,
-                "return": stats.episode_return,
-                "length": stats.length,
-            }
+            infos["episode"] = self.core.episode_stats().as_info()
             infos["_episode"] = truncated
             self._needs_reset = bool(truncated.all())
         obs = self.core.observe_state(with_slot=False)

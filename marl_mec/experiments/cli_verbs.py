@@ -11,7 +11,8 @@ from typing import Any
 from marl_mec.config import ConfigError, config_from_dict, load_config, yaml_load
 
 
-def _int_at_least(name: str, lo: int):  # type: ignore[no-untyped-def]
+def int_at_least(name: str, lo: int):  # type: ignore[no-untyped-def]
+    """An argparse type: an integer >= ``lo``, with an error naming the flag and the range."""
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -145,10 +146,10 @@ def add_verbs(verbs: Any) -> None:
     tr.add_argument("--config", dest="config_opt", default=None, help=argparse.SUPPRESS)
     tr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     tr.add_argument("--algo", choices=["redq"], default=None)
-    tr.add_argument("--total-steps", type=_int_at_least("--total-steps", 1), default=None)
-    tr.add_argument("--seed", type=_int_at_least("--seed", 0), default=None)
+    tr.add_argument("--total-steps", type=int_at_least("--total-steps", 1), default=None)
+    tr.add_argument("--seed", type=int_at_least("--seed", 0), default=None)
     tr.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None)
-    tr.add_argument("--threads", type=_int_at_least("--threads", 0), default=None)
+    tr.add_argument("--threads", type=int_at_least("--threads", 0), default=None)
     tr.add_argument("--run-dir", default=None, help="default runs/{algo}_{scheme}_K{K}_seed{seed}")
     tr.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run from its latest checkpoint")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -156,7 +157,7 @@ def add_verbs(verbs: Any) -> None:
 
     ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
     ev.add_argument("run_dir")
-    ev.add_argument("--episodes", type=_int_at_least("--episodes", 1), default=None)
+    ev.add_argument("--episodes", type=int_at_least("--episodes", 1), default=None)
     ev.add_argument("--scheme", default=None, help="evaluate under another scheme, e.g. no_compression (gamma = 1)")
     ev.add_argument("--jitter", type=float, default=None, help="scenario.jitter_std_m for the evaluation")
     ev.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
@@ -172,11 +173,11 @@ def add_verbs(verbs: Any) -> None:
 
 def add_bench_verbs(bench_verbs: Any) -> None:
     br = bench_verbs.add_parser("redq", help="critic-ensemble updates/s and REDQ steps/s, ours vs a per-module reference")
-    br.add_argument("--repeats", type=_int_at_least("--repeats", 1), default=5)
-    br.add_argument("--updates", type=_int_at_least("--updates", 1), default=100, help="critic updates per repeat")
-    br.add_argument("--threads", type=_int_at_least("--threads", 1), nargs="+", default=[1, 2])
+    br.add_argument("--repeats", type=int_at_least("--repeats", 1), default=5)
+    br.add_argument("--updates", type=int_at_least("--updates", 1), default=100, help="critic updates per repeat")
+    br.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1, 2])
     br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
-    br.add_argument("--num-users", type=_int_at_least("--num-users", 1), default=15)
+    br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
     br.add_argument("--json", action="store_true")
     br.set_defaults(func=_cmd_bench_redq)
 

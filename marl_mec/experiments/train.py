@@ -155,7 +155,8 @@ class Trainer:
         theirs = config_from_dict(payload["config"])
         mine = self.cfg
         if theirs.scenario != mine.scenario or theirs.run.redq != mine.run.redq or theirs.run.env != mine.run.env:
-            diff = [k for k, v in _flat(config_to_dict(theirs)).items() if _flat(config_to_dict(mine)).get(k) != v]
+            mine_flat = _flat(config_to_dict(mine))
+            diff = [k for k, v in _flat(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
             allowed = {"run.total_steps", "run.device", "run.threads", "run.progress", "run.eval_every", "run.log_every",
                        "run.checkpoint_every"}  # fmt: skip
             diff = [k for k in diff if k not in allowed]
