@@ -9,20 +9,11 @@ from collections.abc import Sequence
 
 from marl_mec import __version__
 from marl_mec.config import ConfigError, describe_fields, load_config
-from marl_mec.experiments.cli_verbs import add_bench_verbs, add_verbs, int_at_least
+from marl_mec.experiments.cli_verbs import add_bench_verbs, add_config_args, add_verbs, int_at_least, resolve_config_arg
 
 
 class UsageError(Exception):
     """A user error: printed as one line, exit status 2, no traceback."""
-
-
-def _add_config_args(p: argparse.ArgumentParser, required: bool = False) -> None:
-    if required:
-        p.add_argument("config", help="YAML config file (scenario and run settings)")
-    else:
-        p.add_argument("config", nargs="?", default=None, help="YAML config file (default: the paper's values)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a setting, e.g. --set scenario.num_users=9 (repeatable)")  # fmt: skip
 
 
 def _cmd_scenario_show(args: argparse.Namespace) -> int:
@@ -75,11 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
     scen_verbs = scen.add_subparsers(dest="action", metavar="ACTION")
     scen_verbs.required = True
     show = scen_verbs.add_parser("show", help="print the resolved parameter table with units")
-    _add_config_args(show)
+    add_config_args(show)
     show.add_argument("--json", action="store_true", help="print the resolved values as JSON")
     show.set_defaults(func=_cmd_scenario_show)
     check = scen_verbs.add_parser("check", help="validate a config; exit 0 if valid, 2 with the reason if not")
-    _add_config_args(check, required=True)
+    add_config_args(check, required=True)
     check.set_defaults(func=_cmd_scenario_check)
 
     bench = verbs.add_parser("bench", help="benchmarks that print their figures")
@@ -101,6 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        resolve_config_arg(args)
         return int(args.func(args))
     except (ConfigError, UsageError) as exc:
         print(f"marl-mec: error: {exc}", file=sys.stderr)

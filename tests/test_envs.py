@@ -127,7 +127,7 @@ def test_flattening_equivalence(seed):
         assert rew["uav_0"] == s_rew and rew["user_3"] == s_rew and not s_term
         assert trunc["uav_0"] == s_trunc
         assert_tree_equal(infos["user_2"]["slot"], s_info["slot"])
-    assert s_trunc and "episode" in s_info
+    assert s_trunc and "episode_totals" in s_info and "episode" not in s_info
 
 
 def test_slot_info_contract():
@@ -163,7 +163,7 @@ def test_episode_info_at_truncation():
         energies.append(info["slot"]["energy_sum"])
         viol += int((info["slot"]["delay"] > 1.5).sum())
         assert trunc == (t == 11)
-    ep = info["episode"]
+    ep = info["episode_totals"]
     assert ep["energy_J"] == pytest.approx(sum(energies))
     assert ep["deadline_violation_rate"] == pytest.approx(viol / (12 * 4))
     assert {"outage_rate", "battery_violation", "mean_speed_ok_probability", "return", "length"} <= ep.keys()
@@ -217,7 +217,7 @@ def test_vector_env_equals_single_envs_through_autoreset():
             for k in SLOT_KEYS:
                 np.testing.assert_array_equal(infos["slot"][k][i], info["slot"][k])
             if tr:
-                assert infos["_episode"][i] and infos["episode"]["energy_J"][i] == pytest.approx(info["episode"]["energy_J"])
+                assert infos["_episode_totals"][i] and infos["episode_totals"]["energy_J"][i] == pytest.approx(info["episode_totals"]["energy_J"])
     assert autoresets == 2
     ve = gym.make_vec("marl_mec/UavMec-v0", num_envs=3, vectorization_mode="vector_entry_point", num_users=3)
     assert ve.observation_space.shape == (3, 10)

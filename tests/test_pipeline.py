@@ -166,3 +166,13 @@ def test_cli_flag_errors(capsys):
     assert "--total-steps: 0 is out of range" in capsys.readouterr().err
     assert main(["train", "--set", "run.device=gpu", "--no-progress"]) == 2
     assert "run.device" in capsys.readouterr().err
+
+
+def test_resume_equals_uninterrupted_on_a_gymnasium_env(tmp_path):
+    """A foreign env (no state_dict) is checkpointed as its episode's start and actions, and replayed."""
+    sets = {"run.env": "Pendulum-v1", "run.eval_every": 130, "run.checkpoint_every": 130}
+    full = train(tiny(260, **sets), tmp_path / "full")
+    train(tiny(130, **sets), tmp_path / "part")  # 130 steps: mid-episode (Pendulum truncates at 200)
+    assert load_checkpoint(tmp_path / "part")["env"]["kind"] == "replay"
+    resumed = train(tiny(260, **sets), tmp_path / "part", resume=tmp_path / "part")
+    assert resumed["actor_checksum"] == full["actor_checksum"] and resumed["return_mean"] == full["return_mean"]

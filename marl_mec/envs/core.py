@@ -12,7 +12,8 @@ q^[n+1] = clip(q^[n] + d^[n]); draw dq[n+1] and the next tasks.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,7 +80,8 @@ class EpisodeStats(NamedTuple):
     length: NDArray[np.int64]
 
     def as_info(self) -> dict[str, np.ndarray]:
-        """``info["episode"]``'s keys (energy in J, rates, battery violation, mean P_ok, return, length), batched."""
+        """``info["episode_totals"]``'s keys (energy in J, rates, battery violation, mean P_ok, return, length),
+        batched. (``info["episode"]`` belongs to Gymnasium's ``RecordEpisodeStatistics`` and SB3's ``Monitor``.)"""
         return {
             "energy_J": self.energy_j,
             "deadline_violation_rate": self.deadline_violation_rate,
@@ -181,13 +183,55 @@ class MecCore:
             self.tape_move[:, b] = rng.random((N, M, 3))
             if self.tape_fading is not None:
                 self.tape_fading[:, b] = rng.standard_normal((N, K * M + M, 2))
-        self.jitter = self.world_std * self.tape_jitter
-        self.bits = self.bits_lo + (self.bits_hi - self.bits_lo) * self.tape_bits
-        self.density = self.dens_lo + (self.dens_hi - self.dens_lo) * self.tape_density
+        self._scale_tapes()
         self.planned = np.broadcast_to(self.start, (self.B, M, 3)).copy()
         self.energy_cum = np.zeros((self.B, M))
         self.n = 0
         self._episode: list[SlotResult] = []
+
+    def _scale_tapes(self) -> None:
+        """The episode's jitter (m), task sizes (bit) and densities (cycles/bit) from its uniform/normal tapes."""
+        self.jitter = self.world_std * self.tape_jitter
+        self.bits = self.bits_lo + (self.bits_hi - self.bits_lo) * self.tape_bits
+        self.density = self.dens_lo + (self.dens_hi - self.dens_lo) * self.tape_density
+
+    # ------------------------------------------------------------------------------------ state
+    _STATE_ARRAYS = ("nodes", "tape_jitter", "tape_bits", "tape_density", "tape_move", "tape_fading", "planned",
+                     "energy_cum")  # fmt: skip
+
+    def state_dict(self) -> dict[str, Any]:
+        """The episodes in flight as plain data (arrays, ints): enough to continue them bit for bit.
+
+        Tapes, positions, cumulative energy, the slot index and the slots simulated so far (for the episode
+        totals), stacked per field. No object is pickled, so a checkpoint holding this is data only.
+        """
+        out: dict[str, Any] = {"batch_size": self.B, "shape": (self.K, self.M, self.N), "n": self.n}
+        out |= {k: None if getattr(self, k) is None else getattr(self, k).copy() for k in self._STATE_ARRAYS}
+        slots = self._episode
+        out["episode"] = {f: np.stack([getattr(s, f) for s in slots]) for f in SlotResult._fields} if slots else {}
+        return out
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore ``state_dict()``'s output; raises ``ValueError`` (changing nothing) when it does not fit."""
+        want = (self.B, (self.K, self.M, self.N))
+        got = (state.get("batch_size"), tuple(state.get("shape", ())))
+        if got != want:
+            raise ValueError(f"env state: batch size and (K, M, N) are {got}, this env has {want}")
+        arrays = {}
+        for k in self._STATE_ARRAYS:
+            mine, theirs = getattr(self, k), state.get(k)
+            if (mine is None) != (theirs is None) or (mine is not None and np.shape(theirs) != mine.shape):
+                raise ValueError(f"env state: {k} has shape {np.shape(theirs)}, expected {np.shape(mine)}")
+            arrays[k] = None if theirs is None else np.array(theirs, dtype=mine.dtype)
+        n = int(state["n"])
+        episode = state["episode"]
+        if not 0 <= n <= self.N or (n and (set(episode) != set(SlotResult._fields) or len(episode["n"]) != n)):
+            raise ValueError(f"env state: slot {n} of {self.N} does not match the {len(episode.get('n', ()))} slots recorded")
+        slots = [SlotResult(*(np.asarray(episode[f][i]) for f in SlotResult._fields)) for i in range(n)]
+        for k, v in arrays.items():
+            setattr(self, k, v)
+        self._scale_tapes()
+        self.n, self._episode = n, slots
 
     # -------------------------------------------------------------------------------------- observe
     @property

@@ -15,6 +15,7 @@ from pettingzoo import ParallelEnv
 from marl_mec.config import Config, ScenarioConfig, scenario_from
 from marl_mec.envs.actions import checked_action
 from marl_mec.envs.core import SLOT_KEYS, EpisodeStats, MecCore, SlotResult
+from marl_mec.rng import generator_from_state
 
 Array = NDArray[np.float64]
 
@@ -25,7 +26,7 @@ def slot_info(result: SlotResult, b: int) -> dict[str, np.ndarray]:
 
 
 def episode_info(stats: EpisodeStats, b: int) -> dict[str, float]:
-    """``info["episode"]`` at truncation for batch element ``b``, as plain Python numbers."""
+    """``info["episode_totals"]`` at truncation for batch element ``b``, as plain Python numbers."""
     return {k: v[b].item() for k, v in stats.as_info().items()}
 
 
@@ -172,7 +173,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self._history_actual.append(result.uav_actual[0])
         self._history_planned.append(result.uav_next_planned[0])
         if core.truncated:
-            info["episode"] = episode_info(core.episode_stats(), 0) | {"clipped_actions": self.clipped_actions}
+            info["episode_totals"] = episode_info(core.episode_stats(), 0) | {"clipped_actions": self.clipped_actions}
             self.agents = []
         return result, info
 
@@ -194,6 +195,31 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             dict.fromkeys(agents, truncated),
             dict.fromkeys(agents, info),
         )
+
+    # ------------------------------------------------------------------------------------------- state
+    def state_dict(self) -> dict[str, Any]:
+        """The env mid-episode as plain data (arrays, numbers, the generator's state dict): see ``MecCore``."""
+        M = self.core.M
+        return {
+            "core": self.core.state_dict(),
+            "np_random": None if self.np_random is None else self.np_random.bit_generator.state,
+            "np_random_seed": self.np_random_seed, "agents": list(self.agents), "clipped_actions": self.clipped_actions,
+            "history_planned": np.stack(self._history_planned) if self._history_planned else np.zeros((0, M, 3)),
+            "history_actual": np.stack(self._history_actual) if self._history_actual else np.zeros((0, M, 3)),
+        }  # fmt: skip
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore ``state_dict()``'s output; ``ValueError`` (nothing changed) when it does not fit this env."""
+        agents = list(state["agents"])
+        if agents and agents != self.possible_agents:
+            raise ValueError(f"env state: {len(agents)} agents ({agents[0]} ... {agents[-1]}); this env has "
+                             f"{len(self.possible_agents)} ({self.possible_agents[0]} ... {self.possible_agents[-1]})")
+        rng = None if state["np_random"] is None else generator_from_state(state["np_random"])
+        self.core.load_state_dict(state["core"])
+        self.np_random, self.np_random_seed = rng, state["np_random_seed"]
+        self.agents, self.clipped_actions = agents, int(state["clipped_actions"])
+        self._history_planned = list(np.asarray(state["history_planned"], dtype=np.float64))
+        self._history_actual = list(np.asarray(state["history_actual"], dtype=np.float64))
 
     # ------------------------------------------------------------------------------------------ render
     def render(self) -> NDArray[np.uint8] | None:

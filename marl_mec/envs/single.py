@@ -57,6 +57,14 @@ class MecEnv(gym.Env[Array, Array]):
             self.parallel.render()
         return self._obs(), float(result.reward[0]), False, truncated, info
 
+    def state_dict(self) -> dict[str, Any]:
+        """The env mid-episode as plain data (arrays, numbers): the parallel env's state (one generator for both)."""
+        return self.parallel.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.parallel.load_state_dict(state)
+        self._np_random, self._np_random_seed = self.parallel.np_random, self.parallel.np_random_seed
+
     def render(self) -> NDArray[np.uint8] | None:
         return self.parallel.render()
 

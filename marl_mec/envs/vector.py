@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from marl_mec.config import Config, ScenarioConfig, scenario_from
 from marl_mec.envs.core import MecCore
+from marl_mec.rng import generator_from_state
 
 Array = NDArray[np.float64]
 
@@ -86,8 +87,21 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
         truncated = np.full(B, self.core.truncated)
         infos: dict[str, Any] = {"slot": result._asdict(), "clipped_actions": clipped}
         if truncated.any():
-            infos["episode"] = self.core.episode_stats().as_info()
-            infos["_episode"] = truncated
+            infos["episode_totals"] = self.core.episode_stats().as_info()
+            infos["_episode_totals"] = truncated
             self._needs_reset = bool(truncated.all())
         obs = self.core.observe_state(with_slot=False)
         return obs, result.reward, np.zeros(B, dtype=bool), truncated, infos
+
+    def state_dict(self) -> dict[str, Any]:
+        """The B episodes in flight as plain data: the core's state and each sub-env's generator state."""
+        rngs = None if self._rngs is None else [r.bit_generator.state for r in self._rngs]
+        return {"core": self.core.state_dict(), "rngs": rngs, "needs_reset": self._needs_reset}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore ``state_dict()``'s output; ``ValueError`` (nothing changed) when it does not fit."""
+        rngs = None if state["rngs"] is None else [generator_from_state(s) for s in state["rngs"]]
+        if rngs is not None and len(rngs) != self.num_envs:
+            raise ValueError(f"env state: {len(rngs)} generators for num_envs = {self.num_envs}")
+        self.core.load_state_dict(state["core"])
+        self._rngs, self._needs_reset = rngs, bool(state["needs_reset"])

@@ -1,16 +1,25 @@
-"""Atomic checkpoints: write to a temporary file, fsync, rename; the newest and the one before are kept."""
+"""Atomic checkpoints (write to a temporary file, fsync, rename; the newest and the one before are kept), and
+weights-only loading of everything the package reads back.
+
+Loading never runs code: files are read with ``torch.load(..., weights_only=True)``, which accepts tensors,
+numbers, strings, bytes, lists, tuples and dicts and refuses any other object, so a run directory from a
+stranger is safe to ``evaluate`` or ``--resume``. Numpy arrays travel as tensors (``to_tensors`` /
+``to_arrays``), generators as their state dicts, the env as its state, the config as its plain dict.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import io
 import os
+import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
-FORMAT = 1
+FORMAT = 2  # 1 (marl-mec 0.1) pickled the env and numpy objects; it is refused, not migrated
 LATEST, PREVIOUS = "latest.pt", "previous.pt"
 
 
@@ -52,10 +61,74 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
             f"checkpoint {str(path)!r} is corrupt or truncated (checksum mismatch); "
             f"{PREVIOUS} beside it is the last good one"
         )
-    try:
-        payload = torch.load(io.BytesIO(body), map_location="cpu", weights_only=False)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure means the same to the user
-        raise CheckpointError(f"checkpoint {str(path)!r} cannot be read: {exc}") from None
+    payload = load_weights_only(io.BytesIO(body), path)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"checkpoint {str(path)!r} is not a marl-mec checkpoint of format {FORMAT}")
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is not a marl-mec checkpoint of format {FORMAT} (found format {found!r}); "
+            "checkpoints of older versions are not migrated: retrain, or resume with the version that wrote it"
+        )
     return payload
+
+
+def load_policy_file(path: str | Path) -> dict[str, Any]:
+    """A run's exported policy (``actor.pt``): ``{"actor": state dict, "obs_dim": int, "act_dim": int, ...}``.
+
+    :raises CheckpointError: naming the file when it is missing, not weights-only data, or not of that shape.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{str(path)!r} does not exist (the run has not finished; resume it first)")
+    saved = load_weights_only(path, path)
+    ok = (
+        isinstance(saved, dict) and isinstance(saved.get("actor"), dict)
+        and all(isinstance(v, torch.Tensor) for v in saved["actor"].values())
+        and all(isinstance(saved.get(k), int) and saved[k] > 0 for k in ("obs_dim", "act_dim"))
+    )  # fmt: skip
+    if not ok:
+        keys = sorted(saved) if isinstance(saved, dict) else type(saved).__name__
+        raise CheckpointError(f"{str(path)!r} is not a marl-mec policy file: expected the keys actor (a dict of "
+                              f"tensors), obs_dim and act_dim (positive ints); found {keys}")  # fmt: skip
+    return saved
+
+
+def load_weights_only(source: str | Path | io.BytesIO, path: str | Path) -> Any:
+    """``torch.load(source, weights_only=True)`` on CPU; any failure is a ``CheckpointError`` naming ``path``.
+
+    A file whose pickle needs anything but tensors and plain data (a class, a function, a numpy array: what a
+    checkpoint of format 1 or a crafted file holds) is refused before any of it is built.
+    """
+    try:
+        return torch.load(source, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - every failure means the same to the user: not loadable data
+        needed = re.search(r"GLOBAL ([\w.]+)", str(exc))
+        if needed:
+            reason = (f"it holds a Python object ({needed.group(1)}), not only tensors and plain data; refused "
+                      f"without running it (a checkpoint of format 1, written by marl-mec 0.1, is refused the same way)")  # fmt: skip
+        else:
+            reason = f"it cannot be read as torch data ({type(exc).__name__}: {str(exc).splitlines()[0][:200]})"
+        raise CheckpointError(f"{str(path)!r}: {reason}") from None
+
+
+def to_tensors(tree: Any) -> Any:
+    """Numpy arrays and scalars inside dicts, lists and tuples turned into tensors and Python numbers (exact)."""
+    if isinstance(tree, np.ndarray):
+        return torch.from_numpy(np.array(tree, copy=True, order="C"))
+    if isinstance(tree, np.generic):
+        return tree.item()
+    if isinstance(tree, dict):
+        return {k: to_tensors(v) for k, v in tree.items()}
+    if isinstance(tree, list | tuple):
+        return type(tree)(to_tensors(v) for v in tree)
+    return tree
+
+
+def to_arrays(tree: Any) -> Any:
+    """The inverse of ``to_tensors``: tensors inside dicts, lists and tuples turned back into numpy arrays."""
+    if isinstance(tree, torch.Tensor):
+        return tree.numpy()
+    if isinstance(tree, dict):
+        return {k: to_arrays(v) for k, v in tree.items()}
+    if isinstance(tree, list | tuple):
+        return type(tree)(to_arrays(v) for v in tree)
+    return tree

@@ -25,6 +25,28 @@ def int_at_least(name: str, lo: int):  # type: ignore[no-untyped-def]
     return parse
 
 
+def add_config_args(p: argparse.ArgumentParser, required: bool = False) -> None:
+    """CONFIG, given either positionally or as ``--config CONFIG``, and the repeatable ``--set KEY=VALUE``."""
+    what = "YAML config file (scenario and run settings)" + ("" if required else "; default: the paper's values")
+    p.add_argument("config", nargs="?", default=None, help=what)
+    p.add_argument("--config", dest="config_opt", default=None, metavar="CONFIG", help="the same, as an option")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a setting, e.g. --set scenario.num_users=9 (repeatable)")  # fmt: skip
+    p.set_defaults(config_required=required)
+
+
+def resolve_config_arg(args: argparse.Namespace) -> None:
+    """Fold ``--config`` into ``args.config``; a usage error when it is given twice or is required and missing."""
+    if not hasattr(args, "config_opt"):
+        return
+    if args.config_opt is not None:
+        if args.config is not None:
+            raise ConfigError("give the config once: either CONFIG or --config CONFIG")
+        args.config = args.config_opt
+    if args.config is None and args.config_required:
+        raise ConfigError("CONFIG: a YAML config file is required (positionally or as --config CONFIG)")
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from marl_mec.experiments.checkpoint import CheckpointError
     from marl_mec.experiments.train import TrainingInterrupted, train
@@ -74,10 +96,9 @@ def _run_config(run_dir: Path) -> Any:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    import torch
-
     from marl_mec.algos.policy import ActorPolicy, RandomPolicy
     from marl_mec.algos.redq import actor_from_state
+    from marl_mec.experiments.checkpoint import CheckpointError, load_policy_file
     from marl_mec.experiments.evaluate import evaluate_policy, summarise
     from marl_mec.experiments.train import make_env
 
@@ -90,11 +111,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         overrides.append(f"scenario.jitter_std_m={args.jitter}")
     cfg = cfg.with_overrides(overrides) if overrides else cfg
     actor_path = run_dir / "actor.pt"
-    if not actor_path.is_file():
-        raise ConfigError(f"{run_dir}: no actor.pt (the run has not finished; resume it first)")
-    saved = torch.load(actor_path, map_location="cpu", weights_only=False)
-    redq = cfg.run.redq
-    actor = actor_from_state(saved["obs_dim"], saved["act_dim"], redq, saved)
+    try:
+        saved = load_policy_file(actor_path)
+        actor = actor_from_state(saved["obs_dim"], saved["act_dim"], cfg.run.redq, saved)
+    except CheckpointError as exc:
+        raise ConfigError(str(exc)) from None
+    except RuntimeError as exc:  # weights of other shapes than the run's config describes
+        raise ConfigError(f"{str(actor_path)!r} does not fit the run's config: {str(exc).splitlines()[0]}") from None
     env = make_env(cfg)
     if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
         raise ConfigError(
@@ -142,9 +165,7 @@ def _cmd_bench_redq(args: argparse.Namespace) -> int:
 
 def add_verbs(verbs: Any) -> None:
     tr = verbs.add_parser("train", help="train a learner; writes a run directory (TensorBoard, CSV, checkpoints)")
-    tr.add_argument("config", nargs="?", default=None, help="YAML config (default: the paper scenario)")
-    tr.add_argument("--config", dest="config_opt", default=None, help=argparse.SUPPRESS)
-    tr.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    add_config_args(tr)
     tr.add_argument("--algo", choices=["redq"], default=None)
     tr.add_argument("--total-steps", type=int_at_least("--total-steps", 1), default=None)
     tr.add_argument("--seed", type=int_at_least("--seed", 0), default=None)
@@ -153,7 +174,7 @@ def add_verbs(verbs: Any) -> None:
     tr.add_argument("--run-dir", default=None, help="default runs/{algo}_{scheme}_K{K}_seed{seed}")
     tr.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run from its latest checkpoint")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
-    tr.set_defaults(func=_train_entry)
+    tr.set_defaults(func=_cmd_train)
 
     ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
     ev.add_argument("run_dir")
@@ -180,11 +201,3 @@ def add_bench_verbs(bench_verbs: Any) -> None:
     br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
     br.add_argument("--json", action="store_true")
     br.set_defaults(func=_cmd_bench_redq)
-
-
-def _train_entry(args: argparse.Namespace) -> int:
-    if args.config_opt is not None:
-        if args.config is not None:
-            raise ConfigError("give the config once: either CONFIG or --config CONFIG")
-        args.config = args.config_opt
-    return _cmd_train(args)

@@ -16,7 +16,7 @@ EPISODE_KEYS = ("return", "energy_J", "deadline_violation_rate", "outage_rate", 
 
 
 def run_episode(env: gym.Env, policy: Policy, seed: int, deterministic: bool = True) -> dict[str, float]:
-    """One episode from ``reset(seed=seed)``; the env's ``info["episode"]`` totals where it gives them."""
+    """One episode from ``reset(seed=seed)``; the env's ``info["episode_totals"]`` where it gives them."""
     obs, _ = env.reset(seed=seed)
     total, length = 0.0, 0
     info: dict[str, Any] = {}
@@ -27,7 +27,7 @@ def run_episode(env: gym.Env, policy: Policy, seed: int, deterministic: bool = T
         if terminated or truncated:
             break
     row = {"seed": seed, "return": total, "length": length}
-    for key, value in info.get("episode", {}).items():
+    for key, value in info.get("episode_totals", {}).items():
         if key in EPISODE_KEYS and key != "return":
             row[key] = float(value)
     return row

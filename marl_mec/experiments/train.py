@@ -10,7 +10,6 @@ import csv
 import hashlib
 import json
 import os
-import pickle
 import shutil
 import signal
 import subprocess
@@ -31,8 +30,10 @@ from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy
 from marl_mec.algos.redq import REDQ, TrainStats
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
-from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, to_arrays, to_tensors
+from marl_mec.experiments.env_state import EpisodeLog, env_state, restore_env
 from marl_mec.experiments.evaluate import evaluate_policy, summarise
+from marl_mec.rng import generator_from_state
 
 EVAL_FIELDS = ("step", "wall_s", "return_mean", "return_ci95", "energy_J_mean", "energy_J_ci95",
                "deadline_violation_rate_mean", "outage_rate_mean", "battery_violation_mean")  # fmt: skip
@@ -131,6 +132,7 @@ class Trainer:
         self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, run.redq.buffer_size, self.device)
         self.policy = ActorPolicy(self.learner.actor, act_space, self.device)
         self.rng = np.random.default_rng(run.seed)
+        self.episode_log = EpisodeLog()
         self.state = LoopState()
         self.obs: np.ndarray | None = None
         self._signal: int | None = None
@@ -138,12 +140,13 @@ class Trainer:
     # ------------------------------------------------------------------------------------- checkpoint
     def _payload(self) -> dict[str, Any]:
         return {
-            "format": 1, "version": __version__, "config": config_to_dict(self.cfg),
+            "format": 2, "version": __version__, "config": config_to_dict(self.cfg),
             "obs_dim": self.obs_dim, "act_dim": self.act_dim,
             "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
             "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
             "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
-            "env": pickle.dumps(self.env), "obs": self.obs, "loop": self.state.__dict__.copy(),
+            "env": env_state(self.env, self.episode_log), "obs": to_tensors(self.obs),
+            "loop": to_tensors(self.state.__dict__.copy()),
         }  # fmt: skip
 
     def checkpoint(self) -> Path:
@@ -151,8 +154,12 @@ class Trainer:
 
     def restore(self, path: Path) -> None:
         """Load a checkpoint of this very run configuration; refuses (changing nothing) on any mismatch."""
-        payload = load_checkpoint(path)
-        theirs = config_from_dict(payload["config"])
+        payload = load_checkpoint(path)  # weights-only: tensors and plain data, nothing that runs
+        try:
+            theirs = config_from_dict(payload["config"])
+            dims = (payload["obs_dim"], payload["act_dim"])
+        except (KeyError, TypeError, ConfigError) as exc:
+            raise CheckpointError(f"checkpoint {path} has no readable run configuration: {exc}") from None
         mine = self.cfg
         if theirs.scenario != mine.scenario or theirs.run.redq != mine.run.redq or theirs.run.env != mine.run.env:
             mine_flat = _flat(config_to_dict(mine))
@@ -161,26 +168,32 @@ class Trainer:
                        "run.checkpoint_every"}  # fmt: skip
             diff = [k for k in diff if k not in allowed]
             raise CheckpointError(f"checkpoint {path} belongs to another configuration (differs in {', '.join(diff)})")
-        if (payload["obs_dim"], payload["act_dim"]) != (self.obs_dim, self.act_dim):
-            raise CheckpointError(f"checkpoint {path}: dimensions {payload['obs_dim']}/{payload['act_dim']} differ")
+        if dims != (self.obs_dim, self.act_dim):
+            raise CheckpointError(f"checkpoint {path}: dimensions {dims[0]}/{dims[1]} differ")
+        log = EpisodeLog()
+        obs = to_arrays(payload.get("obs"))
+        env = restore_env(self.make_env, payload.get("env", {}), obs, log)
         try:
-            env = pickle.loads(payload["env"])  # noqa: S301 - the run's own checkpoint
             learner = REDQ(self.obs_dim, self.act_dim, self.cfg.run.redq, self.device, seed=self.cfg.run.seed)
             learner.load_state_dict(payload["learner"])
             buffer = ReplayBuffer(self.obs_dim, self.act_dim, self.cfg.run.redq.buffer_size, self.device)
             buffer.load_state_dict(payload["buffer"])
-        except (KeyError, RuntimeError, ValueError, pickle.UnpicklingError) as exc:
+            rng = generator_from_state(payload["numpy_rng"])
+            loop = LoopState(**payload["loop"])
+            torch_rng = payload["torch_rng"]
+            if not (isinstance(torch_rng, torch.Tensor) and torch_rng.dtype == torch.uint8):
+                raise TypeError("torch_rng is not a byte tensor")
+        except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+            env.close()
             raise CheckpointError(f"checkpoint {path} does not fit this run: {exc}") from None
         # Everything loaded: only now replace the live objects.
         self.env.close()
-        self.env, self.learner, self.buffer = env, learner, buffer
+        self.env, self.learner, self.buffer, self.episode_log = env, learner, buffer, log
         self.policy = ActorPolicy(self.learner.actor, self.env.action_space, self.device)
-        self.rng.bit_generator.state = payload["numpy_rng"]
-        torch.set_rng_state(payload["torch_rng"])
+        self.rng, self.obs, self.state = rng, obs, loop
+        torch.set_rng_state(torch_rng)
         if payload.get("cuda_rng") is not None and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(payload["cuda_rng"])
-        self.obs = payload["obs"]
-        self.state = LoopState(**payload["loop"])
 
     # ------------------------------------------------------------------------------------------- files
     def _write_config(self) -> None:
@@ -220,8 +233,8 @@ class Trainer:
         writer = SummaryWriter(str(self.run_dir), purge_step=st.step if resume is not None else None)
         if resume is None:
             writer.add_text("hyperparameters", hyperparameter_table(cfg))
-            self.obs, _ = self.env.reset(seed=run.seed)
-        env, learner, buffer = self.env, self.learner, self.buffer
+            self.obs, _ = self.episode_log.reset(self.env, run.seed)
+        env, learner, buffer, log = self.env, self.learner, self.buffer, self.episode_log
         low, high = env.action_space.low, env.action_space.high
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         bar = tqdm(total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True)
@@ -240,7 +253,7 @@ class Trainer:
                     a_env = self.rng.uniform(low, high)
                 else:
                     a_env = self.policy.act(obs, deterministic=False)
-                next_obs, reward, terminated, truncated, info = env.step(a_env)
+                next_obs, reward, terminated, truncated, info = log.step(env, a_env)
                 buffer.add(obs, self.policy.from_env(a_env), float(reward), next_obs, bool(terminated))
                 st.ep_return += float(reward)
                 st.step += 1
@@ -248,13 +261,13 @@ class Trainer:
                 if terminated or truncated:
                     st.episodes += 1
                     writer.add_scalar("charts/episodic_return", st.ep_return, step)
-                    ep = info.get("episode", {})
+                    ep = info.get("episode_totals", {})
                     for key, tag in (("energy_J", "episodic_energy_J"), ("outage_rate", "outage_rate"),
                                      ("deadline_violation_rate", "deadline_violation_rate")):  # fmt: skip
                         if key in ep:
                             writer.add_scalar(f"charts/{tag}", ep[key], step)
                     st.ep_return = 0.0
-                    next_obs, _ = env.reset()
+                    next_obs, _ = log.reset(env)
                 self.obs = next_obs
                 if step > redq.random_steps and buffer.size >= redq.batch_size:
                     stats = learner.train(buffer)
