@@ -21,7 +21,10 @@ __all__ = [
     "ConfigError",
     "ScenarioConfig",
     "RedqConfig",
+    "MaRedqConfig",
+    "IppoConfig",
     "RunConfig",
+    "ALGOS",
     "Config",
     "load_config",
     "parse_overrides",
@@ -343,10 +346,40 @@ class RedqConfig:
 
 
 @dataclass(frozen=True)
+class MaRedqConfig(RedqConfig):
+    """Multi-agent REDQ (SPEC.md §6): REDQ's hyperparameters with decentralised actors and one centralised critic
+    ensemble on the state and the joint action."""
+
+    share_user_actor: bool = param(True, doc="one user actor shared by all users, with a one-hot user index "
+                                             "(false: K independent user actors, held as one stacked ensemble)")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class IppoConfig:
+    """Shared-policy PPO (SB3) over every agent through SuperSuit: padded observations and actions, an agent
+    indicator. ``n_steps`` and ``batch_size`` count agent-steps, as SB3 sees them; budgets are environment steps."""
+
+    learning_rate: float = param(3e-4, lo=0, lo_open=True, doc="Adam learning rate", source="SB3 default")
+    n_steps: int = param(128, lo=1, doc="rollout length per agent and env copy (agent-steps)", source="[decision]")
+    batch_size: int = param(256, lo=2, doc="minibatch size (agent-steps)", source="[decision]")
+    n_epochs: int = param(10, lo=1, hi=100, doc="epochs per rollout", source="SB3 default")
+    discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
+    gae_lambda: float = param(0.95, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
+    clip_range: float = param(0.2, lo=0, lo_open=True, doc="PPO clip range", source="SB3 default")
+    ent_coef: float = param(0.0, lo=0, doc="entropy bonus coefficient", source="SB3 default")
+    hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer (policy and value)", source="paper")
+    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
+    copies: int = param(4, lo=1, hi=1024, doc="copies of the parallel env (SuperSuit concat_vec_envs)")
+
+
+ALGOS = ("redq", "ma-redq", "ippo")  # the learner registry (marl_mec.algos.registry) must list exactly these
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """What a training run does: budget, evaluation, checkpoints, logging, device."""
 
-    algo: str = param("redq", choices=("redq",), doc="learner")
+    algo: str = param("redq", choices=ALGOS, doc="learner (marl_mec.algos.registry)")
     env: str = param("marl_mec", doc="'marl_mec' (the scenario above, single-agent MDP) or a Gymnasium id")
     total_steps: int = param(40000, lo=1, doc="environment steps")
     seed: int = param(0, lo=0, hi=2**31 - 1, doc="run seed")
@@ -358,7 +391,10 @@ class RunConfig:
     device: str = param("cpu", choices=("cpu", "cuda", "auto"), doc="torch device")
     threads: int = param(1, lo=0, hi=256, doc="torch threads (0 keeps torch's default)")
     progress: bool = param(True, doc="show a tqdm progress bar")
+    num_envs: int = param(1, lo=1, hi=65536, doc="B, scenarios collected together from the batched core per step")
     redq: RedqConfig = field(default_factory=RedqConfig)
+    ma_redq: MaRedqConfig = field(default_factory=MaRedqConfig)
+    ippo: IppoConfig = field(default_factory=IppoConfig)
 
 
 @dataclass(frozen=True)
@@ -422,8 +458,13 @@ def _resolve_key(key: str) -> list[str]:
     owners = [s for s, cls in _SECTIONS.items() if parts[0] in {f.name for f in fields(cls)}]
     if len(owners) == 1:
         return [owners[0], *parts]
-    if parts[0] in {f.name for f in fields(RedqConfig)}:
-        return ["run", "redq", *parts]
+    sections = {name: hint for name, hint in get_type_hints(RunConfig).items() if is_dataclass(hint)}  # the learners'
+    holders = [name for name, hint in sections.items() if parts[0] in {f.name for f in fields(hint)}]
+    if len(holders) > 1:
+        raise ConfigError(f"{key}: ambiguous, {' and '.join(f'run.{h}.{parts[0]}' for h in holders)} both have it; "
+                          "give the dotted key")  # fmt: skip
+    if holders:
+        return ["run", holders[0], *parts]
     return parts
 
 

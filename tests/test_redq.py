@@ -99,7 +99,7 @@ def test_target_uses_min_over_a_subset_and_termination_mask():
         idx = torch.randperm(5, generator=r.generator)[:2]
         all_q = r.critic_target(batch.next_obs, a2)
         q = torch.minimum(all_q[idx[0]], all_q[idx[1]])
-        expect = batch.rew + 0.9 * (1 - batch.terminated) * (q - r.alpha * logp2)
+        expect = batch.rew + 0.9 * (1 - batch.terminated) * (q - (r.alpha * logp2).sum(-1))
     assert torch.allclose(y, expect, atol=1e-6)
     term = batch.terminated.bool()
     assert term.any()
@@ -127,8 +127,8 @@ def test_polyak_and_actor_do_not_touch_critics():
 
 def test_train_does_utd_critic_updates():
     r = REDQ(4, 2, small_cfg(utd_ratio=7), seed=0)
-    stats = r.train(filled_buffer())
-    assert r.updates == 7 and np.isfinite(stats.critic_loss) and stats.alpha > 0
+    stats = r.update(filled_buffer())
+    assert r.updates == 7 and np.isfinite(float(stats["losses/critic"])) and float(stats["charts/alpha"]) > 0
 
 
 def test_squashed_gaussian_log_prob_matches_change_of_variables():

@@ -1,13 +1,16 @@
-"""Learners: REDQ with a stacked critic ensemble; policies for acting."""
+"""Learners: REDQ (single- and multi-agent) with a stacked critic ensemble; policies for acting."""
 
+from marl_mec.algos.actors import ActorGroup, JointActor
 from marl_mec.algos.buffer import Batch, ReplayBuffer
 from marl_mec.algos.networks import EnsembleCritic, EnsembleLinear, SquashedGaussianActor
 from marl_mec.algos.policy import ActorPolicy, Policy, RandomPolicy
-from marl_mec.algos.redq import REDQ, TrainStats
+from marl_mec.algos.redq import REDQ
 
 __all__ = [
     "REDQ",
+    "ActorGroup",
     "ActorPolicy",
+    "JointActor",
     "Batch",
     "EnsembleCritic",
     "EnsembleLinear",
@@ -15,5 +18,4 @@ __all__ = [
     "RandomPolicy",
     "ReplayBuffer",
     "SquashedGaussianActor",
-    "TrainStats",
 ]

@@ -48,6 +48,19 @@ class ReplayBuffer:
         self.ptr = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def add_batch(self, obs: np.ndarray, act: np.ndarray, rew: np.ndarray, next_obs: np.ndarray,
+                  terminated: np.ndarray) -> None:  # fmt: skip
+        """Add B transitions (arrays with a leading axis B) in one copy per field."""
+        n = len(rew)
+        idx = (self.ptr + torch.arange(n)) % self.capacity
+        self.obs[idx] = torch.as_tensor(obs, dtype=torch.float32).to(self.device)
+        self.act[idx] = torch.as_tensor(act, dtype=torch.float32).to(self.device)
+        self.rew[idx] = torch.as_tensor(rew, dtype=torch.float32).to(self.device)
+        self.next_obs[idx] = torch.as_tensor(next_obs, dtype=torch.float32).to(self.device)
+        self.terminated[idx] = torch.as_tensor(terminated, dtype=torch.float32).to(self.device)
+        self.ptr = (self.ptr + n) % self.capacity
+        self.size = min(self.size + n, self.capacity)
+
     def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
         idx = torch.randint(0, self.size, (batch_size,), generator=generator, device=generator.device)
         idx = idx.to(self.device)

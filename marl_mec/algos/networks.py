@@ -98,16 +98,49 @@ class SquashedGaussianActor(nn.Module):
     def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True) -> tuple[Tensor, Tensor | None]:
         """(action in [-1, 1], log pi(action|obs) or None)."""
         h = self.trunk_act(self.trunk(obs))
-        mu = self.mu(h)
-        if deterministic:
-            return torch.tanh(mu), None
-        log_std = self.log_std(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
-        std = log_std.exp()
-        u = mu + std * torch.randn_like(mu)
-        a = torch.tanh(u)
-        if not with_log_prob:
-            return a, None
-        # log N(u; mu, std) - sum log(1 - tanh(u)^2), the latter in the stable softplus form
-        log_prob = (-0.5 * ((u - mu) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
-        log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
-        return a, log_prob
+        return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob)
+
+
+def squash(
+    mu: Tensor, log_std_head: nn.Module, h: Tensor, deterministic: bool, with_log_prob: bool
+) -> tuple[Tensor, Tensor | None]:
+    """tanh(mu) or a tanh-squashed Gaussian sample with its log-density (summed over the last axis)."""
+    if deterministic:
+        return torch.tanh(mu), None
+    log_std = log_std_head(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
+    std = log_std.exp()
+    u = mu + std * torch.randn_like(mu)
+    a = torch.tanh(u)
+    if not with_log_prob:
+        return a, None
+    # log N(u; mu, std) - sum log(1 - tanh(u)^2), the latter in the stable softplus form
+    log_prob = (-0.5 * ((u - mu) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+    log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+    return a, log_prob
+
+
+class EnsembleSquashedGaussianActor(nn.Module):
+    """``members`` independent squashed-Gaussian actors held as stacked weights, like ``EnsembleCritic``: member
+    i acts on ``obs[i]``. The independent-actors option of a group of agents (one member per agent).
+
+    :param members: number of actors.
+    :param obs_dim: observation width.
+    :param act_dim: action width.
+    :param hidden: units per hidden layer.
+    :param layers: hidden layers.
+    """
+
+    def __init__(self, members: int, obs_dim: int, act_dim: int, hidden: int, layers: int) -> None:
+        super().__init__()
+        dims = [obs_dim] + [hidden] * (layers if layers > 1 else 0)  # the trunk of SquashedGaussianActor, stacked
+        self.trunk = nn.ModuleList(EnsembleLinear(members, i, o) for i, o in zip(dims[:-1], dims[1:], strict=True))
+        trunk_out = dims[-1]
+        self.mu = EnsembleLinear(members, trunk_out, act_dim)
+        self.log_std = EnsembleLinear(members, trunk_out, act_dim)
+
+    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True) -> tuple[Tensor, Tensor | None]:
+        """``obs`` [members, batch, obs_dim] -> (actions [members, batch, act_dim], log-probs [members, batch])."""
+        h = obs
+        for layer in self.trunk:
+            h = F.relu(layer(h))
+        return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob)

@@ -1,32 +1,26 @@
 """REDQ (Chen et al. 2021; the paper's Algorithm 1): SAC with an ensemble of X critics, a min over a random
-subset of Y target critics, G critic updates per environment step, and automatic entropy tuning.
+subset of Y target critics, G critic updates per environment step, and automatic entropy tuning; and its
+multi-agent form (SPEC.md §6): the same learner with decentralised actor groups injected.
 
-The learner owns only its update (``train``); collection, evaluation, checkpoints and logging live in
-``marl_mec.experiments``. Acting is ``SquashedGaussianActor`` wrapped by ``marl_mec.algos.policy.ActorPolicy``.
+The learner owns only its update (``update``); collection, evaluation, checkpoints and logging live in
+``marl_mec.experiments``. The actor (a ``JointActor`` of agent groups, one entropy weight per group) is built
+from a plain-data spec; the single-agent learner is one group that sees the state and acts the whole action.
+The critic ensemble sees the first ``critic_obs_dim`` observation values (the state) and the flat joint action.
 """
 
 from __future__ import annotations
 
 import contextlib
-from typing import Any, NamedTuple
+import math
+from typing import Any
 
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
+from marl_mec.algos.actors import JointActor, single_agent_spec
 from marl_mec.algos.buffer import Batch, ReplayBuffer
-from marl_mec.algos.networks import EnsembleCritic, SquashedGaussianActor
+from marl_mec.algos.networks import EnsembleCritic
 from marl_mec.config import RedqConfig
-
-
-class TrainStats(NamedTuple):
-    """What one call of ``REDQ.train`` did: mean critic loss over its G updates, then the actor and alpha."""
-
-    critic_loss: float
-    actor_loss: float
-    alpha_loss: float
-    alpha: float
-    q_mean: float
-    log_prob: float
 
 
 def polyak_update(target: list[Tensor], online: list[Tensor], polyak: float) -> None:
@@ -37,29 +31,38 @@ def polyak_update(target: list[Tensor], online: list[Tensor], polyak: float) -> 
 class REDQ:
     """The REDQ learner over [-1, 1]-scaled actions.
 
-    :param obs_dim: observation width.
-    :param act_dim: action width.
+    :param obs_dim: observation width (what the buffer stores and the actor reads).
+    :param act_dim: flat joint action width.
     :param cfg: hyperparameters (SPEC.md §6).
     :param device: torch device of networks and batches.
     :param seed: seeds the learner's own generator (target subsets, minibatches) and the networks' init.
+    :param actor_spec: the actor groups (``marl_mec.algos.actors``); default: one agent acting on everything.
+    :param critic_obs_dim: the critic sees ``obs[:, :critic_obs_dim]`` (the state); default: all of it.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, cfg: RedqConfig, device: torch.device | str = "cpu", seed: int = 0) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, cfg: RedqConfig, device: torch.device | str = "cpu", seed: int = 0,
+                 actor_spec: dict[str, Any] | None = None, critic_obs_dim: int | None = None) -> None:  # fmt: skip
         if cfg.num_target_min > cfg.num_critics:
             raise ValueError(f"num_target_min: {cfg.num_target_min} must be <= num_critics ({cfg.num_critics})")
         self.cfg, self.device = cfg, torch.device(device)
         self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.critic_obs_dim = critic_obs_dim or obs_dim
         torch.manual_seed(seed)
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         h, n = cfg.hidden_sizes, cfg.num_hidden_layers
-        self.actor = SquashedGaussianActor(obs_dim, act_dim, h, n).to(self.device)
-        self.critic = EnsembleCritic(obs_dim, act_dim, cfg.num_critics, h, n).to(self.device)
-        self.critic_target = EnsembleCritic(obs_dim, act_dim, cfg.num_critics, h, n).to(self.device)
+        self.actor_spec = actor_spec or single_agent_spec(obs_dim, act_dim, h, n)
+        self.actor = JointActor(self.actor_spec).to(self.device)
+        self.critic = EnsembleCritic(self.critic_obs_dim, act_dim, cfg.num_critics, h, n).to(self.device)
+        self.critic_target = EnsembleCritic(self.critic_obs_dim, act_dim, cfg.num_critics, h, n).to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
-        self.log_alpha = torch.tensor(float(torch.log(torch.tensor(cfg.init_alpha))), device=self.device, requires_grad=True)
-        self.target_entropy = -cfg.target_entropy_scale * act_dim
+        groups = self.actor_spec["groups"]
+        self.group_names = list(groups)
+        # One entropy weight per group, each tuned towards -(the group's joint action dimension).
+        self.log_alpha = torch.full((len(groups),), math.log(cfg.init_alpha), device=self.device, requires_grad=True)
+        dims = [g["n_agents"] * g["act_dim"] for g in groups.values()]
+        self.target_entropy = -cfg.target_entropy_scale * torch.tensor(dims, dtype=torch.float32, device=self.device)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
         # Fused Adam: one kernel over the stacked tensors (about 1.3x the critic step on CPU and GPU alike).
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
@@ -72,27 +75,35 @@ class REDQ:
 
     @property
     def alpha(self) -> Tensor:
+        """The entropy weights, one per actor group."""
         return self.log_alpha.detach().exp()
+
+    def critic_obs(self, obs: Tensor) -> Tensor:
+        """The critic's view of a batch of observations: the state."""
+        return obs if self.critic_obs_dim == self.obs_dim else obs[:, : self.critic_obs_dim]
 
     # ---------------------------------------------------------------------------------------- update
     def critic_target_value(self, batch: Batch) -> Tensor:
-        """y = r + gamma (1 - terminated) (min over a random Y-subset of target critics - alpha log pi)."""
+        """y = r + gamma (1 - terminated) (min over a random Y-subset of target critics - sum_g alpha_g log pi_g),
+        with the next actions drawn from every group's current actor at s'."""
         with torch.no_grad():
             next_a, next_logp = self.actor(batch.next_obs)
             idx = torch.randperm(self.cfg.num_critics, generator=self.generator, device=self.device)[: self.cfg.num_target_min]
-            q_next = self.critic_target(batch.next_obs, next_a, idx).min(dim=0).values
-            return batch.rew + self.cfg.discount * (1.0 - batch.terminated) * (q_next - self.alpha * next_logp)
+            q_next = self.critic_target(self.critic_obs(batch.next_obs), next_a, idx).min(dim=0).values
+            entropy = (self.alpha * next_logp).sum(-1)
+            return batch.rew + self.cfg.discount * (1.0 - batch.terminated) * (q_next - entropy)
 
     def _precision(self) -> torch.autocast | contextlib.nullcontext[None]:
         if self._autocast:
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
-    def critic_update(self, batch: Batch) -> float:
-        """One gradient step of every critic towards the shared target, then the polyak step."""
+    def critic_update(self, batch: Batch) -> Tensor:
+        """One gradient step of every critic towards the shared target, then the polyak step; the mean member
+        loss as a 0-d tensor (no host synchronisation here)."""
         with self._precision():
             y = self.critic_target_value(batch)
-            q = self.critic(batch.obs, batch.act)  # [X, batch]
+            q = self.critic(self.critic_obs(batch.obs), batch.act)  # [X, batch]
         # Sum over members of each member's MSE: the gradient each critic would get from its own loss.
         loss = ((q.float() - y.float().unsqueeze(0)) ** 2).mean(dim=1).sum()
         self.critic_opt.zero_grad(set_to_none=True)
@@ -101,42 +112,62 @@ class REDQ:
         with torch.no_grad():
             polyak_update(self._target, self._online, self.cfg.polyak)
         self.updates += 1
-        return float(loss.detach()) / self.cfg.num_critics
+        return loss.detach() / self.cfg.num_critics
 
-    def actor_alpha_update(self, batch: Batch) -> tuple[float, float, float, float]:
-        """The actor against the mean of all X critics (critic gradients blocked), then the entropy weight."""
+    def actor_alpha_update(self, batch: Batch) -> dict[str, Tensor]:
+        """Every group's actions resampled together; the actor against the mean of all X critics (critic
+        gradients blocked), then the entropy weights. Statistics as 0-d tensors, read when logged."""
         with self._precision():
             a, logp = self.actor(batch.obs)
             self.critic.requires_grad_(False)
-            q = self.critic(batch.obs, a).mean(dim=0)
+            q = self.critic(self.critic_obs(batch.obs), a).mean(dim=0)
             self.critic.requires_grad_(True)
-        q, logp = q.float(), logp.float()
-        actor_loss = (self.alpha * logp - q).mean()
+        q, logp = q.float(), logp.float()  # logp: [batch, groups]
+        weighted = self.alpha * logp
+        actor_loss = (weighted.sum(-1) - q).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
-        alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+        lp = logp.detach()
+        alpha_losses = -(self.log_alpha * (lp + self.target_entropy)).mean(0)
         self.alpha_opt.zero_grad(set_to_none=True)
-        alpha_loss.backward()
+        alpha_losses.sum().backward()
         self.alpha_opt.step()
-        return float(actor_loss.detach()), float(alpha_loss.detach()), float(q.detach().mean()), float(logp.detach().mean())
+        stats = {"losses/actor": actor_loss.detach(), "losses/q_mean": q.detach().mean()}
+        one = len(self.group_names) == 1
+        for i, g in enumerate(self.group_names):
+            tag = "" if one else f"_{g}"
+            if not one:  # the part of the loss group g's actor minimises: its gradient is the group's
+                stats[f"losses/actor{tag}"] = (weighted[:, i].detach() - q.detach()).mean()
+            stats[f"losses/alpha{tag}"] = alpha_losses[i].detach()
+            stats[f"charts/alpha{tag}"] = self.alpha[i]
+            stats[f"losses/log_prob{tag}"] = lp[:, i].mean()
+        return stats
 
-    def train(self, buffer: ReplayBuffer) -> TrainStats:
-        """One environment step's worth of learning: G critic updates, one actor and one alpha update."""
-        losses = []
+    def update(self, buffer: ReplayBuffer) -> dict[str, Tensor]:
+        """One environment step's worth of learning: G critic updates, one actor and one alpha update.
+
+        Returns named statistics (``losses/...``, ``charts/...``) as 0-d tensors; the loop logs them as they
+        come and reads them only when it logs.
+        """
+        total = None
         batch = None
         for _ in range(self.cfg.utd_ratio):
             batch = buffer.sample(self.cfg.batch_size, self.generator)
-            losses.append(self.critic_update(batch))
-        assert batch is not None
-        actor_loss, alpha_loss, q_mean, logp = self.actor_alpha_update(batch)
-        return TrainStats(sum(losses) / len(losses), actor_loss, alpha_loss, float(self.alpha), q_mean, logp)
+            loss = self.critic_update(batch)
+            total = loss if total is None else total + loss
+        assert batch is not None and total is not None
+        return {"losses/critic": total / self.cfg.utd_ratio} | self.actor_alpha_update(batch)
 
     # ---------------------------------------------------------------------------------------- acting
     @torch.no_grad()
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
         """Actions in [-1, 1] for a batch of observations."""
         return self.actor(obs, deterministic=deterministic, with_log_prob=False)[0]
+
+    def export(self) -> dict[str, Any]:
+        """The acting policy as weights-only data: the actor spec and weights (``actor_from_export`` reads it)."""
+        return {"spec": self.actor_spec, "actor": self.actor.state_dict(), "obs_dim": self.obs_dim, "act_dim": self.act_dim}
 
     # ------------------------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
@@ -158,10 +189,3 @@ class REDQ:
         self.alpha_opt.load_state_dict(state["alpha_opt"])
         self.generator.set_state(state["generator"])
         self.updates = state["updates"]
-
-
-def actor_from_state(obs_dim: int, act_dim: int, cfg: RedqConfig, state: dict[str, Any]) -> nn.Module:
-    """A CPU actor rebuilt from saved weights (``state["actor"]``), in eval mode."""
-    actor = SquashedGaussianActor(obs_dim, act_dim, cfg.hidden_sizes, cfg.num_hidden_layers)
-    actor.load_state_dict(state["actor"])
-    return actor.eval()

@@ -153,6 +153,8 @@ class MecCore:
         self._limit = min(self.max_step, self.safe_radius)
         self._ones_k = np.ones((1, K))
         self._violation_sq = (self.max_step * (1.0 + 1e-9)) ** 2  # rounding on the ball's surface is no outage
+        self._diag = float(np.linalg.norm(self.box_span[:2]) ** 2 + self.box_hi[2] ** 2) ** 0.5  # user obs' distance scale
+        self.action_index = self.group_action_index()
         # Tapes are slot-major, (N + 1, B, ...), so that a slot's row is a cheap view.
         self.tape_jitter = np.zeros((N + 1, B, M, 3))
         self.tape_bits = np.zeros((N + 1, B, K))
@@ -259,6 +261,70 @@ class MecCore:
         if with_slot:
             out[:, -1] = self.n / self.N
         return out
+
+    @property
+    def user_obs_dim(self) -> int:
+        """A user's observation: D_k, C_k, its (x, y), every UAV's planned q^ (3M), distance to its UAV, n/N."""
+        return 2 + 2 + 3 * self.M + 1 + 1
+
+    @property
+    def uav_obs_dim(self) -> int:
+        """A UAV's observation: the global state with the slot index, ``observe_state(with_slot=True)``."""
+        return self.state_dim + 1
+
+    def observe_groups(self, state: Array | None = None) -> tuple[Array, Array]:
+        """Every agent's own observation, batched by group: UAVs (B, M, uav_obs_dim), users (B, K, user_obs_dim).
+
+        :param state: ``observe_state(with_slot=True)`` when the caller has it already.
+        """
+        B, K, M = self.B, self.K, self.M
+        s = self.observe_state(with_slot=True) if state is None else state
+        uavs = np.broadcast_to(s[:, None, :], (B, M, s.shape[1]))
+        users = self.nodes[:, :K]
+        planned = self.planned  # (B, M, 3)
+        diff = users[:, :, None, :] - planned[:, None, :, :]
+        dist = np.sqrt(np.add.reduce(diff * diff, axis=-1))  # (B, K, M)
+        u = np.empty((B, K, self.user_obs_dim))
+        u[..., 0] = self.tape_bits[self.n]
+        u[..., 1] = self.tape_density[self.n]
+        u[..., 2:4] = (users[..., :2] - self.box_lo[:2]) / self.box_span[:2]
+        u[..., 4 : 4 + 3 * M] = s[:, None, : 3 * M]
+        u[..., 4 + 3 * M] = np.minimum(dist.min(axis=-1) / self._diag, 1.0)
+        u[..., 5 + 3 * M] = s[:, None, -1]
+        return uavs, u
+
+    OBSERVATIONS = ("state", "agents")
+
+    def observation_dim(self, mode: str) -> int:
+        """Width of ``observe(mode)``."""
+        if mode == "state":
+            return self.state_dim
+        return self.uav_obs_dim + self.M * self.uav_obs_dim + self.K * self.user_obs_dim
+
+    def observe(self, mode: str) -> Array:
+        """(B, observation_dim(mode)): ``"state"``, the paper's MDP state; ``"agents"``, the joint observation of
+        centralised training: the global state (with n/N), then every UAV's and every user's own observation,
+        flattened, as ``agent_layout()`` places them."""
+        if mode == "state":
+            return self.observe_state(with_slot=False)
+        state = self.observe_state(with_slot=True)
+        uavs, users = self.observe_groups(state)
+        return np.concatenate([state, uavs.reshape(self.B, -1), users.reshape(self.B, -1)], axis=1)
+
+    def agent_layout(self) -> dict[str, Any]:
+        """Where ``observe("agents")`` holds the state and each group's observations, and where each group's
+        actions go in the flat joint action (plain data: ints and lists)."""
+        K, M, S = self.K, self.M, self.uav_obs_dim
+        index = self.action_index
+        return {
+            "state_dim": S,
+            "groups": {
+                "uav": {"n_agents": M, "obs_dim": self.uav_obs_dim, "act_dim": 3 + K, "obs_offset": S,
+                        "act_index": index["uav"].tolist()},
+                "user": {"n_agents": K, "obs_dim": self.user_obs_dim, "act_dim": 2, "obs_offset": S + M * self.uav_obs_dim,
+                         "act_index": index["user"].tolist()},
+            },
+        }  # fmt: skip
 
     # ------------------------------------------------------------------------------------------ step
     def map_decisions(self, d: Decisions) -> tuple[Array, Array, Array, Array]:
@@ -393,3 +459,26 @@ class MecCore:
     @property
     def action_dim(self) -> int:
         return 3 * self.M + 3 * self.K
+
+    def group_action_index(self) -> dict[str, NDArray[np.int64]]:
+        """Where each agent's action components go in the flat joint action (SPEC.md §3's order).
+
+        ``uav``: (M, 3 + K), UAV m's (3 trajectory, K CPU weights); ``user``: (K, 2), user k's (gamma, alpha).
+        The flat order stores alpha before gamma while a user acts (gamma, alpha): this map is the one place
+        that knows it. ``flat[..., index[g]] = group_actions[g]`` scatters; ``flat[..., index[g]]`` gathers.
+        """
+        K, M = self.K, self.M
+        t = 3 * M
+        uav = np.empty((M, 3 + K), dtype=np.int64)
+        for m in range(M):
+            uav[m, :3] = np.arange(3 * m, 3 * m + 3)
+            uav[m, 3:] = np.arange(t, t + K)  # M = 1: the UAV owns the CPU split
+        user = np.stack([t + 2 * K + np.arange(K), t + K + np.arange(K)], axis=1)
+        return {"uav": uav, "user": user}
+
+    def joint_from_groups(self, uav: Array, user: Array) -> Array:
+        """Group actions (B, M, 3 + K) and (B, K, 2) -> the flat joint action (B, 3M + 3K)."""
+        flat = np.empty((uav.shape[0], self.action_dim))
+        flat[:, self.action_index["uav"]] = uav
+        flat[:, self.action_index["user"]] = user
+        return flat

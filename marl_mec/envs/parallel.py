@@ -58,9 +58,9 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.agents: list[str] = []
         extra = 2 * K if self.scenario.randomize_layout else 0
         self.state_space = spaces.Box(0.0, 1.0, (self.core.state_dim + 1,), np.float64)
-        self.user_obs_dim = 2 + 2 + 3 * M + 1 + 1
+        self.user_obs_dim = self.core.user_obs_dim
         user_obs = spaces.Box(0.0, 1.0, (self.user_obs_dim,), np.float64)
-        uav_obs = spaces.Box(0.0, 1.0, (self.core.state_dim + 1,), np.float64)
+        uav_obs = spaces.Box(0.0, 1.0, (self.core.uav_obs_dim,), np.float64)
         assert uav_obs.shape[0] == 4 * M + 2 * K + extra + 1
         self.observation_spaces = {a: uav_obs for a in self.uav_agents} | {a: user_obs for a in self.user_agents}
         uav_act = spaces.Box(0.0, 1.0, (3 + K,), np.float64)
@@ -69,7 +69,6 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self._shape_uav, self._shape_user = uav_act.shape, user_act.shape
         self.np_random: np.random.Generator | None = None
         self.np_random_seed: int | None = None
-        self._diag = float(np.linalg.norm(self.core.box_span[:2]) ** 2 + self.core.box_hi[2] ** 2) ** 0.5
         self._history_planned: list[Array] = []
         self._history_actual: list[Array] = []
         self._fig: Any = None
@@ -88,21 +87,9 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         return self.core.observe_state(with_slot=True)[0]
 
     def _observations(self) -> dict[str, Array]:
-        core = self.core
-        s = core.observe_state(with_slot=True)[0]
-        obs: dict[str, Array] = {a: s for a in self.uav_agents}
-        K, M = core.K, core.M
-        users = core.users[0]
-        planned = core.planned[0]  # (M, 3)
-        dist = np.sqrt(((users[:, None, :] - planned[None]) ** 2).sum(-1))  # (K, M)
-        u = np.empty((K, self.user_obs_dim))
-        u[:, 0] = core.tape_bits[core.n, 0]
-        u[:, 1] = core.tape_density[core.n, 0]
-        u[:, 2:4] = (users[:, :2] - core.box_lo[:2]) / core.box_span[:2]
-        u[:, 4 : 4 + 3 * M] = s[: 3 * M]
-        u[:, 4 + 3 * M] = np.minimum(dist.min(axis=1) / self._diag, 1.0)
-        u[:, 5 + 3 * M] = s[-1]
-        obs.update(zip(self.user_agents, u, strict=True))
+        uavs, users = self.core.observe_groups()
+        obs: dict[str, Array] = dict(zip(self.uav_agents, uavs[0], strict=True))
+        obs.update(zip(self.user_agents, users[0], strict=True))
         return obs
 
     # --------------------------------------------------------------------------------------- lifecycle
@@ -129,15 +116,9 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             if unknown:
                 parts.append(f"unknown agents {unknown} (agents are {self.agents[0]} ... {self.agents[-1]})")
             raise ValueError("; ".join(parts))
-        K, M = self.core.K, self.core.M
-        flat = np.empty(self.core.action_dim)
-        clipped = 0
-        for m, agent in enumerate(self.uav_agents):
-            a, c = checked_action(agent, actions[agent], self._shape_uav)
-            flat[3 * m : 3 * m + 3] = a[:3]
-            flat[3 * M : 3 * M + K] = a[3:]  # M = 1: the UAV owns the CPU split
-            clipped += c
-        base = 3 * M
+        checked_uavs = [checked_action(agent, actions[agent], self._shape_uav) for agent in self.uav_agents]
+        uavs = np.stack([a for a, _ in checked_uavs])
+        clipped = sum(c for _, c in checked_uavs)
         users = self._stacked_user_actions(actions)
         if users is None:  # some action is malformed: check one by one, so that the error names the agent
             checked = [checked_action(a, actions[a], self._shape_user) for a in self.user_agents]
@@ -148,9 +129,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             if outside:
                 users = np.clip(users, 0.0, 1.0)
                 clipped += outside
-        flat[base + 2 * K : base + 3 * K] = users[:, 0]  # gamma
-        flat[base + K : base + 2 * K] = users[:, 1]  # alpha
-        return flat, clipped
+        return self.core.joint_from_groups(uavs[None], users[None])[0], clipped
 
     def _stacked_user_actions(self, actions: dict[str, Any]) -> Array | None:
         """All users' actions as one (K, 2) array when every one is well formed (one check instead of K)."""

@@ -21,6 +21,9 @@ class MecEnv(gym.Env[Array, Array]):
     """Observation: 2K+4 values in [0, 1] (plus 2K user positions with ``randomize_layout``); action: 3K+3 in
     [0, 1] ordered [trajectory (3), CPU weights (K), alpha (K), gamma (K)].
 
+    ``observation="agents"`` observes instead the joint observation of centralised training (the state, then
+    every agent's own observation; ``agent_layout()`` says where), for learners with decentralised actors.
+
     :param config: scenario config object, a full ``Config``, a YAML path, or ``None`` for the paper defaults.
     :param render_mode: ``"rgb_array"``, ``"human"`` or ``None``.
     :param overrides: scenario fields to override, e.g. ``num_users=9``.
@@ -29,18 +32,26 @@ class MecEnv(gym.Env[Array, Array]):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
 
     def __init__(
-        self, config: ScenarioConfig | Config | str | Path | None = None, render_mode: str | None = None, **overrides: Any
-    ) -> None:
+        self, config: ScenarioConfig | Config | str | Path | None = None, render_mode: str | None = None,
+        observation: str = "state", **overrides: Any,
+    ) -> None:  # fmt: skip
         self.parallel = MecParallelEnv(config, render_mode=render_mode, **overrides)
         self.scenario = self.parallel.scenario
         self.render_mode = render_mode
         core = self.parallel.core
-        self.observation_space = spaces.Box(0.0, 1.0, (core.state_dim,), np.float64)
+        if observation not in core.OBSERVATIONS:
+            raise ValueError(f"observation: {observation!r} is not one of {core.OBSERVATIONS}")
+        self.observation = observation
+        self.observation_space = spaces.Box(0.0, 1.0, (core.observation_dim(observation),), np.float64)
         self.action_space = spaces.Box(0.0, 1.0, (core.action_dim,), np.float64)
         self._shape = self.action_space.shape
 
     def _obs(self) -> Array:
-        return self.parallel.core.observe_state(with_slot=False)[0]
+        return self.parallel.core.observe(self.observation)[0]
+
+    def agent_layout(self) -> dict[str, Any]:
+        """With ``observation="agents"``: where the state and each agent group sit (``MecCore.agent_layout``)."""
+        return self.parallel.core.agent_layout()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Array, dict[str, Any]]:
         super().reset(seed=seed)

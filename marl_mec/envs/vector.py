@@ -34,12 +34,16 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(
-        self, num_envs: int, config: ScenarioConfig | Config | str | Path | None = None, **overrides: Any
-    ) -> None:
+        self, num_envs: int, config: ScenarioConfig | Config | str | Path | None = None, observation: str = "state",
+        **overrides: Any,
+    ) -> None:  # fmt: skip
         self.scenario = scenario_from(config, **overrides)
         self.core = MecCore(self.scenario, batch_size=num_envs)
+        if observation not in self.core.OBSERVATIONS:
+            raise ValueError(f"observation: {observation!r} is not one of {self.core.OBSERVATIONS}")
+        self.observation = observation
         self.num_envs = num_envs
-        self.single_observation_space = spaces.Box(0.0, 1.0, (self.core.state_dim,), np.float64)
+        self.single_observation_space = spaces.Box(0.0, 1.0, (self.core.observation_dim(observation),), np.float64)
         self.single_action_space = spaces.Box(0.0, 1.0, (self.core.action_dim,), np.float64)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -63,7 +67,7 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self.core.reset(self._rngs)
         self._needs_reset = False
-        return self.core.observe_state(with_slot=False), {}
+        return self.core.observe(self.observation), {}
 
     def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         B = self.num_envs
@@ -90,8 +94,12 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
             infos["episode_totals"] = self.core.episode_stats().as_info()
             infos["_episode_totals"] = truncated
             self._needs_reset = bool(truncated.all())
-        obs = self.core.observe_state(with_slot=False)
+        obs = self.core.observe(self.observation)
         return obs, result.reward, np.zeros(B, dtype=bool), truncated, infos
+
+    def agent_layout(self) -> dict[str, Any]:
+        """With ``observation="agents"``: where the state and each agent group sit (``MecCore.agent_layout``)."""
+        return self.core.agent_layout()
 
     def state_dict(self) -> dict[str, Any]:
         """The B episodes in flight as plain data: the core's state and each sub-env's generator state."""

@@ -99,7 +99,7 @@ class _ReferenceEnsemble:
             x2 = torch.cat([batch.next_obs, a2], 1)
             idx = np.random.choice(cfg.num_critics, cfg.num_target_min, replace=False)
             q2 = torch.cat([self.targets[i](x2) for i in idx], 1).min(dim=1).values
-            y = batch.rew + cfg.discount * (1 - batch.terminated) * (q2 - self.alpha * logp2)
+            y = batch.rew + cfg.discount * (1 - batch.terminated) * (q2 - self.alpha * logp2.sum(-1))
         x = torch.cat([batch.obs, batch.act], 1)
         preds = torch.cat([q(x) for q in self.qs], 1)
         loss = ((preds - y.unsqueeze(1)) ** 2).mean() * cfg.num_critics
@@ -168,7 +168,7 @@ def bench_redq(
             r["ours"].append(timed(ours_update, updates))
             r["ours_bf16"].append(timed(bf16_update, updates))
             r["reference"].append(timed(ref_update, updates))
-            r["redq_steps"].append(timed(lambda: ours.train(buffer), steps))
+            r["redq_steps"].append(timed(lambda: ours.update(buffer), steps))
     med = {th: {k: float(statistics.median(v)) for k, v in r.items()} for th, r in results.items()}
     return {
         "device": str(dev),

@@ -97,7 +97,7 @@ def _run_config(run_dir: Path) -> Any:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from marl_mec.algos.policy import ActorPolicy, RandomPolicy
-    from marl_mec.algos.redq import actor_from_state
+    from marl_mec.algos.actors import actor_from_export
     from marl_mec.experiments.checkpoint import CheckpointError, load_policy_file
     from marl_mec.experiments.evaluate import evaluate_policy, summarise
     from marl_mec.experiments.train import make_env
@@ -113,10 +113,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     actor_path = run_dir / "actor.pt"
     try:
         saved = load_policy_file(actor_path)
-        actor = actor_from_state(saved["obs_dim"], saved["act_dim"], cfg.run.redq, saved)
+        actor = actor_from_export(saved)
     except CheckpointError as exc:
         raise ConfigError(str(exc)) from None
-    except RuntimeError as exc:  # weights of other shapes than the run's config describes
+    except (RuntimeError, KeyError, TypeError, ValueError) as exc:  # weights or spec of other shapes than described
         raise ConfigError(f"{str(actor_path)!r} does not fit the run's config: {str(exc).splitlines()[0]}") from None
     env = make_env(cfg)
     if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):

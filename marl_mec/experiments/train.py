@@ -1,4 +1,6 @@
-"""The training loop shared by the learners: collection, evaluation, logging, checkpoints and resume.
+"""The training loop shared by the off-policy learners: collection from the batched core (``run.num_envs``
+scenarios a step), random warm-up, UTD, evaluation, logging, checkpoints, signals and resume. It asks the
+registry (``marl_mec.algos.registry``) for the learner and never names one.
 
 A run directory holds ``config.yaml`` (resolved config, package version, git revision), TensorBoard events,
 ``eval.csv``, ``checkpoints/{latest,previous}.pt``, ``actor.pt`` and, when finished, ``summary.json``.
@@ -26,12 +28,13 @@ import torch
 import yaml
 
 from marl_mec import __version__
+from marl_mec.algos.base import Learner, Stats
 from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy
-from marl_mec.algos.redq import REDQ, TrainStats
+from marl_mec.algos.registry import algo_spec, hyperparameters
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
 from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, to_arrays, to_tensors
-from marl_mec.experiments.env_state import EpisodeLog, env_state, restore_env
+from marl_mec.experiments.collect import CoreCollector, GymCollector, restore_collector
 from marl_mec.experiments.evaluate import evaluate_policy, summarise
 from marl_mec.rng import generator_from_state
 
@@ -47,16 +50,30 @@ class TrainingInterrupted(Exception):
         self.signum, self.step, self.path = signum, step, path
 
 
-def make_env(cfg: Config) -> gym.Env:
-    """The training/evaluation env: the scenario's single-agent MDP, or any Gymnasium id."""
+def make_env(cfg: Config, observation: str | None = None) -> gym.Env:
+    """The evaluation env: the scenario's single-agent MDP (observing what ``run.algo`` learns from, or
+    ``observation``), or any Gymnasium id."""
     from marl_mec.envs import MecEnv  # also registers the marl_mec/* Gymnasium ids
 
     if cfg.run.env == "marl_mec":
-        return MecEnv(cfg.scenario)
+        return MecEnv(cfg.scenario, observation=observation or algo_spec(cfg.run.algo).observation)
     try:
         return gym.make(cfg.run.env)
     except gym.error.Error as exc:
         raise ConfigError(f"run.env: {cfg.run.env!r} is not 'marl_mec' nor a registered Gymnasium id ({exc})") from None
+
+
+def make_collector(cfg: Config) -> CoreCollector | GymCollector:
+    """The training env: ``run.num_envs`` scenarios of the batched core, or a Gymnasium id as a batch of one."""
+    from marl_mec.envs import MecVectorEnv
+
+    run = cfg.run
+    if run.env == "marl_mec":
+        return CoreCollector(MecVectorEnv(run.num_envs, cfg.scenario, observation=algo_spec(run.algo).observation))
+    if run.num_envs != 1:
+        raise ConfigError(f"run.num_envs: {run.num_envs} needs run.env: marl_mec (the batched core); a Gymnasium id "
+                          "is collected one env at a time, allowed [1, 1]")  # fmt: skip
+    return GymCollector(make_env(cfg))
 
 
 def resolve_device(name: str) -> torch.device:
@@ -101,51 +118,142 @@ class LoopState:
 
     step: int = 0
     episodes: int = 0
-    ep_return: float = 0.0
+    ep_return: list[float] = field(default_factory=list)
     wall_s: float = 0.0
     eval_rows: list[dict[str, float]] = field(default_factory=list)
     last_eval_energy: float = float("nan")
 
 
+# Changing these does not change what a run computes, so a resumed run may differ in them.
+RESUMABLE_CHANGES = {"run.total_steps", "run.device", "run.threads", "run.progress", "run.eval_every", "run.log_every",
+                     "run.checkpoint_every"}  # fmt: skip
+
+
+def crossed(before: int, after: int, every: int) -> bool:
+    """Whether a multiple of ``every`` lies in (before, after]: a step of B env-steps passed a schedule point."""
+    return before // every != after // every
+
+
+class Recorder:
+    """The run directory's files, for every learner and loop: ``config.yaml``, TensorBoard, ``eval.csv``,
+    ``summary.json``, and evaluation on the shared seeds.
+
+    :param cfg: the resolved configuration.
+    :param run_dir: the run directory.
+    :param purge_step: on resume, TensorBoard events after this step are dropped (they are written again).
+    """
+
+    def __init__(self, cfg: Config, run_dir: Path, purge_step: int | None = None) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.cfg, self.run_dir = cfg, run_dir
+        run_dir.mkdir(parents=True, exist_ok=True)
+        meta = {"version": __version__, "git_revision": git_revision()}
+        _atomic_write(run_dir / "config.yaml", dump_config(cfg) + yaml.safe_dump({"meta": meta}, sort_keys=False))
+        self.writer = SummaryWriter(str(run_dir), purge_step=purge_step)
+        if purge_step is None:
+            self.writer.add_text("hyperparameters", hyperparameter_table(cfg))
+
+    def stats(self, stats: Stats, step: int) -> None:
+        """Log a learner's named statistics as they come (``losses/...``, ``charts/...``)."""
+        for name, value in stats.items():
+            self.writer.add_scalar(name, float(value), step)
+
+    def episodes(self, returns: list[float], totals: list[dict[str, float]], step: int) -> None:
+        """Training episodes that ended at ``step`` (their mean when several ended together)."""
+        if not returns:
+            return
+        self.writer.add_scalar("charts/episodic_return", float(np.mean(returns)), step)
+        for key, tag in (("energy_J", "episodic_energy_J"), ("outage_rate", "outage_rate"),
+                         ("deadline_violation_rate", "deadline_violation_rate")):  # fmt: skip
+            vals = [t[key] for t in totals if key in t]
+            if vals:
+                self.writer.add_scalar(f"charts/{tag}", float(np.mean(vals)), step)
+
+    def evaluate(self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int,
+                 wall_s: float) -> dict[str, float]:  # fmt: skip
+        """Evaluate ``policy`` deterministically on seeds ``eval_seed + i``; append the row, write ``eval.csv``."""
+        run = self.cfg.run
+        seeds = [run.eval_seed + i for i in range(run.eval_episodes)]
+        summ = summarise(evaluate_policy(make_env, policy, seeds))
+        rows.append({"step": step, "wall_s": wall_s} | summ)
+        self.writer.add_scalar("eval/return", summ["return_mean"], step)
+        if "energy_J_mean" in summ:
+            self.writer.add_scalar("eval/energy_J", summ["energy_J_mean"], step)
+            self.writer.add_scalar("eval/outage_rate", summ["outage_rate_mean"], step)
+            self.writer.add_scalar("eval/deadline_violation_rate", summ["deadline_violation_rate_mean"], step)
+        lines = [",".join(EVAL_FIELDS)] + [",".join(_fmt(r.get(k, float("nan"))) for k in EVAL_FIELDS) for r in rows]
+        _atomic_write(self.run_dir / "eval.csv", "\n".join(lines) + "\n")
+        return summ
+
+    def export(self, policy_file: dict[str, Any]) -> None:
+        """The trained policy as weights-only data (``actor.pt``)."""
+        torch.save(policy_file | {"config": config_to_dict(self.cfg)}, self.run_dir / "actor.pt")
+
+    def summary(self, fields: dict[str, Any], rows: list[dict[str, float]]) -> dict[str, Any]:
+        """``summary.json``: the run's facts and its final evaluation."""
+        cfg = self.cfg
+        final = rows[-1] if rows else {}
+        summary = {"algo": cfg.run.algo, "env": cfg.run.env, "scheme": cfg.scenario.scheme,
+                   "num_users": cfg.scenario.num_users, "seed": cfg.run.seed, "num_envs": cfg.run.num_envs,
+                   "eval_episodes": cfg.run.eval_episodes} | fields  # fmt: skip
+        summary |= {k: v for k, v in final.items() if k not in ("step", "wall_s", "episodes")}
+        _atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+        return summary
+
+    def close(self) -> None:
+        self.writer.flush()
+        self.writer.close()
+
+
 class Trainer:
-    """Runs one learner on one env for ``run.total_steps`` steps, resumable.
+    """Runs one off-policy learner of the registry for ``run.total_steps`` environment steps, resumable.
 
     :param cfg: the resolved configuration.
     :param run_dir: where the run's files go.
-    :param make_env_fn: builds the env (default: ``make_env(cfg)``).
     """
 
-    def __init__(self, cfg: Config, run_dir: str | Path, make_env_fn: Callable[[], gym.Env] | None = None) -> None:
+    def __init__(self, cfg: Config, run_dir: str | Path) -> None:
         self.cfg = cfg
         self.run_dir = Path(run_dir)
-        self.make_env = make_env_fn or (lambda: make_env(cfg))
         run = cfg.run
+        self.spec = algo_spec(run.algo)
+        if self.spec.kind != "off_policy":
+            raise ConfigError(f"run.algo: {run.algo!r} brings its own rollout loop; train it with marl_mec.experiments.train.train")
+        self.hp = hyperparameters(run)
         if run.threads:
             torch.set_num_threads(run.threads)
         self.device = resolve_device(run.device)
-        self.env = self.make_env()
-        obs_space, act_space = self.env.observation_space, self.env.action_space
+        self.collector = make_collector(cfg)
+        obs_space, act_space = self.collector.observation_space, self.collector.action_space
         if not isinstance(act_space, gym.spaces.Box) or not isinstance(obs_space, gym.spaces.Box):
-            raise ValueError("REDQ needs Box observation and action spaces")
+            raise ConfigError(f"run.env: {run.algo} needs Box observation and action spaces")
         self.obs_dim, self.act_dim = int(np.prod(obs_space.shape)), int(np.prod(act_space.shape))
-        self.learner = REDQ(self.obs_dim, self.act_dim, run.redq, self.device, seed=run.seed)
-        self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, run.redq.buffer_size, self.device)
+        self.learner = self._new_learner()
+        self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, self.hp.buffer_size, self.device)
         self.policy = ActorPolicy(self.learner.actor, act_space, self.device)
         self.rng = np.random.default_rng(run.seed)
-        self.episode_log = EpisodeLog()
         self.state = LoopState()
         self.obs: np.ndarray | None = None
         self._signal: int | None = None
 
+    def _new_learner(self) -> Learner:
+        assert self.spec.build is not None
+        return self.spec.build(self.obs_dim, self.act_dim, self.hp, self.device, self.cfg.run.seed,
+                               self.collector.agent_layout())  # fmt: skip
+
+    def make_eval_env(self) -> gym.Env:
+        return make_env(self.cfg)
+
     # ------------------------------------------------------------------------------------- checkpoint
     def _payload(self) -> dict[str, Any]:
         return {
-            "format": 2, "version": __version__, "config": config_to_dict(self.cfg),
+            "format": 2, "version": __version__, "config": config_to_dict(self.cfg), "algo": self.cfg.run.algo,
             "obs_dim": self.obs_dim, "act_dim": self.act_dim,
             "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
             "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
             "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
-            "env": env_state(self.env, self.episode_log), "obs": to_tensors(self.obs),
+            "env": self.collector.state_dict(), "obs": to_tensors(self.obs),
             "loop": to_tensors(self.state.__dict__.copy()),
         }  # fmt: skip
 
@@ -161,22 +269,25 @@ class Trainer:
         except (KeyError, TypeError, ConfigError) as exc:
             raise CheckpointError(f"checkpoint {path} has no readable run configuration: {exc}") from None
         mine = self.cfg
-        if theirs.scenario != mine.scenario or theirs.run.redq != mine.run.redq or theirs.run.env != mine.run.env:
+        section = self.spec.section
+        same = (theirs.scenario == mine.scenario and theirs.run.algo == mine.run.algo and theirs.run.env == mine.run.env
+                and theirs.run.num_envs == mine.run.num_envs
+                and getattr(theirs.run, section) == getattr(mine.run, section))  # fmt: skip
+        if not same:
             mine_flat = _flat(config_to_dict(mine))
             diff = [k for k, v in _flat(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
-            allowed = {"run.total_steps", "run.device", "run.threads", "run.progress", "run.eval_every", "run.log_every",
-                       "run.checkpoint_every"}  # fmt: skip
-            diff = [k for k in diff if k not in allowed]
+            diff = [k for k in diff if k not in RESUMABLE_CHANGES]
             raise CheckpointError(f"checkpoint {path} belongs to another configuration (differs in {', '.join(diff)})")
         if dims != (self.obs_dim, self.act_dim):
             raise CheckpointError(f"checkpoint {path}: dimensions {dims[0]}/{dims[1]} differ")
-        log = EpisodeLog()
         obs = to_arrays(payload.get("obs"))
-        env = restore_env(self.make_env, payload.get("env", {}), obs, log)
+        if not isinstance(obs, np.ndarray) or obs.shape != (self.collector.num_envs, self.obs_dim):
+            raise CheckpointError(f"checkpoint {path}: no observation batch of shape ({self.collector.num_envs}, {self.obs_dim})")
+        collector = restore_collector(lambda: make_collector(self.cfg), payload.get("env", {}), obs)
         try:
-            learner = REDQ(self.obs_dim, self.act_dim, self.cfg.run.redq, self.device, seed=self.cfg.run.seed)
+            learner = self._new_learner()
             learner.load_state_dict(payload["learner"])
-            buffer = ReplayBuffer(self.obs_dim, self.act_dim, self.cfg.run.redq.buffer_size, self.device)
+            buffer = ReplayBuffer(self.obs_dim, self.act_dim, self.hp.buffer_size, self.device)
             buffer.load_state_dict(payload["buffer"])
             rng = generator_from_state(payload["numpy_rng"])
             loop = LoopState(**payload["loop"])
@@ -184,36 +295,16 @@ class Trainer:
             if not (isinstance(torch_rng, torch.Tensor) and torch_rng.dtype == torch.uint8):
                 raise TypeError("torch_rng is not a byte tensor")
         except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-            env.close()
+            collector.close()
             raise CheckpointError(f"checkpoint {path} does not fit this run: {exc}") from None
         # Everything loaded: only now replace the live objects.
-        self.env.close()
-        self.env, self.learner, self.buffer, self.episode_log = env, learner, buffer, log
-        self.policy = ActorPolicy(self.learner.actor, self.env.action_space, self.device)
+        self.collector.close()
+        self.collector, self.learner, self.buffer = collector, learner, buffer
+        self.policy = ActorPolicy(self.learner.actor, self.collector.action_space, self.device)
         self.rng, self.obs, self.state = rng, obs, loop
         torch.set_rng_state(torch_rng)
         if payload.get("cuda_rng") is not None and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(payload["cuda_rng"])
-
-    # ------------------------------------------------------------------------------------------- files
-    def _write_config(self) -> None:
-        meta = {"version": __version__, "git_revision": git_revision()}
-        text = dump_config(self.cfg) + yaml.safe_dump({"meta": meta}, sort_keys=False)
-        _atomic_write(self.run_dir / "config.yaml", text)
-
-    def _write_eval_csv(self) -> None:
-        lines = [",".join(EVAL_FIELDS)]
-        for row in self.state.eval_rows:
-            lines.append(",".join(_fmt(row.get(k, float("nan"))) for k in EVAL_FIELDS))
-        _atomic_write(self.run_dir / "eval.csv", "\n".join(lines) + "\n")
-
-    def evaluate(self) -> dict[str, float]:
-        run = self.cfg.run
-        seeds = [run.eval_seed + i for i in range(run.eval_episodes)]
-        self.learner.actor.eval()
-        rows = evaluate_policy(self.make_env, self.policy, seeds)
-        self.learner.actor.train()
-        return summarise(rows)
 
     # -------------------------------------------------------------------------------------------- loop
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
@@ -221,26 +312,26 @@ class Trainer:
 
     def run(self, resume: Path | None = None) -> dict[str, Any]:
         """Train to ``run.total_steps``; returns the summary (also written to ``summary.json``)."""
-        from torch.utils.tensorboard import SummaryWriter
         from tqdm import tqdm
 
-        cfg, run, redq = self.cfg, self.cfg.run, self.cfg.run.redq
+        run, hp = self.cfg.run, self.hp
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if resume is not None:
             self.restore(resume)
-        self._write_config()
         st = self.state
-        writer = SummaryWriter(str(self.run_dir), purge_step=st.step if resume is not None else None)
+        rec = Recorder(self.cfg, self.run_dir, purge_step=st.step if resume is not None else None)
+        B = self.collector.num_envs
         if resume is None:
-            writer.add_text("hyperparameters", hyperparameter_table(cfg))
-            self.obs, _ = self.episode_log.reset(self.env, run.seed)
-        env, learner, buffer, log = self.env, self.learner, self.buffer, self.episode_log
-        low, high = env.action_space.low, env.action_space.high
+            self.obs = self.collector.reset(seed=run.seed)
+            st.ep_return = [0.0] * B
+        collector, learner, buffer = self.collector, self.learner, self.buffer
+        space = collector.action_space
+        low, high = space.low, space.high
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         bar = tqdm(total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True)
         t_start, step_at_start = time.perf_counter(), st.step
         wall_at_start = st.wall_s
-        stats: TrainStats | None = None
+        stats: Stats | None = None
         sps_t, sps_step = time.perf_counter(), st.step
         try:
             while st.step < run.total_steps:
@@ -249,84 +340,71 @@ class Trainer:
                     path = self.checkpoint()
                     raise TrainingInterrupted(self._signal, st.step, path)
                 obs = self.obs
-                if st.step < redq.random_steps:
-                    a_env = self.rng.uniform(low, high)
+                if st.step < hp.random_steps:
+                    a_env = self.rng.uniform(low, high, size=(B, *low.shape))
                 else:
                     a_env = self.policy.act(obs, deterministic=False)
-                next_obs, reward, terminated, truncated, info = log.step(env, a_env)
-                buffer.add(obs, self.policy.from_env(a_env), float(reward), next_obs, bool(terminated))
-                st.ep_return += float(reward)
-                st.step += 1
+                out = collector.step(a_env)
+                buffer.add_batch(obs, self.policy.from_env(a_env), out.reward, out.next_obs, out.terminated)
+                st.ep_return = [g + float(r) for g, r in zip(st.ep_return, out.reward, strict=True)]
+                before, st.step = st.step, st.step + B
                 step = st.step
-                if terminated or truncated:
-                    st.episodes += 1
-                    writer.add_scalar("charts/episodic_return", st.ep_return, step)
-                    ep = info.get("episode_totals", {})
-                    for key, tag in (("energy_J", "episodic_energy_J"), ("outage_rate", "outage_rate"),
-                                     ("deadline_violation_rate", "deadline_violation_rate")):  # fmt: skip
-                        if key in ep:
-                            writer.add_scalar(f"charts/{tag}", ep[key], step)
-                    st.ep_return = 0.0
-                    next_obs, _ = log.reset(env)
-                self.obs = next_obs
-                if step > redq.random_steps and buffer.size >= redq.batch_size:
-                    stats = learner.train(buffer)
-                if step % run.log_every == 0:
+                if out.done.any():
+                    ended = np.flatnonzero(out.done)
+                    st.episodes += len(ended)
+                    rec.episodes([st.ep_return[b] for b in ended], out.totals, step)
+                    for b in ended:
+                        st.ep_return[b] = 0.0
+                self.obs = out.obs
+                if step > hp.random_steps and buffer.size >= hp.batch_size:
+                    for _ in range(B):  # UTD is per environment step: B of them were just taken
+                        stats = learner.update(buffer)
+                if crossed(before, step, run.log_every):
                     now = time.perf_counter()
                     sps = (step - sps_step) / max(now - sps_t, 1e-9)
                     sps_t, sps_step = now, step
-                    writer.add_scalar("charts/SPS", sps, step)
+                    rec.writer.add_scalar("charts/SPS", sps, step)
                     if stats is not None:
-                        writer.add_scalar("losses/critic", stats.critic_loss, step)
-                        writer.add_scalar("losses/actor", stats.actor_loss, step)
-                        writer.add_scalar("losses/alpha", stats.alpha_loss, step)
-                        writer.add_scalar("charts/alpha", stats.alpha, step)
-                        writer.add_scalar("losses/q_mean", stats.q_mean, step)
-                        writer.add_scalar("losses/log_prob", stats.log_prob, step)
+                        rec.stats(stats, step)
                     bar.set_postfix(SPS=f"{sps:.0f}", eval_J=f"{st.last_eval_energy:.3g}", refresh=False)
-                if step % run.eval_every == 0 or step == run.total_steps:
-                    summ = self.evaluate()
+                if crossed(before, step, run.eval_every) or step >= run.total_steps:
                     st.wall_s = wall_at_start + time.perf_counter() - t_start
-                    row = {"step": step, "wall_s": st.wall_s} | summ
-                    st.eval_rows.append(row)
+                    learner.actor.eval()
+                    summ = rec.evaluate(self.policy, self.make_eval_env, st.eval_rows, step, st.wall_s)
+                    learner.actor.train()
                     st.last_eval_energy = summ.get("energy_J_mean", summ["return_mean"])
-                    writer.add_scalar("eval/return", summ["return_mean"], step)
-                    if "energy_J_mean" in summ:
-                        writer.add_scalar("eval/energy_J", summ["energy_J_mean"], step)
-                        writer.add_scalar("eval/outage_rate", summ["outage_rate_mean"], step)
-                        writer.add_scalar("eval/deadline_violation_rate", summ["deadline_violation_rate_mean"], step)
-                    self._write_eval_csv()
                     bar.set_postfix(eval_J=f"{st.last_eval_energy:.3g}", refresh=False)
-                if step % run.checkpoint_every == 0:
+                if crossed(before, step, run.checkpoint_every):
                     st.wall_s = wall_at_start + time.perf_counter() - t_start
                     self.checkpoint()
-                bar.update(1)
+                bar.update(step - before)
         finally:
             bar.close()
-            writer.flush()
-            writer.close()
+            rec.close()
             for s, h in old_handlers.items():
                 signal.signal(s, h)
         st.wall_s = wall_at_start + time.perf_counter() - t_start
         self.checkpoint()
-        torch.save({"actor": learner.actor.state_dict(), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
-                    "config": config_to_dict(cfg)}, self.run_dir / "actor.pt")  # fmt: skip
-        final = st.eval_rows[-1] if st.eval_rows else {}
-        summary = {
-            "algo": run.algo, "env": run.env, "scheme": cfg.scenario.scheme, "num_users": cfg.scenario.num_users,
-            "seed": run.seed, "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
+        rec.export(learner.export())
+        return rec.summary({
+            "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
             "steps_this_session": st.step - step_at_start, "threads": torch.get_num_threads(),
-            "device": str(self.device), "eval_episodes": run.eval_episodes,
-            "actor_checksum": params_checksum(learner.actor), "critic_updates": learner.updates,
-        } | {k: v for k, v in final.items() if k not in ("step", "wall_s", "episodes")}  # fmt: skip
-        _atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-        return summary
+            "device": str(self.device), "actor_checksum": params_checksum(learner.actor),
+            "critic_updates": learner.updates,
+        }, st.eval_rows)  # fmt: skip
 
 
-def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None,
-          make_env_fn: Callable[[], gym.Env] | None = None) -> dict[str, Any]:  # fmt: skip
-    """Train (or resume) a run; see ``Trainer``."""
-    trainer = Trainer(cfg, run_dir, make_env_fn)
+def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) -> dict[str, Any]:
+    """Train (or resume) a run of ``run.algo``: the shared off-policy loop, or an SB3 learner's own rollout loop
+    on the same recorder and evaluator."""
+    if algo_spec(cfg.run.algo).kind == "sb3":
+        from marl_mec.experiments.sb3 import train_sb3
+
+        if resume is not None:
+            raise ConfigError(f"--resume: {cfg.run.algo} runs are not resumable (SB3's rollout state is not "
+                              "checkpointed); start the run again")  # fmt: skip
+        return train_sb3(cfg, Path(run_dir))
+    trainer = Trainer(cfg, run_dir)
     return trainer.run(Path(resume) if resume is not None else None)
 
 
