@@ -80,15 +80,16 @@ def load_policy_file(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise CheckpointError(f"{str(path)!r} does not exist (the run has not finished; resume it first)")
     saved = load_weights_only(path, path)
+    sizes = ("obs_width", "act_width", "hidden", "layers") if isinstance(saved, dict) and saved.get("kind") else ("obs_dim", "act_dim")
     ok = (
         isinstance(saved, dict) and isinstance(saved.get("actor"), dict)
         and all(isinstance(v, torch.Tensor) for v in saved["actor"].values())
-        and all(isinstance(saved.get(k), int) and saved[k] > 0 for k in ("obs_dim", "act_dim"))
+        and all(isinstance(saved.get(k), int) and saved[k] > 0 for k in sizes)
     )  # fmt: skip
     if not ok:
         keys = sorted(saved) if isinstance(saved, dict) else type(saved).__name__
         raise CheckpointError(f"{str(path)!r} is not a marl-mec policy file: expected the keys actor (a dict of "
-                              f"tensors), obs_dim and act_dim (positive ints); found {keys}")  # fmt: skip
+                              f"tensors) and {', '.join(sizes)} (positive ints); found {keys}")  # fmt: skip
     return saved
 
 

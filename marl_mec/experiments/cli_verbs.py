@@ -96,10 +96,9 @@ def _run_config(run_dir: Path) -> Any:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from marl_mec.algos.policy import ActorPolicy, RandomPolicy
-    from marl_mec.algos.actors import actor_from_export
+    from marl_mec.algos.policy import RandomPolicy
     from marl_mec.experiments.checkpoint import CheckpointError, load_policy_file
-    from marl_mec.experiments.evaluate import evaluate_policy, summarise
+    from marl_mec.experiments.evaluate import evaluate_policy, policy_from_file, summarise
     from marl_mec.experiments.train import make_env
 
     run_dir = Path(args.run_dir)
@@ -111,20 +110,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         overrides.append(f"scenario.jitter_std_m={args.jitter}")
     cfg = cfg.with_overrides(overrides) if overrides else cfg
     actor_path = run_dir / "actor.pt"
+    env = make_env(cfg)
     try:
         saved = load_policy_file(actor_path)
-        actor = actor_from_export(saved)
+        trained = policy_from_file(saved, env)
     except CheckpointError as exc:
         raise ConfigError(str(exc)) from None
     except (RuntimeError, KeyError, TypeError, ValueError) as exc:  # weights or spec of other shapes than described
         raise ConfigError(f"{str(actor_path)!r} does not fit the run's config: {str(exc).splitlines()[0]}") from None
-    env = make_env(cfg)
-    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
-        raise ConfigError(
-            f"the overrides change the spaces to {env.observation_space.shape}/{env.action_space.shape}; "
-            f"the actor was trained on ({saved['obs_dim']},)/({saved['act_dim']},)"
-        )
-    policy = ActorPolicy(actor, env.action_space) if args.policy == "actor" else RandomPolicy(env.action_space, seed=0)
+    policy = trained if args.policy == "actor" else RandomPolicy(env.action_space, seed=0)
     episodes = args.episodes or cfg.run.eval_episodes
     seeds = [cfg.run.eval_seed + i for i in range(episodes)]
     rows = evaluate_policy(lambda: make_env(cfg), policy, seeds)
@@ -166,7 +160,10 @@ def _cmd_bench_redq(args: argparse.Namespace) -> int:
 def add_verbs(verbs: Any) -> None:
     tr = verbs.add_parser("train", help="train a learner; writes a run directory (TensorBoard, CSV, checkpoints)")
     add_config_args(tr)
-    tr.add_argument("--algo", choices=["redq"], default=None)
+    from marl_mec.algos.registry import ALGOS
+
+    tr.add_argument("--algo", choices=list(ALGOS), default=None,
+                    help="; ".join(f"{a.name}: {a.doc}" for a in ALGOS.values()))  # fmt: skip
     tr.add_argument("--total-steps", type=int_at_least("--total-steps", 1), default=None)
     tr.add_argument("--seed", type=int_at_least("--seed", 0), default=None)
     tr.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None)
@@ -187,9 +184,33 @@ def add_verbs(verbs: Any) -> None:
     ev.add_argument("--out", default=None, help="file stem inside the run dir")
     ev.set_defaults(func=_cmd_evaluate)
 
+    from marl_mec.experiments.compare import PROFILES
+
+    cmp = verbs.add_parser("compare", help="compare learners side by side")
+    cmp_verbs = cmp.add_subparsers(dest="what", metavar="WHAT")
+    cmp_verbs.required = True
+    cf = cmp_verbs.add_parser("formulations", help="single-agent REDQ vs MA-REDQ vs IPPO, S seeds each, one budget")
+    cf.add_argument("--profile", choices=list(PROFILES), default="smoke",
+                    help="smoke: CI plumbing; quick: K = 15, 8,000 steps, G = 5, 3 seeds; paper: 40,000 steps, G = 20, 5 seeds")
+    cf.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per method")
+    cf.add_argument("--out", default=None, help="default runs/compare_{profile}; finished runs in it are reused")
+    cf.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel runs (default: cores)")
+    cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
+    cf.set_defaults(func=_cmd_compare)
+
     pl = verbs.add_parser("plot", help="figures of a run (PNG and PDF): the evaluation curve with reference lines")
     pl.add_argument("run_dir")
     pl.set_defaults(func=_cmd_plot)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from marl_mec.experiments.compare import compare_formulations
+
+    out = args.out or f"runs/compare_{args.profile}"
+    result = compare_formulations(args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config)
+    print((Path(out) / "table.md").read_text())
+    print(f"figures and tables in {out} (curves.png/.pdf, table.csv, table.md)", file=sys.stderr)
+    return 0 if result["rows"] else 1
 
 
 def add_bench_verbs(bench_verbs: Any) -> None:

@@ -1,0 +1,182 @@
+"""``marl-mec compare formulations``: the single-agent and multi-agent formulations side by side.
+
+Single-agent REDQ (the paper's MDP), multi-agent REDQ (decentralised actors, one centralised critic ensemble)
+and shared-policy PPO (``ippo``) on one scenario and one budget in environment steps, S training seeds each,
+evaluated on the same seeds; uniform random actions on those seeds as the floor. Runs already finished in
+``--out`` are reused, so an interrupted comparison resumes.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import json
+import multiprocessing
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from marl_mec.config import Config, load_config
+from marl_mec.experiments.evaluate import mean_ci95
+
+METHODS = ("redq", "ma-redq", "ippo")
+LABELS = {"redq": "REDQ (single agent)", "ma-redq": "MA-REDQ (CTDE)", "ippo": "IPPO (shared PPO)", "random": "uniform random"}
+
+# Each profile: the shared scenario/run settings, then each learner's own. Budgets are environment steps.
+PROFILES: dict[str, dict[str, Any]] = {
+    "smoke": {  # CI: the plumbing, in about a minute
+        "seeds": 2,
+        "common": ["scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=300", "run.eval_every=150",
+                   "run.eval_episodes=2", "run.checkpoint_every=100000", "run.log_every=50"],
+        "redq": ["redq.random_steps=100", "redq.utd_ratio=1", "redq.batch_size=32", "redq.hidden_sizes=32",
+                 "redq.num_critics=3", "redq.buffer_size=1000"],
+        "ma-redq": ["ma_redq.random_steps=100", "ma_redq.utd_ratio=1", "ma_redq.batch_size=32",
+                    "ma_redq.hidden_sizes=32", "ma_redq.num_critics=3", "ma_redq.buffer_size=1000"],
+        "ippo": ["ippo.n_steps=16", "ippo.batch_size=64", "ippo.n_epochs=2", "ippo.hidden_sizes=32", "ippo.copies=2"],
+    },
+    "quick": {  # the paper scenario (K = 15), 8,000 steps, G = 5: about 30 minutes on a 2-core machine
+        "seeds": 3,
+        "common": ["run.total_steps=8000", "run.eval_every=1000", "run.eval_episodes=5", "run.checkpoint_every=2000",
+                   "run.log_every=500"],
+        "redq": ["redq.random_steps=1000", "redq.utd_ratio=5"],
+        "ma-redq": ["ma_redq.random_steps=1000", "ma_redq.utd_ratio=5"],
+        "ippo": ["ippo.n_steps=128", "ippo.copies=4"],
+    },
+    "paper": {  # the paper's budget: 40,000 steps, G = 20, 5 seeds (a cluster or a GPU)
+        "seeds": 5,
+        "common": ["run.total_steps=40000", "run.eval_every=2000", "run.eval_episodes=10"],
+        "redq": [],
+        "ma-redq": [],
+        "ippo": [],
+    },
+}  # fmt: skip
+
+
+def run_config(profile: str, method: str, seed: int, base: str | Path | None = None) -> Config:
+    p = PROFILES[profile]
+    return load_config(base, [*p["common"], *p[method], f"run.algo={method}", f"run.seed={seed}", "run.progress=false",
+                              "run.threads=1"])  # fmt: skip
+
+
+def _train_one(args: tuple[str, str, int, str, str | None]) -> dict[str, Any]:
+    profile, method, seed, run_dir, base = args
+    import torch
+
+    from marl_mec.experiments.train import train
+
+    torch.set_num_threads(1)
+    return train(run_config(profile, method, seed, base), run_dir)
+
+
+def _random_reference(cfg: Config) -> dict[str, float]:
+    from marl_mec.algos.policy import RandomPolicy
+    from marl_mec.envs import MecEnv
+    from marl_mec.experiments.evaluate import evaluate_policy, summarise
+
+    env = MecEnv(cfg.scenario)
+    seeds = [cfg.run.eval_seed + i for i in range(cfg.run.eval_episodes)]
+    return summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(env.action_space, seed=0), seeds))
+
+
+def compare_formulations(profile: str = "smoke", seeds: int | None = None, out: str | Path = "runs/compare",
+                         workers: int | None = None, base: str | Path | None = None) -> dict[str, Any]:  # fmt: skip
+    """Train every method for every seed (reusing finished runs), then write ``curves.png``/``.pdf``,
+    ``table.csv`` and ``table.md`` into ``out``; returns the table rows."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    n_seeds = seeds or PROFILES[profile]["seeds"]
+    jobs = [(profile, m, s, str(out / f"{m}_seed{s}"), None if base is None else str(base))
+            for m in METHODS for s in range(n_seeds)]  # fmt: skip
+    todo = [j for j in jobs if not (Path(j[3]) / "summary.json").is_file()]
+    for j in todo:  # an interrupted run left a partial directory: start it again
+        d = Path(j[3])
+        if d.exists():
+            import shutil
+
+            shutil.rmtree(d)
+    workers = workers or max(1, min(len(todo), os.cpu_count() or 1))
+    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="run", desc=f"compare {profile}") as bar:
+        if workers == 1:
+            for j in todo:
+                _train_one(j)
+                bar.update(1)
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+                for fut in cf.as_completed([pool.submit(_train_one, j) for j in todo]):
+                    fut.result()
+                    bar.update(1)
+    rows = table(out, n_seeds, profile, base)
+    curves(out, n_seeds)
+    return {"profile": profile, "seeds": n_seeds, "rows": rows}
+
+
+def _summaries(out: Path, method: str, n_seeds: int) -> list[dict[str, Any]]:
+    return [json.loads((out / f"{method}_seed{s}" / "summary.json").read_text()) for s in range(n_seeds)]
+
+
+def table(out: Path, n_seeds: int, profile: str, base: str | Path | None = None) -> list[dict[str, Any]]:
+    """Final energy (mean and 95% interval over training seeds), violation rates and wall time per method."""
+    rows = []
+    for m in METHODS:
+        ss = _summaries(out, m, n_seeds)
+        e, h = mean_ci95([s["energy_J_mean"] for s in ss])
+        rows.append({"method": m, "seeds": n_seeds, "energy_J_mean": e, "energy_J_ci95": h,
+                     "deadline_violation_rate": float(np.mean([s["deadline_violation_rate_mean"] for s in ss])),
+                     "outage_rate": float(np.mean([s["outage_rate_mean"] for s in ss])),
+                     "wall_s_mean": float(np.mean([s["wall_s"] for s in ss])), "steps": ss[0]["steps"]})  # fmt: skip
+    ref = _random_reference(run_config(profile, "redq", 0, base))
+    rows.append({"method": "random", "seeds": 1, "energy_J_mean": ref["energy_J_mean"], "energy_J_ci95": ref["energy_J_ci95"],
+                 "deadline_violation_rate": ref["deadline_violation_rate_mean"], "outage_rate": ref["outage_rate_mean"],
+                 "wall_s_mean": 0.0, "steps": 0})  # fmt: skip
+    with open(out / "table.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| method | final energy (J), mean ± 95% CI over seeds | vs random | deadline violations | outage | wall time / run |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    floor = rows[-1]["energy_J_mean"]
+    for r in rows:
+        ci = f" ± {r['energy_J_ci95']:.2f}" if r["method"] != "random" else f" ± {r['energy_J_ci95']:.2f} (over episodes)"
+        lines.append(f"| {LABELS[r['method']]} | {r['energy_J_mean']:.2f}{ci} | {r['energy_J_mean'] / floor:.2f}× | "
+                     f"{100 * r['deadline_violation_rate']:.1f}% | {100 * r['outage_rate']:.1f}% | {r['wall_s_mean']:.0f} s |")  # fmt: skip
+    steps = rows[0]["steps"]
+    (out / "table.md").write_text(f"Profile `{profile}`: {steps:,} environment steps per run, {n_seeds} training seeds "
+                                  f"per method, evaluation on the same {run_config(profile, 'redq', 0, base).run.eval_episodes} "
+                                  "seeds.\n\n" + "\n".join(lines) + "\n")  # fmt: skip
+    return rows
+
+
+def curves(out: Path, n_seeds: int) -> list[Path]:
+    """Evaluation energy against environment steps: mean and 95% band over training seeds, per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from marl_mec.experiments.train import read_eval_csv
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    for i, m in enumerate(METHODS):
+        runs = [read_eval_csv(out / f"{m}_seed{s}" / "eval.csv") for s in range(n_seeds)]
+        steps = [r["step"] for r in runs[0]]
+        stats = [mean_ci95([run[j]["energy_J_mean"] for run in runs if j < len(run)]) for j in range(len(steps))]
+        mean = np.array([s[0] for s in stats])
+        half = np.array([s[1] for s in stats])
+        ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=f"{LABELS[m]} ({n_seeds} seeds)")
+        ax.fill_between(steps, mean - half, mean + half, color=f"C{i}", alpha=0.2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("total user energy per episode (J)")
+    ax.set_title("single- vs multi-agent formulations (mean, 95% band over seeds)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths = [out / "curves.png", out / "curves.pdf"]
+    for p in paths:
+        fig.savefig(p)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,166 @@
+"""Agent groups in the core, decentralised actors, the centralised critic, and multi-agent REDQ on the loop."""
+
+import numpy as np
+import pytest
+import torch
+
+from marl_mec.algos.registry import ALGOS, ma_actor_spec
+from marl_mec.algos.redq import REDQ
+from marl_mec.config import ALGOS as CONFIG_ALGOS
+from marl_mec.config import ConfigError, load_config
+from marl_mec.envs import MecCore, MecEnv, parallel_env
+from marl_mec.experiments.train import read_eval_csv, train
+
+SMALL = dict(num_users=3, num_slots=10)
+
+
+def test_registry_is_the_config_choices():
+    assert tuple(ALGOS) == CONFIG_ALGOS
+    cfg = load_config(None)
+    for spec in ALGOS.values():
+        assert hasattr(cfg.run, spec.section)
+
+
+def test_bare_key_of_two_sections_is_an_error():
+    with pytest.raises(ConfigError, match=r"run\.redq\.utd_ratio and run\.ma_redq\.utd_ratio"):
+        load_config(None, ["utd_ratio=3"])
+    assert load_config(None, ["ma_redq.utd_ratio=3"]).run.ma_redq.utd_ratio == 3
+
+
+def test_group_index_map_against_joint_action():
+    par = parallel_env(**SMALL)
+    par.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = {a: rng.random(par.action_space(a).shape) for a in par.agents}
+    flat, _ = par.joint_action(actions)
+    idx = par.core.action_index
+    np.testing.assert_array_equal(flat[idx["uav"][0]], actions["uav_0"])
+    for k in range(3):
+        np.testing.assert_array_equal(flat[idx["user"][k]], actions[f"user_{k}"])  # (gamma, alpha)
+        assert flat[3 + 3 + 3 + k] == actions[f"user_{k}"][0] and flat[3 + 3 + k] == actions[f"user_{k}"][1]
+    assert sorted(np.concatenate([i.ravel() for i in idx.values()]).tolist()) == list(range(par.core.action_dim))
+
+
+def test_batched_group_observations_equal_the_parallel_envs():
+    core = MecCore(load_config(None, ["scenario.num_users=3", "scenario.num_slots=10"]).scenario, batch_size=3)
+    pars = [parallel_env(**SMALL) for _ in range(3)]
+    obs = [p.reset(seed=5 + i)[0] for i, p in enumerate(pars)]
+    core.reset([np.random.Generator(np.random.PCG64(5 + i)) for i in range(3)])  # what reset(seed=5 + i) draws from
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        uavs, users = core.observe_groups()
+        joint = core.observe("agents")
+        for i, p in enumerate(pars):
+            np.testing.assert_array_equal(uavs[i, 0], obs[i]["uav_0"])
+            for k in range(3):
+                np.testing.assert_array_equal(users[i, k], obs[i][f"user_{k}"])
+            lay = core.agent_layout()
+            np.testing.assert_array_equal(joint[i, : lay["state_dim"]], p.state())
+        acts = rng.random((3, core.action_dim))
+        core.step(core.split_flat_actions(acts))
+        for i, p in enumerate(pars):
+            obs[i] = p.step({a: acts[i][core.action_index["uav" if a.startswith("uav") else "user"][int(a.split("_")[1])]]
+                             for a in p.agents})[0]
+
+
+def ma_learner(share=True):
+    env = MecEnv(observation="agents", **SMALL)
+    lay = env.agent_layout()
+    cfg = load_config(None, ["ma_redq.hidden_sizes=16", "ma_redq.num_critics=3", f"ma_redq.share_user_actor={share}"])
+    spec = ma_actor_spec(lay, 16, 2, share)
+    return env, lay, REDQ(env.observation_space.shape[0], env.action_space.shape[0], cfg.run.ma_redq, seed=0,
+                          actor_spec=spec, critic_obs_dim=lay["state_dim"])
+
+
+@pytest.mark.parametrize("share", [True, False])
+def test_ctde_an_agents_action_depends_on_its_own_observation_only(share):
+    env, lay, learner = ma_learner(share)
+    obs, _ = env.reset(seed=0)
+    x = torch.as_tensor(obs, dtype=torch.float32)[None]
+    a0 = learner.act(x, deterministic=True)
+    idx = env.parallel.core.action_index
+    users = lay["groups"]["user"]
+    for j in range(3):  # perturb user j's observation: only user j's action moves
+        y = x.clone()
+        off = users["obs_offset"] + j * users["obs_dim"]
+        y[0, off : off + users["obs_dim"]] += 0.5
+        a1 = learner.act(y, deterministic=True)[0]
+        changed = set(np.flatnonzero((a1 != a0[0]).numpy()).tolist())
+        assert changed and changed <= set(idx["user"][j].tolist())
+    y = x.clone()  # perturb the UAV's observation (and the critic's state): no user action moves
+    y[0, : lay["state_dim"] + lay["groups"]["uav"]["obs_dim"]] += 0.5
+    a1 = learner.act(y, deterministic=True)[0]
+    assert set(np.flatnonzero((a1 != a0[0]).numpy()).tolist()) <= set(idx["uav"][0].tolist())
+    assert learner.critic.layers[0].weight.shape[1] == lay["state_dim"] + env.action_space.shape[0]
+    assert lay["state_dim"] == 2 * 3 + 4 + 1 and env.action_space.shape[0] == 3 * 1 + 3 * 3
+    assert torch.equal(learner.target_entropy, -torch.tensor([6.0, 6.0]))  # -(3 + K) and -(2K)
+
+
+def test_independent_user_actors_are_one_stacked_ensemble():
+    _, _, learner = ma_learner(share=False)
+    user = learner.actor.groups["user"].net
+    assert user.mu.weight.shape == (3, 16, 2)  # [K users, hidden, act]
+    assert not any(isinstance(m, torch.nn.Linear) for m in user.modules())
+
+
+MA = ["run.algo=ma-redq", "scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=2", "run.log_every=20",
+      "run.progress=false", "ma_redq.random_steps=60", "ma_redq.utd_ratio=2", "ma_redq.batch_size=32",
+      "ma_redq.hidden_sizes=32", "ma_redq.buffer_size=1000", "ma_redq.num_critics=4"]
+
+
+def ma(steps, **kw):
+    return load_config(None, MA + [f"run.total_steps={steps}"] + [f"{k}={v}" for k, v in kw.items()])
+
+
+def eval_rows(d):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(d / "eval.csv")]
+
+
+def test_ma_redq_is_deterministic_and_resumes_exactly(tmp_path):
+    a = train(ma(1000, **{"run.eval_every": 500}), tmp_path / "a")
+    b = train(ma(1000, **{"run.eval_every": 500}), tmp_path / "b")
+    assert a["actor_checksum"] == b["actor_checksum"] and eval_rows(tmp_path / "a") == eval_rows(tmp_path / "b")
+    sets = {"run.eval_every": 100, "run.checkpoint_every": 150}
+    full = train(ma(300, **sets), tmp_path / "full")
+    train(ma(150, **sets), tmp_path / "part")
+    resumed = train(ma(300, **sets), tmp_path / "part", resume=tmp_path / "part")
+    assert resumed["actor_checksum"] == full["actor_checksum"]
+    assert [r for r in eval_rows(tmp_path / "part") if r["step"] != 150] == eval_rows(tmp_path / "full")
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(tmp_path / "a"))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    assert {"losses/actor_uav", "losses/actor_user", "charts/alpha_uav", "charts/alpha_user", "losses/critic",
+            "eval/energy_J"} <= tags
+
+
+def test_num_envs_collects_b_scenarios_a_step(tmp_path):
+    s = train(ma(400, **{"run.num_envs": 4, "run.eval_every": 200}), tmp_path / "b4")
+    assert s["steps"] == 400 and s["train_episodes"] == 40 and s["num_envs"] == 4
+    assert [r["step"] for r in read_eval_csv(tmp_path / "b4" / "eval.csv")] == [200, 400]
+    assert s["critic_updates"] == (400 - 60) * 2
+
+
+LEARN = ["run.algo=ma-redq", "scenario.num_users=3", "run.progress=false", "run.total_steps=3000",
+         "run.eval_every=3000", "run.eval_episodes=5", "run.checkpoint_every=100000", "ma_redq.random_steps=500",
+         "ma_redq.utd_ratio=2", "ma_redq.batch_size=128", "ma_redq.hidden_sizes=64", "ma_redq.num_critics=5",
+         "ma_redq.buffer_size=5000"]
+
+
+def test_ma_redq_learns_and_a_frozen_critic_does_not(tmp_path):
+    """K = 3: a CI-sized MA-REDQ run beats uniform random actions on the evaluation seeds by a clear margin;
+    the same run with a critic learning rate of 1e-12 does not reach that threshold."""
+    from marl_mec.algos.policy import RandomPolicy
+    from marl_mec.experiments.evaluate import evaluate_policy, summarise
+
+    cfg = load_config(None, LEARN)
+    env = MecEnv(cfg.scenario)
+    random_j = summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(env.action_space, 0),
+                                         [10_000 + i for i in range(5)]))["energy_J_mean"]
+    threshold = 0.8 * random_j
+    learned = train(cfg, tmp_path / "ok")
+    broken = train(load_config(None, LEARN + ["ma_redq.critic_lr=1e-12"]), tmp_path / "broken")
+    print(random_j, learned["energy_J_mean"], broken["energy_J_mean"])
+    assert learned["energy_J_mean"] < threshold < broken["energy_J_mean"]
