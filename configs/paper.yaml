@@ -52,7 +52,7 @@ scenario:
   randomize_layout: false  # redraw the user layout at every reset (observed)
   reward_scale: 10.0  # reward = -E_sum * penalties * scale (1/J) [[decision]]
 run:
-  algo: redq  # learner
+  algo: redq  # learner: redq | ma-redq | ippo (marl_mec.algos.registry)
   total_steps: 40000  # environment steps
   seed: 0  # run seed
   eval_every: 5000  # environment steps between evaluations
@@ -62,6 +62,7 @@ run:
   log_every: 1000  # environment steps between loss logs
   device: cpu  # torch device
   threads: 1  # torch threads (0 keeps torch's default)
+  num_envs: 1  # B, scenarios collected together from the batched core per step
   redq:
     num_critics: 10  # X, ensemble size [paper]
     num_target_min: 2  # Y, target critics in the min [paper]
@@ -78,3 +79,34 @@ run:
     init_alpha: 1.0  # initial entropy weight [[decision]]
     random_steps: 5000  # initial uniform-random steps [REDQ default [decision]]
     target_entropy_scale: 1.0  # target entropy = -scale * dim(A) [REDQ default]
+    precision: float32  # matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser)
+  ma_redq:
+    num_critics: 10  # X, ensemble size [paper]
+    num_target_min: 2  # Y, target critics in the min [paper]
+    utd_ratio: 20  # G, critic updates per environment step [REDQ default [decision]]
+    hidden_sizes: 128  # units per hidden layer [paper]
+    num_hidden_layers: 2  # hidden layers [paper]
+    discount: 0.9  # discount factor [paper]
+    buffer_size: 20000  # replay capacity (transitions) [paper]
+    batch_size: 256  # minibatch size [paper]
+    actor_lr: 0.0001  # actor Adam learning rate [paper]
+    critic_lr: 0.001  # critic Adam learning rate [paper]
+    alpha_lr: 0.001  # entropy weight learning rate [[decision]]
+    polyak: 0.995  # target averaging coefficient [REDQ default [decision]]
+    init_alpha: 1.0  # initial entropy weight [[decision]]
+    random_steps: 5000  # initial uniform-random steps [REDQ default [decision]]
+    target_entropy_scale: 1.0  # target entropy = -scale * dim(A) [REDQ default]
+    precision: float32  # matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser)
+    share_user_actor: true  # one user actor shared by all users, with a one-hot user index (false: K independent user actors, held as one stacked ensemble)
+  ippo:
+    learning_rate: 0.0003  # Adam learning rate [SB3 default]
+    n_steps: 128  # rollout length per agent and env copy (agent-steps) [[decision]]
+    batch_size: 256  # minibatch size (agent-steps) [[decision]]
+    n_epochs: 10  # epochs per rollout [SB3 default]
+    discount: 0.9  # discount factor [paper]
+    gae_lambda: 0.95  # GAE lambda [SB3 default]
+    clip_range: 0.2  # PPO clip range [SB3 default]
+    ent_coef: 0.0  # entropy bonus coefficient [SB3 default]
+    hidden_sizes: 128  # units per hidden layer (policy and value) [paper]
+    num_hidden_layers: 2  # hidden layers [paper]
+    copies: 4  # copies of the parallel env (SuperSuit concat_vec_envs)

@@ -1,11 +1,13 @@
 """Agent groups in the core, decentralised actors, the centralised critic, and multi-agent REDQ on the loop."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
 
-from marl_mec.algos.registry import ALGOS, ma_actor_spec
 from marl_mec.algos.redq import REDQ
+from marl_mec.algos.registry import ALGOS, ma_actor_spec
 from marl_mec.config import ALGOS as CONFIG_ALGOS
 from marl_mec.config import ConfigError, load_config
 from marl_mec.envs import MecCore, MecEnv, parallel_env
@@ -164,3 +166,53 @@ def test_ma_redq_learns_and_a_frozen_critic_does_not(tmp_path):
     broken = train(load_config(None, LEARN + ["ma_redq.critic_lr=1e-12"]), tmp_path / "broken")
     print(random_j, learned["energy_J_mean"], broken["energy_J_mean"])
     assert learned["energy_J_mean"] < threshold < broken["energy_J_mean"]
+
+
+IPPO = ["run.algo=ippo", "scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=300", "run.eval_every=150",
+        "run.eval_episodes=2", "run.progress=false", "ippo.n_steps=16", "ippo.batch_size=64", "ippo.n_epochs=2",
+        "ippo.hidden_sizes=32", "ippo.copies=2"]
+
+
+def test_shared_agent_policy_sees_what_supersuit_builds():
+    """The evaluator's IPPO policy pads and tags each agent's observation exactly as SuperSuit's wrappers do."""
+    from marl_mec.experiments.sb3 import SharedAgentPolicy, ippo_vec_env
+
+    cfg = load_config(None, IPPO)
+    vec, concat = ippo_vec_env(cfg, copies=1)
+    try:
+        ss_obs, _ = concat.reset(seed=4)
+        env = MecEnv(cfg.scenario, observation="agents")
+        joint, _ = env.reset(seed=4)
+        mine = SharedAgentPolicy(None, env.agent_layout()).agent_observations(joint[None])
+        np.testing.assert_allclose(mine, ss_obs, rtol=0, atol=1e-6)
+    finally:
+        vec.close()
+
+
+def test_ippo_trains_on_environment_steps_and_evaluates_from_its_file(tmp_path, capsys):
+    from marl_mec.cli import main
+
+    run = tmp_path / "ippo"
+    assert main(["train", "--algo", "ippo", "--run-dir", str(run), "--no-progress"] + sum((["--set", s] for s in IPPO), [])) == 0
+    s = json.loads((run / "summary.json").read_text())
+    assert s["steps"] == 300 and s["agent_steps"] == 300 * 4 and s["train_episodes"] == 300 // 10  # env steps summed over the copies
+    assert [r["step"] for r in read_eval_csv(run / "eval.csv")] == [150, 300]
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--episodes", "2"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["energy_J_mean"] == pytest.approx(s["energy_J_mean"])
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 2
+
+
+def test_compare_formulations_smoke(tmp_path):
+    from marl_mec.cli import main
+
+    out = tmp_path / "cmp"
+    assert main(["compare", "formulations", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
+    for name in ("curves.png", "curves.pdf", "table.csv", "table.md"):
+        assert (out / name).stat().st_size > 300, name
+    text = (out / "table.md").read_text()
+    assert all(label in text for label in ("REDQ (single agent)", "MA-REDQ", "IPPO", "uniform random"))
+    before = (out / "redq_seed0" / "summary.json").stat().st_mtime_ns
+    assert main(["compare", "formulations", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
+    assert (out / "redq_seed0" / "summary.json").stat().st_mtime_ns == before  # finished runs are reused

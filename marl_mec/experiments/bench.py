@@ -121,7 +121,8 @@ def bench_redq(
 ) -> dict[str, Any]:
     """Critic-ensemble updates/s (ours: stacked weights, one fused Adam, foreach polyak, in float32 and with
     bfloat16 autocast; reference: X modules, float32) and full REDQ steps/s (G critic updates + actor + alpha,
-    float32), at the paper's sizes, repeats interleaved. ``speedup`` compares float32 with float32."""
+    float32), and multi-agent REDQ's full steps at the same X, G and batch, at the paper's sizes, repeats
+    interleaved. ``speedup`` compares float32 with float32; ``ma_redq_cost_ratio`` is MA-REDQ's cost over REDQ's."""
     import torch
 
     from marl_mec.algos.buffer import ReplayBuffer
@@ -136,6 +137,19 @@ def bench_redq(
     for _ in range(5000):
         buffer.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), False)
     ours = REDQ(obs_dim, act_dim, cfg, dev, seed=0)
+    # Multi-agent REDQ at the same X, G and batch: the critic sees the state (+ n/N) and the same joint action.
+    from marl_mec.algos.registry import ma_actor_spec
+    from marl_mec.config import MaRedqConfig, ScenarioConfig
+    from marl_mec.envs import MecCore
+
+    layout = MecCore(ScenarioConfig(num_users=num_users)).agent_layout()
+    ma_cfg = MaRedqConfig()
+    ma_obs = layout["groups"]["user"]["obs_offset"] + num_users * layout["groups"]["user"]["obs_dim"]
+    ma = REDQ(ma_obs, act_dim, ma_cfg, dev, seed=0, critic_obs_dim=layout["state_dim"],
+              actor_spec=ma_actor_spec(layout, ma_cfg.hidden_sizes, ma_cfg.num_hidden_layers, ma_cfg.share_user_actor))
+    ma_buffer = ReplayBuffer(ma_obs, act_dim, 20000, dev)
+    ma_buffer.add_batch(rng.random((5000, ma_obs)), rng.uniform(-1, 1, (5000, act_dim)), -rng.random(5000),
+                        rng.random((5000, ma_obs)), np.zeros(5000, bool))  # fmt: skip
     ours_bf16 = REDQ(obs_dim, act_dim, replace(cfg, precision="bfloat16"), dev, seed=0)
     ref = _ReferenceEnsemble(obs_dim, act_dim, cfg, ours.actor, dev)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
@@ -163,12 +177,13 @@ def bench_redq(
     results: dict[str, dict[str, list[float]]] = {}
     for th in threads:
         torch.set_num_threads(th)
-        r = results.setdefault(str(th), {"ours": [], "ours_bf16": [], "reference": [], "redq_steps": []})
+        r = results.setdefault(str(th), {"ours": [], "ours_bf16": [], "reference": [], "redq_steps": [], "ma_steps": []})
         for _ in range(repeats):
             r["ours"].append(timed(ours_update, updates))
             r["ours_bf16"].append(timed(bf16_update, updates))
             r["reference"].append(timed(ref_update, updates))
             r["redq_steps"].append(timed(lambda: ours.update(buffer), steps))
+            r["ma_steps"].append(timed(lambda: ma.update(ma_buffer), steps))
     med = {th: {k: float(statistics.median(v)) for k, v in r.items()} for th, r in results.items()}
     return {
         "device": str(dev),
@@ -179,6 +194,8 @@ def bench_redq(
         "updates_per_s": {th: {"ours": m["ours"], "ours_bf16": m["ours_bf16"], "reference": m["reference"]}
                           for th, m in med.items()},  # fmt: skip
         "redq_env_steps_per_s": {th: m["redq_steps"] for th, m in med.items()},
+        "ma_redq_env_steps_per_s": {th: m["ma_steps"] for th, m in med.items()},
+        "ma_redq_cost_ratio": {th: m["redq_steps"] / m["ma_steps"] for th, m in med.items()},
         "speedup": {th: m["ours"] / m["reference"] for th, m in med.items()},
         "speedup_bf16": {th: m["ours_bf16"] / m["reference"] for th, m in med.items()},
     }
