@@ -158,6 +158,7 @@ def curves(out: Path, n_seeds: int) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from marl_mec.experiments.plots import finish_figure
     from marl_mec.experiments.train import read_eval_csv
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
@@ -169,14 +170,6 @@ def curves(out: Path, n_seeds: int) -> list[Path]:
         half = np.array([s[1] for s in stats])
         ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=f"{LABELS[m]} ({n_seeds} seeds)")
         ax.fill_between(steps, mean - half, mean + half, color=f"C{i}", alpha=0.2)
-    ax.set_xlabel("environment steps")
     ax.set_ylabel("total user energy per episode (J)")
     ax.set_title("single- vs multi-agent formulations (mean, 95% band over seeds)", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths = [out / "curves.png", out / "curves.pdf"]
-    for p in paths:
-        fig.savefig(p)
-    plt.close(fig)
-    return paths
+    return finish_figure(fig, ax, out / "curves")

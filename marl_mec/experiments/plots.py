@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from marl_mec.experiments.train import read_eval_csv
 
@@ -33,11 +34,18 @@ def plot_run(run_dir: str | Path) -> list[Path]:
     else:
         ax.plot(steps, [r["return_mean"] for r in rows], "o-", label="deterministic eval")
         ax.set_ylabel("episode return")
+    return finish_figure(fig, ax, run_dir / "eval_curve", legend_size=7)
+
+
+def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8) -> list[Path]:
+    """Grid, legend, tight layout; saved as ``stem.png`` and ``stem.pdf``, then closed."""
+    import matplotlib.pyplot as plt
+
     ax.set_xlabel("environment steps")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=legend_size)
     fig.tight_layout()
-    out = [run_dir / "eval_curve.png", run_dir / "eval_curve.pdf"]
+    out = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
     for p in out:
         fig.savefig(p)
     plt.close(fig)
