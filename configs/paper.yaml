@@ -3,13 +3,13 @@
 
 scenario:
   num_users: 15  # K, ground users [paper]
-  num_uavs: 1  # M, UAVs (M > 1: the multi-UAV extension) [paper]
+  num_uavs: 1  # M, UAVs (M > 1: the multi-UAV extension, SPEC.md §8) [paper]
   num_slots: 50  # N, slots per episode [paper]
   slot_s: 1.5  # delta, slot length (s) [paper]
   region_x_m: [0.0, 500.0]  # x range of the region (m) [paper]
   region_y_m: [0.0, 500.0]  # y range of the region (m) [paper]
   altitude_m: [100.0, 200.0]  # [H_min, H_max], UAV altitude box (m) [paper]
-  uav_start_m: [[0.0, 0.0, 150.0]]  # planned start q^[0], one [x, y, z] per UAV (m) [paper]
+  uav_start_m: [[0.0, 0.0, 150.0]]  # planned start q^[0], one [x, y, z] per UAV; left so with M > 1: spread along x = 0 at 150 m (m) [paper]
   bs_position_m: [500.0, 500.0, 0.0]  # w_BS, base station (m) [paper]
   max_speed_mps: 20.0  # v_max (m/s) [paper]
   task_bits_range: [1.0e6, 2.5e6]  # D_k ~ U[low, high] (bit) [paper]
@@ -51,6 +51,7 @@ scenario:
   layout_seed: 0  # seed of the fixed user layout
   randomize_layout: false  # redraw the user layout at every reset (observed)
   reward_scale: 10.0  # reward = -E_sum * penalties * scale (1/J) [[decision]]
+  min_separation_m: 50.0  # d_min, UAV separation below which P_sep > 1 (M > 1) (m) [after AB-MAPPO [decision]]
 run:
   algo: redq  # learner: redq | ma-redq | ippo (marl_mec.algos.registry)
   total_steps: 40000  # environment steps

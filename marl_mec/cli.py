@@ -47,7 +47,8 @@ def _cmd_scenario_check(args: argparse.Namespace) -> int:
 def _cmd_bench_env(args: argparse.Namespace) -> int:
     from marl_mec.experiments.bench import bench_env
 
-    result = bench_env(num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps)
+    result = bench_env(num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps,
+                       num_uavs=args.num_uavs)  # fmt: skip
     if args.json:
         print(json.dumps(result))
     else:
@@ -78,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_verbs.required = True
     be = bench_verbs.add_parser("env", help="steps/s of the single, parallel and vector envs")
     be.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
+    be.add_argument("--num-uavs", type=int_at_least("--num-uavs", 1), default=1)
     be.add_argument("--batch", type=int_at_least("--batch", 1), default=1024)
     be.add_argument("--repeats", type=int_at_least("--repeats", 1), default=5)
     be.add_argument("--steps", type=int_at_least("--steps", 1), default=5000, help="single-env steps per repeat")

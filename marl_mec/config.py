@@ -201,12 +201,15 @@ _PROPULSION_FIELDS = (
     "air_density_kg_m3", "rotor_solidity", "rotor_disc_area_m2", "climb_power_w_per_mps",
 )  # fmt: skip
 
+_DEFAULT_START = ((0.0, 0.0, 150.0),)
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
     """The system model's parameters (SPEC.md §2), SI units, the paper's values as defaults."""
 
     num_users: int = param(15, unit="", lo=1, hi=1000, doc="K, ground users", source="paper")
-    num_uavs: int = param(1, unit="", lo=1, hi=1, doc="M, UAVs (M > 1: the multi-UAV extension)", source="paper")
+    num_uavs: int = param(1, unit="", lo=1, hi=8, doc="M, UAVs (M > 1: the multi-UAV extension, SPEC.md §8)", source="paper")
     num_slots: int = param(50, unit="", lo=1, hi=100000, doc="N, slots per episode", source="paper")
     slot_s: float = param(1.5, unit="s", lo=0, lo_open=True, doc="delta, slot length", source="paper")
     region_x_m: tuple[float, float] = param((0.0, 500.0), unit="m", doc="x range of the region", source="paper")
@@ -215,8 +218,10 @@ class ScenarioConfig:
         (100.0, 200.0), unit="m", lo=0, doc="[H_min, H_max], UAV altitude box", source="paper"
     )
     uav_start_m: tuple[tuple[float, float, float], ...] = param(
-        ((0.0, 0.0, 150.0),), unit="m", doc="planned start q^[0], one [x, y, z] per UAV", source="paper"
-    )
+        ((0.0, 0.0, 150.0),), unit="m", source="paper; M > 1 [decision]",
+        doc="planned start q^[0], one [x, y, z] per UAV (left at the default with M > 1: spread evenly along the "
+            "x = x_min edge at 150 m, the first at the paper's [0, 0, 150])",
+    )  # fmt: skip
     bs_position_m: tuple[float, float, float] = param(
         (500.0, 500.0, 0.0), unit="m", doc="w_BS, base station", source="paper"
     )
@@ -266,6 +271,15 @@ class ScenarioConfig:
     layout_seed: int = param(0, lo=0, hi=2**63 - 1, doc="seed of the fixed user layout")
     randomize_layout: bool = param(False, doc="redraw the user layout at every reset (observed)")
     reward_scale: float = param(10.0, unit="1/J", lo=0, lo_open=True, doc="reward = -E_sum * penalties * scale", source="[decision]")
+    min_separation_m: float = param(50.0, unit="m", lo=0, lo_open=True, doc="d_min, UAV separation below which P_sep > 1 (M > 1)",
+                                    source="after the AB-MAPPO environment's collision distance [decision]")  # fmt: skip
+
+    def __post_init__(self) -> None:
+        if self.num_uavs > 1 and self.uav_start_m == _DEFAULT_START:
+            # The default start stands for "spread evenly along the x = x_min edge" with several UAVs.
+            ys = [self.region_y_m[0] + (self.region_y_m[1] - self.region_y_m[0]) * m / (self.num_uavs - 1)
+                  for m in range(self.num_uavs)]  # fmt: skip
+            object.__setattr__(self, "uav_start_m", tuple((self.region_x_m[0], y, 150.0) for y in ys))
 
     def _validate(self, prefix: str = "") -> None:
         p = prefix

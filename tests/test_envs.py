@@ -142,7 +142,7 @@ def test_slot_info_contract():
         "rate_up": (K,), "rate_relay": (K,), "delay": (K,), "compression_energy": (K,), "offload_energy": (K,),
         "user_energy": (K,), "flight_energy": (M,), "uav_energy": (M,), "uav_energy_cumulative": (M,),
         "speed_ok_probability": (M,), "speed_violation": (M,), "penalty_delay": (), "penalty_energy": (),
-        "penalty_jitter": (), "energy_sum": (),
+        "penalty_jitter": (), "penalty_separation": (), "min_separation_m": (), "energy_sum": (),
     }
     assert set(slot) == set(shapes) == set(SLOT_KEYS)
     for k, shape in shapes.items():

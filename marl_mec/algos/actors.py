@@ -27,12 +27,14 @@ class ActorGroup(nn.Module):
     :param layers: hidden layers.
     :param shared: one actor for all agents (with a one-hot agent index when ``n_agents > 1``), else one each,
         held as a stacked ensemble (no Python loop over agents).
+    :param indexed: the agents' observations carry their index already (the env's UAV observations, M > 1).
     """
 
-    def __init__(self, n_agents: int, obs_dim: int, act_dim: int, hidden: int, layers: int, shared: bool = True) -> None:
+    def __init__(self, n_agents: int, obs_dim: int, act_dim: int, hidden: int, layers: int, shared: bool = True,
+                 indexed: bool = False) -> None:  # fmt: skip
         super().__init__()
         self.n, self.obs_dim, self.act_dim, self.shared = n_agents, obs_dim, act_dim, shared
-        self.with_index = shared and n_agents > 1
+        self.with_index = shared and n_agents > 1 and not indexed
         if shared:
             self.net: nn.Module = SquashedGaussianActor(obs_dim + (n_agents if self.with_index else 0), act_dim, hidden, layers)
         else:
@@ -63,7 +65,8 @@ class JointActor(nn.Module):
         super().__init__()
         self.spec = spec
         self.groups = nn.ModuleDict({
-            name: ActorGroup(g["n_agents"], g["obs_dim"], g["act_dim"], spec["hidden"], spec["layers"], g["shared"])
+            name: ActorGroup(g["n_agents"], g["obs_dim"], g["act_dim"], spec["hidden"], spec["layers"], g["shared"],
+                             g.get("indexed", False))
             for name, g in spec["groups"].items()
         })  # fmt: skip
         order = np.concatenate([np.asarray(g["act_index"], dtype=np.int64).ravel() for g in spec["groups"].values()])

@@ -28,7 +28,7 @@ class Decisions(NamedTuple):
     """Raw actions in [0, 1] (already validated and clipped), batch first."""
 
     trajectory: Array  # (B, M, 3)
-    cpu_weights: Array  # (B, K)
+    cpu_weights: Array  # (B, M, K): UAV m's weights over all users (restricted to those it serves)
     alpha: Array  # (B, K)
     gamma: Array  # (B, K)
 
@@ -61,6 +61,8 @@ class SlotResult(NamedTuple):
     penalty_delay: Array
     penalty_energy: Array
     penalty_jitter: Array
+    penalty_separation: Array
+    min_separation_m: Array
     energy_sum: Array
     reward: Array
 
@@ -142,7 +144,6 @@ class MecCore:
             uav_tx_power_w=c.uav_tx_power_w,
         )
         self._bw = c.user_bandwidth_hz
-        self._ar = np.arange(batch_size)
         B, K, M, N = self.B, self.K, self.M, self.N
         layout = user_layout(c, np.random.default_rng(c.layout_seed))
         self.nodes = np.empty((B, K + 1, 3))  # users, then the BS: every link in one array
@@ -155,6 +156,8 @@ class MecCore:
         self._violation_sq = (self.max_step * (1.0 + 1e-9)) ** 2  # rounding on the ball's surface is no outage
         self._diag = float(np.linalg.norm(self.box_span[:2]) ** 2 + self.box_hi[2] ** 2) ** 0.5  # user obs' distance scale
         self.action_index = self.group_action_index()
+        self._ones_b, self._no_separation = np.ones(B), np.full(B, np.inf)  # M = 1: no pair, P_sep = 1
+        self._self_pair = np.where(np.eye(M, dtype=bool), np.inf, 0.0)
         # Tapes are slot-major, (N + 1, B, ...), so that a slot's row is a cheap view.
         self.tape_jitter = np.zeros((N + 1, B, M, 3))
         self.tape_bits = np.zeros((N + 1, B, K))
@@ -269,8 +272,8 @@ class MecCore:
 
     @property
     def uav_obs_dim(self) -> int:
-        """A UAV's observation: the global state with the slot index, ``observe_state(with_slot=True)``."""
-        return self.state_dim + 1
+        """A UAV's observation: the global state with the slot index, then (M > 1) its one-hot index."""
+        return self.state_dim + 1 + (self.M if self.M > 1 else 0)
 
     def observe_groups(self, state: Array | None = None) -> tuple[Array, Array]:
         """Every agent's own observation, batched by group: UAVs (B, M, uav_obs_dim), users (B, K, user_obs_dim).
@@ -280,6 +283,8 @@ class MecCore:
         B, K, M = self.B, self.K, self.M
         s = self.observe_state(with_slot=True) if state is None else state
         uavs = np.broadcast_to(s[:, None, :], (B, M, s.shape[1]))
+        if M > 1:
+            uavs = np.concatenate([uavs, np.broadcast_to(np.eye(M), (B, M, M))], axis=-1)
         users = self.nodes[:, :K]
         planned = self.planned  # (B, M, 3)
         diff = users[:, :, None, :] - planned[:, None, :, :]
@@ -299,7 +304,7 @@ class MecCore:
         """Width of ``observe(mode)``."""
         if mode == "state":
             return self.state_dim
-        return self.uav_obs_dim + self.M * self.uav_obs_dim + self.K * self.user_obs_dim
+        return self.state_dim + 1 + self.M * self.uav_obs_dim + self.K * self.user_obs_dim
 
     def observe(self, mode: str) -> Array:
         """(B, observation_dim(mode)): ``"state"``, the paper's MDP state; ``"agents"``, the joint observation of
@@ -314,32 +319,46 @@ class MecCore:
     def agent_layout(self) -> dict[str, Any]:
         """Where ``observe("agents")`` holds the state and each group's observations, and where each group's
         actions go in the flat joint action (plain data: ints and lists)."""
-        K, M, S = self.K, self.M, self.uav_obs_dim
+        K, M, S = self.K, self.M, self.state_dim + 1
         index = self.action_index
         return {
             "state_dim": S,
             "groups": {
                 "uav": {"n_agents": M, "obs_dim": self.uav_obs_dim, "act_dim": 3 + K, "obs_offset": S,
-                        "act_index": index["uav"].tolist()},
+                        "act_index": index["uav"].tolist(), "indexed": M > 1},  # the index is in the observation
                 "user": {"n_agents": K, "obs_dim": self.user_obs_dim, "act_dim": 2, "obs_offset": S + M * self.uav_obs_dim,
                          "act_index": index["user"].tolist()},
             },
         }  # fmt: skip
 
     # ------------------------------------------------------------------------------------------ step
-    def map_decisions(self, d: Decisions) -> tuple[Array, Array, Array, Array]:
-        """Raw [0, 1] actions -> (planned displacement (B, M, 3), CPU Hz (B, K), alpha, gamma) (SPEC.md §3)."""
+    def map_decisions(self, d: Decisions, served: NDArray[np.bool_] | None = None) -> tuple[Array, Array, Array, Array]:
+        """Raw [0, 1] actions -> (planned displacement (B, M, 3), CPU Hz (B, K), alpha, gamma) (SPEC.md §3, §8).
+
+        :param served: (B, K, M), user k served by UAV m (needed when M > 1): each UAV splits its own CPU over the
+            users it serves by its own weights, equally when they are all zero.
+        """
         c = self.cfg
         traj = self.tape_move[self.n] if c.scheme == "random_move" else d.trajectory
         disp = traj * (2.0 * self.max_step) - self.max_step
         norm = np.sqrt(np.add.reduce(disp * disp, axis=-1))
         disp *= (self._limit / np.maximum(norm, self._limit))[..., None]  # onto the ball of radius limit
-        w = d.cpu_weights
-        total = np.add.reduce(w, axis=-1, keepdims=True)
-        if total.all():
-            share = w / total
-        else:  # an all-zero weight vector means an equal split
-            share = np.where(total > 0.0, w / np.maximum(total, 1e-300), 1.0 / self.K)
+        if self.M == 1:
+            w = d.cpu_weights[:, 0]
+            total = np.add.reduce(w, axis=-1, keepdims=True)
+            if total.all():
+                share = w / total
+            else:  # an all-zero weight vector means an equal split
+                share = np.where(total > 0.0, w / np.maximum(total, 1e-300), 1.0 / self.K)
+        else:
+            if served is None:
+                raise ValueError("map_decisions: the association is needed to split the CPUs of several UAVs")
+            w = np.einsum("bmk,bkm->bk", d.cpu_weights, served)  # each user's weight from its own UAV
+            total = np.einsum("bk,bkm->bm", w, served)  # (B, M): each UAV's weights over the users it serves
+            count = served.sum(axis=1)  # (B, M)
+            total_k = np.einsum("bm,bkm->bk", total, served)
+            count_k = np.einsum("bm,bkm->bk", count, served)
+            share = np.where(total_k > 0.0, w / np.maximum(total_k, 1e-300), 1.0 / np.maximum(count_k, 1))
         if c.scheme == "no_compression":
             gamma = np.ones_like(d.gamma)
         else:
@@ -351,7 +370,6 @@ class MecCore:
         if self.n >= self.N:
             raise RuntimeError("the episodes are over; reset() first")
         c, n, B, K, M = self.cfg, self.n, self.B, self.K, self.M
-        disp, cpu_hz, alpha, gamma = self.map_decisions(decisions)
         bits, dens = self.bits[n], self.density[n]
         planned = self.planned
         actual = planned + self.jitter[n]  # (B, M, 3)
@@ -370,12 +388,15 @@ class MecCore:
         rates = model.link_rate(self._bw, self._node_tx_power, gain, dist, **self._link)  # (B, K+1, M)
         if M == 1:
             assoc = np.zeros((B, K), dtype=np.int64)
+            served = None
             rate_up = rates[:, :K, 0]
             rate_relay = rates[:, K] * self._ones_k  # (B, K): every user relays over the one UAV-BS link
-        else:  # pragma: no cover - num_uavs > 1 is rejected by the config until the multi-UAV extension
+        else:  # every user is served by the UAV with its best uplink at the actual positions (SPEC.md §8)
             assoc = np.argmax(rates[:, :K], axis=-1)
+            served = assoc[..., None] == np.arange(M)  # (B, K, M)
             rate_up = np.take_along_axis(rates[:, :K], assoc[..., None], axis=-1)[..., 0]
-            rate_relay = np.take_along_axis(rates[:, K], assoc, axis=-1)
+            rate_relay = np.take_along_axis(rates[:, K], assoc, axis=-1)  # over its own UAV's link to the BS
+        disp, cpu_hz, alpha, gamma = self.map_decisions(decisions, served)
 
         costs = model.task_costs(
             task_bits=bits, task_density=dens, gamma=gamma, alpha=alpha, uav_cpu_hz=cpu_hz,
@@ -389,10 +410,8 @@ class MecCore:
         e_fly = model.flight_energy(model.propulsion_power(v_h, v_v, **self._propulsion), c.slot_s)
         if M == 1:
             e_uav_sum = model.uav_slot_energy(costs.e_relay, costs.e_uav, e_fly[:, 0])[:, None]
-        else:  # pragma: no cover
-            per_uav = np.zeros((B, M))
-            np.add.at(per_uav, (np.repeat(self._ar, K), assoc.ravel()), (costs.e_relay + costs.e_uav).ravel())
-            e_uav_sum = per_uav + e_fly
+        else:  # each UAV pays for the users it serves
+            e_uav_sum = np.einsum("bk,bkm->bm", costs.e_relay + costs.e_uav, served) + e_fly
         energy_cum = self.energy_cum + e_uav_sum
         cmd_norm = np.sqrt(np.add.reduce(cmd * cmd, axis=-1))
         p_ok = model.speed_ok_probability(cmd_norm, self.max_step, self.model_std)
@@ -405,15 +424,20 @@ class MecCore:
         p_j = model.jitter_penalty(p_ok, c.rho_trj)
         if M == 1:
             p_e, p_j = p_e[:, 0], p_j[:, 0]
-        else:  # pragma: no cover
+            sep, p_sep = self._no_separation, 1.0
+        else:  # products over UAVs, and the separation of the closest pair at the actual positions
             p_e, p_j = np.prod(p_e, axis=-1), np.prod(p_j, axis=-1)
+            gap = actual[:, :, None, :] - actual[:, None, :, :]
+            pair = np.sqrt(np.add.reduce(gap * gap, axis=-1)) + self._self_pair  # (B, M, M), +inf on the diagonal
+            sep = pair.min(axis=(1, 2))
+            p_sep = model.separation_penalty(sep, c.min_separation_m)
         e_sum = np.add.reduce(costs.user_energy, axis=-1)
-        r = model.reward(e_sum, p_t, p_e, p_j, c.reward_scale)
+        r = model.reward(e_sum, p_t, p_e, p_j, c.reward_scale, p_sep)
 
         result = SlotResult(
             self._slot_index[n], planned, actual, nxt, self.users.copy(), bits, dens, gamma, alpha, cpu_hz, assoc, rate_up,
             rate_relay, costs.delay, costs.e_lr, costs.e_off, costs.user_energy, e_fly, e_uav_sum, energy_cum, p_ok,
-            violation, p_t, p_e, p_j, e_sum, r,
+            violation, p_t, p_e, p_j, self._ones_b if M == 1 else p_sep, sep, e_sum, r,
         )  # fmt: skip
 
         self._episode.append(result)  # totals are summed once, at episode_stats()
@@ -446,34 +470,36 @@ class MecCore:
 
     # --------------------------------------------------------------------------------------- helpers
     def split_flat_actions(self, flat: Array) -> Decisions:
-        """(B, 3M + 3K) in SPEC.md §3's order -> Decisions."""
-        B, K, M = self.B, self.K, self.M
-        t = 3 * M
+        """(B, 3M + MK + 2K) in SPEC.md §3/§8's order (trajectories, each UAV's K weights, alpha, gamma) ->
+        Decisions."""
+        B, K, M = flat.shape[0], self.K, self.M
+        t, w = 3 * M, 3 * M + M * K
         return Decisions(
             trajectory=flat[:, :t].reshape(B, M, 3),
-            cpu_weights=flat[:, t : t + K],
-            alpha=flat[:, t + K : t + 2 * K],
-            gamma=flat[:, t + 2 * K : t + 3 * K],
+            cpu_weights=flat[:, t:w].reshape(B, M, K),
+            alpha=flat[:, w : w + K],
+            gamma=flat[:, w + K : w + 2 * K],
         )
 
     @property
     def action_dim(self) -> int:
-        return 3 * self.M + 3 * self.K
+        """3M trajectory, M x K CPU weights, K alpha, K gamma (3K + 3 for one UAV)."""
+        return 3 * self.M + self.M * self.K + 2 * self.K
 
     def group_action_index(self) -> dict[str, NDArray[np.int64]]:
         """Where each agent's action components go in the flat joint action (SPEC.md §3's order).
 
-        ``uav``: (M, 3 + K), UAV m's (3 trajectory, K CPU weights); ``user``: (K, 2), user k's (gamma, alpha).
+        ``uav``: (M, 3 + K), UAV m's (3 trajectory, its K CPU weights); ``user``: (K, 2), user k's (gamma, alpha).
         The flat order stores alpha before gamma while a user acts (gamma, alpha): this map is the one place
         that knows it. ``flat[..., index[g]] = group_actions[g]`` scatters; ``flat[..., index[g]]`` gathers.
         """
         K, M = self.K, self.M
-        t = 3 * M
+        t, w = 3 * M, 3 * M + M * K
         uav = np.empty((M, 3 + K), dtype=np.int64)
         for m in range(M):
             uav[m, :3] = np.arange(3 * m, 3 * m + 3)
-            uav[m, 3:] = np.arange(t, t + K)  # M = 1: the UAV owns the CPU split
-        user = np.stack([t + 2 * K + np.arange(K), t + K + np.arange(K)], axis=1)
+            uav[m, 3:] = np.arange(t + m * K, t + (m + 1) * K)
+        user = np.stack([w + K + np.arange(K), w + np.arange(K)], axis=1)
         return {"uav": uav, "user": user}
 
     def joint_from_groups(self, uav: Array, user: Array) -> Array:

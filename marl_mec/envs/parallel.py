@@ -56,12 +56,10 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.user_agents = [f"user_{k}" for k in range(K)]
         self.possible_agents = self.uav_agents + self.user_agents
         self.agents: list[str] = []
-        extra = 2 * K if self.scenario.randomize_layout else 0
         self.state_space = spaces.Box(0.0, 1.0, (self.core.state_dim + 1,), np.float64)
         self.user_obs_dim = self.core.user_obs_dim
         user_obs = spaces.Box(0.0, 1.0, (self.user_obs_dim,), np.float64)
         uav_obs = spaces.Box(0.0, 1.0, (self.core.uav_obs_dim,), np.float64)
-        assert uav_obs.shape[0] == 4 * M + 2 * K + extra + 1
         self.observation_spaces = {a: uav_obs for a in self.uav_agents} | {a: user_obs for a in self.user_agents}
         uav_act = spaces.Box(0.0, 1.0, (3 + K,), np.float64)
         user_act = spaces.Box(0.0, 1.0, (2,), np.float64)
@@ -72,6 +70,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self._history_planned: list[Array] = []
         self._history_actual: list[Array] = []
         self._fig: Any = None
+        self._association = None
         self.clipped_actions = 0
 
     # ------------------------------------------------------------------------------------------ spaces
@@ -99,6 +98,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.core.reset([self.np_random])
         self.agents = list(self.possible_agents)
         self.clipped_actions = 0
+        self._association: NDArray[np.int64] | None = None
         self._history_planned = [self.core.planned[0].copy()]
         self._history_actual = []
         return self._observations(), {a: {} for a in self.agents}
@@ -150,6 +150,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.clipped_actions += clipped
         info: dict[str, Any] = {"slot": slot_info(result, 0), "clipped_actions": clipped}
         self._history_actual.append(result.uav_actual[0])
+        self._association = result.association[0]
         self._history_planned.append(result.uav_next_planned[0])
         if core.truncated:
             info["episode_totals"] = episode_info(core.episode_stats(), 0) | {"clipped_actions": self.clipped_actions}
@@ -218,6 +219,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         draw_trajectory(
             self._fig, self._history_planned or [core.planned[0]], self._history_actual, core.users[0], core.bs,
             core.box_lo, core.box_hi, title=f"slot {core.n}/{core.N}  scheme {self.scenario.scheme}",
+            association=self._association,
         )  # fmt: skip
         if self.render_mode == "human":
             plt.pause(0.001)

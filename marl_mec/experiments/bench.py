@@ -17,13 +17,14 @@ def _median_rate(fn: Callable[[], float], repeats: int) -> float:
     return float(statistics.median(fn() for _ in range(repeats)))
 
 
-def bench_env(num_users: int = 15, batch: int = 1024, repeats: int = 5, steps: int = 5000) -> dict[str, float | int]:
+def bench_env(num_users: int = 15, batch: int = 1024, repeats: int = 5, steps: int = 5000,
+              num_uavs: int = 1) -> dict[str, float | int]:  # fmt: skip
     """Steps/s of the single-agent, parallel and vector envs under uniform random actions (actions drawn
     beforehand, so that only the environment is timed); the three are interleaved within each repeat."""
     rng = np.random.default_rng(0)
-    single = MecEnv(num_users=num_users)
-    par = MecParallelEnv(num_users=num_users)
-    vec = MecVectorEnv(batch, num_users=num_users)
+    single = MecEnv(num_users=num_users, num_uavs=num_uavs)
+    par = MecParallelEnv(num_users=num_users, num_uavs=num_uavs)
+    vec = MecVectorEnv(batch, num_users=num_users, num_uavs=num_uavs)
     flat = rng.random((steps, single.action_space.shape[0]))
     agents = par.possible_agents
     par_actions = [{a: rng.random(par.action_space(a).shape) for a in agents} for _ in range(min(steps, 500))]
@@ -66,6 +67,7 @@ def bench_env(num_users: int = 15, batch: int = 1024, repeats: int = 5, steps: i
         "parallel_steps_per_s": float(statistics.median(rates["parallel"])),
         "vector_env_steps_per_s": float(statistics.median(rates["vector"])),
         "num_users": num_users,
+        "num_uavs": num_uavs,
         "batch": batch,
         "repeats": repeats,
     }
@@ -127,10 +129,13 @@ def bench_redq(
 
     from marl_mec.algos.buffer import ReplayBuffer
     from marl_mec.algos.redq import REDQ
-    from marl_mec.config import RedqConfig
+    from marl_mec.algos.registry import ma_actor_spec
+    from marl_mec.config import MaRedqConfig, RedqConfig, ScenarioConfig
+    from marl_mec.envs import MecCore
 
     cfg = RedqConfig()
-    obs_dim, act_dim = 2 * num_users + 4, 3 * num_users + 3
+    core = MecCore(ScenarioConfig(num_users=num_users))
+    obs_dim, act_dim = core.state_dim, core.action_dim
     dev = torch.device(device)
     rng = np.random.default_rng(0)
     buffer = ReplayBuffer(obs_dim, act_dim, 20000, dev)
@@ -138,11 +143,7 @@ def bench_redq(
         buffer.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), False)
     ours = REDQ(obs_dim, act_dim, cfg, dev, seed=0)
     # Multi-agent REDQ at the same X, G and batch: the critic sees the state (+ n/N) and the same joint action.
-    from marl_mec.algos.registry import ma_actor_spec
-    from marl_mec.config import MaRedqConfig, ScenarioConfig
-    from marl_mec.envs import MecCore
-
-    layout = MecCore(ScenarioConfig(num_users=num_users)).agent_layout()
+    layout = core.agent_layout()
     ma_cfg = MaRedqConfig()
     ma_obs = layout["groups"]["user"]["obs_offset"] + num_users * layout["groups"]["user"]["obs_dim"]
     ma = REDQ(ma_obs, act_dim, ma_cfg, dev, seed=0, critic_obs_dim=layout["state_dim"],

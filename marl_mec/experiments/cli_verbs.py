@@ -198,6 +198,17 @@ def add_verbs(verbs: Any) -> None:
     cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
     cf.set_defaults(func=_cmd_compare)
 
+    from marl_mec.experiments.reproduce import UAV_PROFILES
+
+    rp = verbs.add_parser("reproduce", help="experiments as figures with their numbers (PNG, PDF, CSV), resumable")
+    rp.add_argument("what", choices=["uavs"], help="uavs: energy against the number of UAVs (M = 1, 2, 3, K = 30)")
+    rp.add_argument("--profile", choices=list(UAV_PROFILES), default="smoke",
+                    help="smoke: CI plumbing; quick: 5,000 steps, G = 3, 3 seeds; paper: 40,000 steps, G = 20, 5 seeds")
+    rp.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per point")
+    rp.add_argument("--out", default=None, help="default runs/reproduce_{profile}; finished runs in it are reused")
+    rp.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel runs (default: cores)")
+    rp.set_defaults(func=_cmd_reproduce)
+
     pl = verbs.add_parser("plot", help="figures of a run (PNG and PDF): the evaluation curve with reference lines")
     pl.add_argument("run_dir")
     pl.set_defaults(func=_cmd_plot)
@@ -211,6 +222,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     print((Path(out) / "table.md").read_text())
     print(f"figures and tables in {out} (curves.png/.pdf, table.csv, table.md)", file=sys.stderr)
     return 0 if result["rows"] else 1
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from marl_mec.experiments.reproduce import reproduce_uavs
+
+    out = Path(args.out or f"runs/reproduce_{args.profile}")
+    rows = reproduce_uavs(args.profile, seeds=args.seeds, out=out, workers=args.workers)
+    for r in rows:
+        print(f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} ± {r['energy_J_ci95']:.3f} J  "
+              f"deadline violations {100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%")
+    print(f"uavs.csv, uavs.png, uavs.pdf in {out}", file=sys.stderr)
+    return 0
 
 
 def add_bench_verbs(bench_verbs: Any) -> None:

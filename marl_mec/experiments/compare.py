@@ -8,11 +8,8 @@ evaluated on the same seeds; uniform random actions on those seeds as the floor.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import json
-import multiprocessing
-import os
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +17,7 @@ import numpy as np
 
 from marl_mec.config import Config, load_config
 from marl_mec.experiments.evaluate import mean_ci95
+from marl_mec.experiments.jobs import Job, run_jobs
 
 METHODS = ("redq", "ma-redq", "ippo")
 LABELS = {"redq": "REDQ (single agent)", "ma-redq": "MA-REDQ (CTDE)", "ippo": "IPPO (shared PPO)", "random": "uniform random"}
@@ -54,20 +52,13 @@ PROFILES: dict[str, dict[str, Any]] = {
 }  # fmt: skip
 
 
-def run_config(profile: str, method: str, seed: int, base: str | Path | None = None) -> Config:
+def run_overrides(profile: str, method: str, seed: int) -> list[str]:
     p = PROFILES[profile]
-    return load_config(base, [*p["common"], *p[method], f"run.algo={method}", f"run.seed={seed}", "run.progress=false",
-                              "run.threads=1"])  # fmt: skip
+    return [*p["common"], *p[method], f"run.algo={method}", f"run.seed={seed}"]
 
 
-def _train_one(args: tuple[str, str, int, str, str | None]) -> dict[str, Any]:
-    profile, method, seed, run_dir, base = args
-    import torch
-
-    from marl_mec.experiments.train import train
-
-    torch.set_num_threads(1)
-    return train(run_config(profile, method, seed, base), run_dir)
+def run_config(profile: str, method: str, seed: int, base: str | Path | None = None) -> Config:
+    return load_config(base, run_overrides(profile, method, seed))
 
 
 def _random_reference(cfg: Config) -> dict[str, float]:
@@ -84,32 +75,12 @@ def compare_formulations(profile: str = "smoke", seeds: int | None = None, out: 
                          workers: int | None = None, base: str | Path | None = None) -> dict[str, Any]:  # fmt: skip
     """Train every method for every seed (reusing finished runs), then write ``curves.png``/``.pdf``,
     ``table.csv`` and ``table.md`` into ``out``; returns the table rows."""
-    from tqdm import tqdm
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     n_seeds = seeds or PROFILES[profile]["seeds"]
-    jobs = [(profile, m, s, str(out / f"{m}_seed{s}"), None if base is None else str(base))
+    jobs = [Job(str(out / f"{m}_seed{s}"), tuple(run_overrides(profile, m, s)), None if base is None else str(base))
             for m in METHODS for s in range(n_seeds)]  # fmt: skip
-    todo = [j for j in jobs if not (Path(j[3]) / "summary.json").is_file()]
-    for j in todo:  # an interrupted run left a partial directory: start it again
-        d = Path(j[3])
-        if d.exists():
-            import shutil
-
-            shutil.rmtree(d)
-    workers = workers or max(1, min(len(todo), os.cpu_count() or 1))
-    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="run", desc=f"compare {profile}") as bar:
-        if workers == 1:
-            for j in todo:
-                _train_one(j)
-                bar.update(1)
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-                for fut in cf.as_completed([pool.submit(_train_one, j) for j in todo]):
-                    fut.result()
-                    bar.update(1)
+    run_jobs(jobs, workers, desc=f"compare {profile}")
     rows = table(out, n_seeds, profile, base)
     curves(out, n_seeds)
     return {"profile": profile, "seeds": n_seeds, "rows": rows}

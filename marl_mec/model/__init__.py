@@ -15,7 +15,7 @@ from marl_mec.model.computing import (
 )
 from marl_mec.model.jitter import draw_jitter, max_safe_displacement, speed_ok_probability
 from marl_mec.model.propulsion import flight_energy, flight_speeds, propulsion_power, uav_slot_energy
-from marl_mec.model.reward import delay_penalty, energy_penalty, jitter_penalty, penalty, reward
+from marl_mec.model.reward import delay_penalty, energy_penalty, jitter_penalty, penalty, reward, separation_penalty
 
 __all__ = [
     "TaskCosts",
@@ -37,6 +37,7 @@ __all__ = [
     "propulsion_power",
     "relay",
     "reward",
+    "separation_penalty",
     "rician_k_factor",
     "rician_power",
     "speed_ok_probability",

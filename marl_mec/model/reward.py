@@ -30,6 +30,13 @@ def jitter_penalty(speed_ok_probability: ArrayLike, rho: float) -> Array:
     return penalty(np.subtract(1.0, speed_ok_probability), rho, rho)
 
 
-def reward(energy_sum_j: ArrayLike, p_delay: ArrayLike, p_energy: ArrayLike, p_jitter: ArrayLike, scale: float) -> Array:
-    """r = -E_sum P_T P_E P_dq scale."""
-    return np.multiply(energy_sum_j, -scale) * p_delay * p_energy * p_jitter
+def separation_penalty(min_separation_m: ArrayLike, d_min_m: float) -> Array:
+    """P_sep = P(d_min - min_{m != m'} ||q_m - q_m'||, 0, d_min) (SPEC.md §8): 1 at d_min or more apart, rising to
+    2 - 1/e when two UAVs meet; 1 for a single UAV (its separation is infinite)."""
+    return penalty(np.subtract(d_min_m, min_separation_m), 0.0, d_min_m)
+
+
+def reward(energy_sum_j: ArrayLike, p_delay: ArrayLike, p_energy: ArrayLike, p_jitter: ArrayLike, scale: float,
+           p_separation: ArrayLike = 1.0) -> Array:  # fmt: skip
+    """r = -E_sum P_T P_E P_dq P_sep scale."""
+    return np.multiply(energy_sum_j, -scale) * p_delay * p_energy * p_jitter * p_separation

@@ -1,0 +1,54 @@
+"""Many training runs as one resumable batch: runs whose ``summary.json`` exists are reused, a run interrupted
+half-way is started again, and the rest go to a process pool (one torch thread a worker) with a progress bar."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import os
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+
+class Job(NamedTuple):
+    run_dir: str
+    overrides: tuple[str, ...]  # --set items on top of the base config
+    base: str | None = None  # base config file (None: the paper's defaults)
+
+
+def _train(job: Job) -> str:
+    import torch
+
+    from marl_mec.config import load_config
+    from marl_mec.experiments.train import train
+
+    torch.set_num_threads(1)
+    train(load_config(job.base, [*job.overrides, "run.progress=false", "run.threads=1"]), job.run_dir)
+    return job.run_dir
+
+
+def finished(job: Job) -> bool:
+    return (Path(job.run_dir) / "summary.json").is_file()
+
+
+def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs") -> None:
+    """Train every job that has not finished; ``workers`` processes (default: the cores)."""
+    from tqdm import tqdm
+
+    todo = [j for j in jobs if not finished(j)]
+    for j in todo:  # a partial directory from an interrupted run: start that run again
+        if Path(j.run_dir).exists():
+            shutil.rmtree(j.run_dir)
+    workers = workers or max(1, min(len(todo), os.cpu_count() or 1))
+    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="run", desc=desc) as bar:
+        if workers == 1 or len(todo) <= 1:
+            for j in todo:
+                _train(j)
+                bar.update(1)
+            return
+        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for fut in cf.as_completed([pool.submit(_train, j) for j in todo]):
+                fut.result()
+                bar.update(1)

@@ -1,0 +1,213 @@
+"""Several UAVs (SPEC.md §8): association, per-UAV CPU split and relays, separation, agents and flattening; and
+M = 1 exactly the single-UAV model."""
+
+import hashlib
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+from marl_mec import model
+from marl_mec.config import ConfigError, load_config
+from marl_mec.envs import Decisions, MecCore, MecEnv, parallel_env
+
+
+def digest(**cfg):
+    """SHA-256 over 50 slots of observations, rewards and every slot quantity of SPEC.md §5, and the episode."""
+    h = hashlib.sha256()
+    env = MecEnv(**cfg)
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(cfg.get("num_slots", 50)):
+        obs, r, term, trunc, info = env.step(rng.random(env.action_space.shape))
+        h.update(obs.tobytes())
+        h.update(np.float64(r).tobytes())
+        for k in sorted(info["slot"]):
+            if k not in ("penalty_separation", "min_separation_m"):  # the two keys the extension added
+                h.update(np.ascontiguousarray(info["slot"][k]).tobytes())
+    for k in sorted(info["episode_totals"]):
+        h.update(repr(info["episode_totals"][k]).encode())
+    par = parallel_env(**cfg)
+    o, _ = par.reset(seed=0)
+    for a in sorted(o):
+        h.update(o[a].tobytes())
+    return h.hexdigest()[:16]
+
+
+def test_one_uav_is_exactly_the_single_uav_model():
+    """The digests were taken on the code before the multi-UAV extension (commit 0c2ec08's model)."""
+    assert digest(num_users=6) == "ea6f19ebd15f4e95"
+    assert digest(num_users=4, fading="sampled", scheme="projection", num_slots=20) == "58ca801b044caf3f"
+    e = MecEnv(num_users=3)
+    e.reset(seed=0)
+    info = e.step(e.action_space.sample())[-1]
+    assert info["slot"]["penalty_separation"] == 1.0 and info["slot"]["min_separation_m"] == np.inf
+
+
+def test_default_starts_spread_along_the_edge_and_bad_starts_are_refused():
+    s = load_config(None, ["scenario.num_uavs=3"]).scenario
+    assert s.uav_start_m == ((0, 0, 150), (0, 250, 150), (0, 500, 150))
+    with pytest.raises(ConfigError, match="2 start positions given for num_uavs = 3"):
+        load_config(None, ["scenario.num_uavs=3", "scenario.uav_start_m=[[0, 0, 150], [10, 0, 150]]"])
+    with pytest.raises(ConfigError, match=r"num_uavs: 9 .*\[1, 8\]"):
+        load_config(None, ["scenario.num_uavs=9"])
+
+
+def core_with(users_xy, uavs_xyz, **kw):
+    """A 2-user-or-more core with no jitter, users and UAVs where the test puts them."""
+    cfg = load_config(None, [f"scenario.num_users={len(users_xy)}", f"scenario.num_uavs={len(uavs_xyz)}",
+                             "scenario.jitter_std_m=0", f"scenario.uav_start_m={[list(u) for u in uavs_xyz]}"]
+                      + [f"scenario.{k}={v}" for k, v in kw.items()]).scenario  # fmt: skip
+    core = MecCore(cfg, batch_size=1)
+    core.reset([np.random.default_rng(0)])
+    core.nodes[0, : len(users_xy), :2] = users_xy
+    return core
+
+
+def decisions(core, weights, alpha=0.5, gamma=1.0):
+    K, M = core.K, core.M
+    return Decisions(np.full((1, M, 3), 0.5), np.asarray(weights, float).reshape(1, M, K),
+                     np.full((1, K), alpha), np.full((1, K), gamma))  # fmt: skip
+
+
+def test_association_is_the_best_uplink_and_each_uav_relays_its_own_users():
+    # users 0 and 2 near UAV 0 (x = 0), user 1 near UAV 1 (x = 400); rates recomputed here from SPEC.md §1
+    core = core_with([[10, 0], [390, 0], [20, 10]], [[0, 0, 150], [400, 0, 150]])
+    res = core.step(decisions(core, np.ones((2, 3))))
+    np.testing.assert_array_equal(res.association[0], [0, 1, 0])
+    c = core.cfg
+    for k, m in enumerate([0, 1, 0]):
+        u = np.array([*core.users[0, k, :2], 0.0])
+        d = np.linalg.norm(res.uav_actual[0, m] - u)
+        rate = c.user_bandwidth_hz * np.log2(1 + c.channel_gain_ref * c.user_tx_power_w *
+                                             model.logistic_fading(150 / d, c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
+                                             / (c.user_bandwidth_hz * c.noise_psd_w_per_hz * d**2))  # fmt: skip
+        assert res.rate_up[0, k] == pytest.approx(rate, rel=1e-12)
+        d_bs = np.linalg.norm(res.uav_actual[0, m] - np.array([500, 500, 0.0]))
+        relay = c.user_bandwidth_hz * np.log2(1 + c.channel_gain_ref * c.uav_tx_power_w *
+                                              model.logistic_fading(150 / d_bs, c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
+                                              / (c.user_bandwidth_hz * c.noise_psd_w_per_hz * d_bs**2))  # fmt: skip
+        assert res.rate_relay[0, k] == pytest.approx(relay, rel=1e-12)
+
+
+def test_each_uav_splits_its_own_cpu_over_the_users_it_serves():
+    core = core_with([[10, 0], [390, 0], [20, 10], [380, 5]], [[0, 0, 150], [400, 0, 150]])
+    # UAV 0 serves users 0, 2 with weights 1 and 3 (its weights for users 1, 3 do not count);
+    # UAV 1 serves users 1, 3 with all-zero weights: an equal split.
+    w = [[1.0, 9.0, 3.0, 9.0], [5.0, 0.0, 5.0, 0.0]]
+    res = core.step(decisions(core, w))
+    np.testing.assert_array_equal(res.association[0], [0, 1, 0, 1])
+    np.testing.assert_allclose(res.cpu_hz[0], [7.5e9, 15e9, 22.5e9, 15e9])
+    e = res.uav_energy[0] - res.flight_energy[0]  # each UAV pays for its own users' relaying and computing
+    costs = model.task_costs(task_bits=core.bits[0, 0], task_density=core.density[0, 0], gamma=res.gamma[0],
+                             alpha=res.alpha[0], uav_cpu_hz=res.cpu_hz[0], rate_up=res.rate_up[0],
+                             rate_relay=res.rate_relay[0], eps=2.5, user_cpu_hz=1.5e9, bs_cpu_hz=15e9,
+                             kappa_user=1e-29, kappa_uav=1e-29, user_tx_power_w=0.1, uav_tx_power_w=0.5)  # fmt: skip
+    per_user = costs.e_relay + costs.e_uav
+    np.testing.assert_allclose(e, [per_user[[0, 2]].sum(), per_user[[1, 3]].sum()], rtol=1e-12)
+
+
+@pytest.mark.parametrize("gap,expect", [(80.0, 1.0), (50.0, 1.0), (25.0, 2 - np.exp(-0.5)), (0.0, 2 - np.exp(-1.0))])
+def test_separation_penalty_hand_computed(gap, expect):
+    assert model.separation_penalty(gap, 50.0) == pytest.approx(expect)
+    core = core_with([[200, 200], [300, 300]], [[100, 100, 150], [100, 100 + gap, 150]])
+    res = core.step(decisions(core, np.ones((2, 2))))
+    assert res.min_separation_m[0] == pytest.approx(gap)
+    assert res.penalty_separation[0] == pytest.approx(expect)
+    ratio = res.reward[0] / (-10 * res.energy_sum[0] * res.penalty_delay[0] * res.penalty_energy[0] * res.penalty_jitter[0])
+    assert ratio == pytest.approx(expect)
+
+
+def test_products_over_uavs_and_three_uav_separation():
+    core = core_with([[200, 200]], [[0, 0, 150], [0, 30, 150], [0, 500, 150]])
+    res = core.step(decisions(core, np.ones((3, 1))))
+    assert res.min_separation_m[0] == pytest.approx(30.0)
+    p_e = model.energy_penalty(res.uav_energy_cumulative[0], 20000.0)
+    p_j = model.jitter_penalty(res.speed_ok_probability[0], 0.1)
+    assert res.penalty_energy[0] == pytest.approx(np.prod(p_e)) and res.penalty_jitter[0] == pytest.approx(np.prod(p_j))
+
+
+@pytest.mark.parametrize("M", [2, 3])
+def test_parallel_api_and_agents_for_several_uavs(M):
+    par = parallel_env(num_users=4, num_uavs=M, num_slots=6)
+    parallel_api_test(par, num_cycles=12)
+    obs, _ = par.reset(seed=0)
+    assert par.possible_agents[:M] == [f"uav_{m}" for m in range(M)]
+    S = 4 * M + 2 * 4 + 1
+    for m in range(M):  # the global state plus the UAV's one-hot index
+        np.testing.assert_array_equal(obs[f"uav_{m}"][:S], par.state())
+        np.testing.assert_array_equal(obs[f"uav_{m}"][S:], np.eye(M)[m])
+    assert obs["user_0"].shape == (4 + 3 * M + 2,)
+    e = MecEnv(num_users=4, num_uavs=M)
+    assert e.observation_space.shape == (4 * M + 2 * 4,) and e.action_space.shape == (3 * M + M * 4 + 2 * 4,)
+
+
+@pytest.mark.parametrize("M", [2, 3])
+def test_flattening_equivalence_for_several_uavs(M):
+    cfg = dict(num_users=4, num_uavs=M, num_slots=10)
+    par, single = parallel_env(**cfg), MecEnv(**cfg)
+    par.reset(seed=1)
+    s_obs, _ = single.reset(seed=1)
+    rng = np.random.default_rng(1)
+    idx = par.core.action_index
+    for _ in range(10):
+        actions = {a: rng.random(par.action_space(a).shape) for a in par.agents}
+        flat = np.empty(single.action_space.shape)
+        for a, v in actions.items():
+            flat[idx["uav" if a.startswith("uav") else "user"][int(a.split("_")[1])]] = v
+        _, rew, _, _, infos = par.step(actions)
+        s_obs, s_rew, _, _, s_info = single.step(flat)
+        assert rew["uav_0"] == s_rew
+        for k, v in s_info["slot"].items():
+            np.testing.assert_array_equal(infos["user_1"]["slot"][k], v)
+
+
+def test_ma_redq_with_several_uavs_shares_one_uav_actor_and_stays_decentralised():
+    import torch
+
+    from marl_mec.algos.redq import REDQ
+    from marl_mec.algos.registry import ma_actor_spec
+
+    env = MecEnv(observation="agents", num_users=3, num_uavs=2)
+    lay = env.agent_layout()
+    cfg = load_config(None, ["ma_redq.hidden_sizes=16", "ma_redq.num_critics=2"]).run.ma_redq
+    learner = REDQ(env.observation_space.shape[0], env.action_space.shape[0], cfg, seed=0, critic_obs_dim=lay["state_dim"],
+                   actor_spec=ma_actor_spec(lay, 16, 2, True))  # fmt: skip
+    uav = learner.actor.groups["uav"]
+    assert uav.shared and not uav.with_index  # one actor; the index comes in the observation
+    assert uav.net.trunk[0].in_features == lay["groups"]["uav"]["obs_dim"] == 4 * 2 + 2 * 3 + 1 + 2
+    x = torch.as_tensor(env.reset(seed=0)[0], dtype=torch.float32)[None]
+    a0 = learner.act(x, deterministic=True)[0]
+    g = lay["groups"]["uav"]
+    y = x.clone()
+    y[0, g["obs_offset"] + g["obs_dim"] : g["obs_offset"] + 2 * g["obs_dim"]] += 0.3  # UAV 1's own observation
+    changed = set(np.flatnonzero((learner.act(y, deterministic=True)[0] != a0).numpy()).tolist())
+    assert changed and changed <= set(env.parallel.core.action_index["uav"][1].tolist())
+
+
+def test_shared_agent_policy_matches_supersuit_with_several_uavs():
+    from marl_mec.experiments.sb3 import SharedAgentPolicy, ippo_vec_env
+
+    cfg = load_config(None, ["scenario.num_users=3", "scenario.num_uavs=2"])
+    vec, concat = ippo_vec_env(cfg, copies=1)
+    try:
+        ss_obs, _ = concat.reset(seed=2)
+        env = MecEnv(cfg.scenario, observation="agents")
+        mine = SharedAgentPolicy(None, env.agent_layout()).agent_observations(env.reset(seed=2)[0][None])
+        np.testing.assert_allclose(mine, ss_obs, atol=1e-6)
+    finally:
+        vec.close()
+
+
+def test_reproduce_uavs_smoke(tmp_path):
+    import csv
+
+    from marl_mec.cli import main
+
+    out = tmp_path / "rep"
+    assert main(["reproduce", "uavs", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
+    rows = list(csv.DictReader(open(out / "uavs.csv")))
+    assert {(r["method"], r["num_uavs"]) for r in rows} == {(m, str(u)) for m in ("ma-redq", "redq", "random")
+                                                           for u in (1, 2, 3)}  # fmt: skip
+    assert all(float(r["energy_J_mean"]) > 0 for r in rows)
+    assert (out / "uavs.png").stat().st_size > 5000 and (out / "uavs.pdf").stat().st_size > 1000
