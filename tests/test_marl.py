@@ -154,13 +154,10 @@ LEARN = ["run.algo=ma-redq", "scenario.num_users=3", "run.progress=false", "run.
 def test_ma_redq_learns_and_a_frozen_critic_does_not(tmp_path):
     """K = 3: a CI-sized MA-REDQ run beats uniform random actions on the evaluation seeds by a clear margin;
     the same run with a critic learning rate of 1e-12 does not reach that threshold."""
-    from marl_mec.algos.policy import RandomPolicy
-    from marl_mec.experiments.evaluate import evaluate_policy, summarise
+    from marl_mec.experiments.evaluate import random_reference
 
     cfg = load_config(None, LEARN)
-    env = MecEnv(cfg.scenario)
-    random_j = summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(env.action_space, 0),
-                                         [10_000 + i for i in range(5)]))["energy_J_mean"]
+    random_j = random_reference(cfg)["energy_J_mean"]
     threshold = 0.8 * random_j
     learned = train(cfg, tmp_path / "ok")
     broken = train(load_config(None, LEARN + ["ma_redq.critic_lr=1e-12"]), tmp_path / "broken")
@@ -216,3 +213,18 @@ def test_compare_formulations_smoke(tmp_path):
     before = (out / "redq_seed0" / "summary.json").stat().st_mtime_ns
     assert main(["compare", "formulations", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
     assert (out / "redq_seed0" / "summary.json").stat().st_mtime_ns == before  # finished runs are reused
+
+
+def test_group_policy_acts_on_the_cores_batched_group_observations():
+    env, lay, learner = ma_learner()
+    core = env.parallel.core
+    env.reset(seed=3)
+    uavs, users = core.observe_groups()
+    out = learner.actor.act_groups({"uav": torch.as_tensor(uavs, dtype=torch.float32),
+                                    "user": torch.as_tensor(users, dtype=torch.float32)})  # fmt: skip
+    assert out["uav"].shape == (1, 1, 6) and out["user"].shape == (1, 3, 2)
+    flat = learner.act(torch.as_tensor(core.observe("agents"), dtype=torch.float32), deterministic=True)
+    idx = core.action_index
+    assert torch.equal(flat[0, idx["uav"][0]], out["uav"][0, 0])
+    for k in range(3):
+        assert torch.equal(flat[0, idx["user"][k]], out["user"][0, k])

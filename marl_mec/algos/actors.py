@@ -90,6 +90,13 @@ class JointActor(nn.Module):
         return flat, None if not with_log_prob or deterministic else torch.stack(logps, dim=-1)  # type: ignore[arg-type]
 
 
+    @torch.no_grad()
+    def act_groups(self, obs: dict[str, Tensor], deterministic: bool = True) -> dict[str, Tensor]:
+        """Each group on its agents' batched observations, e.g. ``{"uav": (B, M, .), "user": (B, K, .)}`` as
+        ``MecCore.observe_groups`` gives them -> each group's actions in [-1, 1], (B, n, act_dim)."""
+        return {name: self.groups[name](o, deterministic, with_log_prob=False)[0] for name, o in obs.items()}
+
+
 def single_agent_spec(obs_dim: int, act_dim: int, hidden: int, layers: int) -> dict[str, Any]:
     """One agent seeing the whole observation and acting the whole flat action (the paper's MDP)."""
     group = {"n_agents": 1, "obs_dim": obs_dim, "act_dim": act_dim, "shared": True, "obs_offset": 0,

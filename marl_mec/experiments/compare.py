@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from marl_mec.config import Config, load_config
-from marl_mec.experiments.evaluate import mean_ci95
+from marl_mec.experiments.evaluate import mean_ci95, random_reference
 from marl_mec.experiments.jobs import Job, run_jobs
 
 METHODS = ("redq", "ma-redq", "ippo")
@@ -61,16 +61,6 @@ def run_config(profile: str, method: str, seed: int, base: str | Path | None = N
     return load_config(base, run_overrides(profile, method, seed))
 
 
-def _random_reference(cfg: Config) -> dict[str, float]:
-    from marl_mec.algos.policy import RandomPolicy
-    from marl_mec.envs import MecEnv
-    from marl_mec.experiments.evaluate import evaluate_policy, summarise
-
-    env = MecEnv(cfg.scenario)
-    seeds = [cfg.run.eval_seed + i for i in range(cfg.run.eval_episodes)]
-    return summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(env.action_space, seed=0), seeds))
-
-
 def compare_formulations(profile: str = "smoke", seeds: int | None = None, out: str | Path = "runs/compare",
                          workers: int | None = None, base: str | Path | None = None) -> dict[str, Any]:  # fmt: skip
     """Train every method for every seed (reusing finished runs), then write ``curves.png``/``.pdf``,
@@ -100,7 +90,7 @@ def table(out: Path, n_seeds: int, profile: str, base: str | Path | None = None)
                      "deadline_violation_rate": float(np.mean([s["deadline_violation_rate_mean"] for s in ss])),
                      "outage_rate": float(np.mean([s["outage_rate_mean"] for s in ss])),
                      "wall_s_mean": float(np.mean([s["wall_s"] for s in ss])), "steps": ss[0]["steps"]})  # fmt: skip
-    ref = _random_reference(run_config(profile, "redq", 0, base))
+    ref = random_reference(run_config(profile, "redq", 0, base))
     rows.append({"method": "random", "seeds": 1, "energy_J_mean": ref["energy_J_mean"], "energy_J_ci95": ref["energy_J_ci95"],
                  "deadline_violation_rate": ref["deadline_violation_rate_mean"], "outage_rate": ref["outage_rate_mean"],
                  "wall_s_mean": 0.0, "steps": 0})  # fmt: skip

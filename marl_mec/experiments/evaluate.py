@@ -82,3 +82,14 @@ def policy_from_file(saved: dict[str, Any], env: gym.Env) -> Policy:
         raise ValueError(f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the actor was "
                          f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)")  # fmt: skip
     return ActorPolicy(actor_from_export(saved), env.action_space)
+
+
+def random_reference(cfg: Any) -> dict[str, float]:
+    """Uniform random actions on the scenario's single-agent MDP, on the run's evaluation seeds: the floor every
+    learner's table shows (a learner worse than this is a bug to find)."""
+    from marl_mec.algos.policy import RandomPolicy
+    from marl_mec.envs import MecEnv
+
+    space = MecEnv(cfg.scenario).action_space
+    seeds = [cfg.run.eval_seed + i for i in range(cfg.run.eval_episodes)]
+    return summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(space, seed=0), seeds))

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from marl_mec.config import load_config
-from marl_mec.experiments.evaluate import mean_ci95
+from marl_mec.experiments.evaluate import mean_ci95, random_reference
 from marl_mec.experiments.jobs import Job, run_jobs
 
 UAV_COUNTS = (1, 2, 3)
@@ -74,14 +74,7 @@ def reproduce_uavs(profile: str = "smoke", seeds: int | None = None, out: str | 
 
 
 def _random_row(profile: str, uavs: int) -> dict[str, Any]:
-    from marl_mec.algos.policy import RandomPolicy
-    from marl_mec.envs import MecEnv
-    from marl_mec.experiments.evaluate import evaluate_policy, summarise
-
-    cfg = load_config(None, uav_overrides(profile, "redq", uavs, 0))
-    env = MecEnv(cfg.scenario)
-    seeds = [cfg.run.eval_seed + i for i in range(cfg.run.eval_episodes)]
-    s = summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(env.action_space, seed=0), seeds))
+    s = random_reference(load_config(None, uav_overrides(profile, "redq", uavs, 0)))
     return {"method": "random", "num_uavs": uavs, "seeds": 1, "energy_J_mean": s["energy_J_mean"],
             "energy_J_ci95": s["energy_J_ci95"], "deadline_violation_rate": s["deadline_violation_rate_mean"],
             "outage_rate": s["outage_rate_mean"], "steps": 0}  # fmt: skip
