@@ -14,6 +14,7 @@ import torch
 
 from marl_mec.algos.base import Learner
 from marl_mec.algos.redq import REDQ
+from marl_mec.config import ConfigError
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,8 @@ def ma_actor_spec(layout: dict[str, Any], hidden: int, layers: int, share_user_a
 
 def _build_ma_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seed: int, layout: Any) -> Learner:
     if layout is None:
-        raise ValueError("ma-redq needs the marl_mec env (run.env: marl_mec): it learns from every agent's observation")
+        raise ConfigError("run.env: ma-redq needs the marl_mec env (allowed: marl_mec); it learns from every agent's "
+                          "own observation")  # fmt: skip
     spec = ma_actor_spec(layout, cfg.hidden_sizes, cfg.num_hidden_layers, cfg.share_user_actor)
     return REDQ(obs_dim, act_dim, cfg, device, seed=seed, actor_spec=spec, critic_obs_dim=layout["state_dim"])
 
@@ -73,7 +75,7 @@ def algo_spec(name: str) -> AlgoSpec:
     try:
         return ALGOS[name]
     except KeyError:
-        raise ValueError(f"run.algo: {name!r} is not one of {sorted(ALGOS)}") from None
+        raise ConfigError(f"run.algo: {name!r} is not one of {sorted(ALGOS)}") from None
 
 
 def hyperparameters(run_cfg: Any) -> Any:

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from marl_mec.config import Config
+from marl_mec.config import Config, ConfigError
 from marl_mec.experiments.train import Recorder, make_env, params_checksum, resolve_device
 
 
@@ -101,6 +101,11 @@ def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
     from tqdm import tqdm
 
     run, hp = cfg.run, cfg.run.ippo
+    if run.num_envs != 1:
+        raise ConfigError(f"run.num_envs: {run.num_envs}; ippo collects ippo.copies parallel envs through SuperSuit, "
+                          "so leave run.num_envs at 1 (allowed [1, 1]) and set ippo.copies")  # fmt: skip
+    if run.env != "marl_mec":
+        raise ConfigError(f"run.env: {run.env!r}; ippo trains on the marl_mec parallel env only (allowed: marl_mec)")
     if run.threads:
         torch.set_num_threads(run.threads)
     device = resolve_device(run.device)
