@@ -228,3 +228,16 @@ def test_group_policy_acts_on_the_cores_batched_group_observations():
     assert torch.equal(flat[0, idx["uav"][0]], out["uav"][0, 0])
     for k in range(3):
         assert torch.equal(flat[0, idx["user"][k]], out["user"][0, k])
+
+
+def test_jobs_reuse_only_runs_of_the_same_settings(tmp_path):
+    from marl_mec.experiments.compare import run_overrides
+    from marl_mec.experiments.jobs import Job, finished, run_jobs
+
+    job = Job(str(tmp_path / "r"), tuple(run_overrides("smoke", "redq", 0)))
+    run_jobs([job], workers=1)
+    assert finished(job)
+    other = job._replace(overrides=(*job.overrides, "run.eval_episodes=1"))
+    assert not finished(other)
+    run_jobs([other], workers=1)
+    assert finished(other) and not finished(job)

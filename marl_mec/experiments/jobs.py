@@ -1,5 +1,6 @@
-"""Many training runs as one resumable batch: runs whose ``summary.json`` exists are reused, a run interrupted
-half-way is started again, and the rest go to a process pool (one torch thread a worker) with a progress bar."""
+"""Many training runs as one resumable batch: finished runs of the same configuration are reused, a run
+interrupted half-way (or made with other settings) is started again, and the rest go to a process pool (one torch
+thread a worker) with a progress bar."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import os
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 
 class Job(NamedTuple):
@@ -21,16 +22,32 @@ class Job(NamedTuple):
 def _train(job: Job) -> str:
     import torch
 
-    from marl_mec.config import load_config
     from marl_mec.experiments.train import train
 
     torch.set_num_threads(1)
-    train(load_config(job.base, [*job.overrides, "run.progress=false", "run.threads=1"]), job.run_dir)
+    train(job_config(job), job.run_dir)
     return job.run_dir
 
 
+def job_config(job: Job) -> Any:
+    from marl_mec.config import load_config
+
+    return load_config(job.base, [*job.overrides, "run.progress=false", "run.threads=1"])
+
+
 def finished(job: Job) -> bool:
-    return (Path(job.run_dir) / "summary.json").is_file()
+    """The run has its ``summary.json`` and was made with this job's configuration (else it is run again)."""
+    from marl_mec.config import ConfigError, config_from_dict, yaml_load
+
+    d = Path(job.run_dir)
+    if not (d / "summary.json").is_file() or not (d / "config.yaml").is_file():
+        return False
+    data = yaml_load((d / "config.yaml").read_text())
+    data.pop("meta", None)
+    try:
+        return bool(config_from_dict(data) == job_config(job))
+    except ConfigError:
+        return False
 
 
 def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs") -> None:
@@ -38,8 +55,9 @@ def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs"
     from tqdm import tqdm
 
     todo = [j for j in jobs if not finished(j)]
-    for j in todo:  # a partial directory from an interrupted run: start that run again
+    for j in todo:  # a partial directory (an interrupted run, or other settings): start that run again
         if Path(j.run_dir).exists():
+            tqdm.write(f"{j.run_dir}: unfinished or made with other settings; running it again")
             shutil.rmtree(j.run_dir)
     workers = workers or max(1, min(len(todo), os.cpu_count() or 1))
     with tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="run", desc=desc) as bar:
