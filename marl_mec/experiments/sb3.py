@@ -21,13 +21,34 @@ from marl_mec.config import Config, ConfigError
 from marl_mec.experiments.train import Recorder, make_env, params_checksum, resolve_device
 
 
+def unit_box_actions(env: Any) -> Any:
+    """The parallel env with every agent acting in [-1, 1], mapped affinely onto its [0, 1] actions.
+
+    SB3's Gaussian policies start at mean 0 with std 1 and clip to the action box; on [0, 1] half of every
+    component would sit at 0 from the start (no compression budget, no CPU weight), a policy far worse than
+    uniform random. On [-1, 1] the initial policy is centred in the box, as SB3's docs recommend.
+    """
+    from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+    class UnitBoxActions(BaseParallelWrapper):  # type: ignore[misc]
+        def action_space(self, agent: str) -> spaces.Box:
+            inner = self.env.action_space(agent)
+            return spaces.Box(-1.0, 1.0, inner.shape, inner.dtype)
+
+        def step(self, actions: dict[str, Any]) -> Any:
+            return self.env.step({a: (np.asarray(v, dtype=np.float64) + 1.0) / 2.0 for a, v in actions.items()})
+
+    return UnitBoxActions(env)
+
+
 def ippo_vec_env(cfg: Config, copies: int) -> tuple[Any, Any]:
     """(SB3 vector env, SuperSuit's ConcatVecEnv under it) over ``copies`` parallel envs of the scenario."""
     import supersuit as ss
 
     from marl_mec.envs import MecParallelEnv
 
-    par = ss.agent_indicator_v0(ss.pad_action_space_v0(ss.pad_observations_v0(MecParallelEnv(cfg.scenario))))
+    par = unit_box_actions(MecParallelEnv(cfg.scenario))
+    par = ss.agent_indicator_v0(ss.pad_action_space_v0(ss.pad_observations_v0(par)))
     sb3_vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par), copies, num_cpus=0, base_class="stable_baselines3")
     return sb3_vec, sb3_vec.venv
 
@@ -39,7 +60,8 @@ def _policy_kwargs(hidden: int, layers: int) -> dict[str, Any]:
 class SharedAgentPolicy:
     """The shared SB3 policy acting for every agent on the joint observation (``observation="agents"``), each
     agent on its own observation padded and tagged exactly as SuperSuit does (zeros to the widest observation,
-    then a one-hot agent index); the agents' padded actions are cut to size and placed in the flat joint action.
+    then a one-hot agent index); the agents' padded actions in [-1, 1] are cut to size, mapped onto [0, 1]
+    (``unit_box_actions``) and placed in the flat joint action.
 
     :param policy: an SB3 ``ActorCriticPolicy`` (its ``predict`` acts).
     :param layout: the env's ``agent_layout()``.
@@ -71,7 +93,7 @@ class SharedAgentPolicy:
         joint = joint[None] if single else joint
         B = joint.shape[0]
         acts, _ = self.policy.predict(self.agent_observations(joint), deterministic=deterministic)
-        acts = np.clip(acts.reshape(B, self.n_agents, self.act_width), 0.0, 1.0)
+        acts = (np.clip(acts.reshape(B, self.n_agents, self.act_width), -1.0, 1.0) + 1.0) / 2.0  # as unit_box_actions
         flat = np.empty((B, self.act_dim))
         i = 0
         for g in self.layout["groups"].values():
@@ -86,7 +108,7 @@ def ippo_policy_from_export(saved: dict[str, Any], layout: dict[str, Any]) -> Sh
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     obs_space = spaces.Box(0.0, 1.0, (saved["obs_width"],), np.float32)
-    act_space = spaces.Box(0.0, 1.0, (saved["act_width"],), np.float32)
+    act_space = spaces.Box(-1.0, 1.0, (saved["act_width"],), np.float32)
     policy = ActorCriticPolicy(obs_space, act_space, lambda _: 0.0, **_policy_kwargs(saved["hidden"], saved["layers"]))
     policy.load_state_dict(saved["actor"])
     policy.set_training_mode(False)
