@@ -282,7 +282,7 @@ class MecCore:
         """
         B, K, M = self.B, self.K, self.M
         s = self.observe_state(with_slot=True) if state is None else state
-        uavs = np.broadcast_to(s[:, None, :], (B, M, s.shape[1]))
+        uavs = np.repeat(s[:, None, :], M, axis=1)  # a writable array: agents' observations are theirs to keep
         if M > 1:
             uavs = np.concatenate([uavs, np.broadcast_to(np.eye(M), (B, M, M))], axis=-1)
         users = self.nodes[:, :K]
