@@ -73,6 +73,7 @@ class JointActor(nn.Module):
         if sorted(order.tolist()) != list(range(spec["act_dim"])):
             raise ValueError(f"actor spec: the groups' action indices do not cover 0..{spec['act_dim'] - 1} once each")
         self.register_buffer("gather", torch.as_tensor(np.argsort(order)), persistent=False)
+        self._in_order = bool(np.array_equal(order, np.arange(spec["act_dim"])))  # then no gather on the hot path
         self.names = list(spec["groups"])
         self.act_dim = spec["act_dim"]
 
@@ -86,9 +87,10 @@ class JointActor(nn.Module):
             a, logp = group(o, deterministic, with_log_prob)
             parts.append(a.reshape(B, -1))
             logps.append(logp)
-        flat = torch.cat(parts, dim=-1)[:, self.gather]
+        flat = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
+        if not self._in_order:
+            flat = flat[:, self.gather]
         return flat, None if not with_log_prob or deterministic else torch.stack(logps, dim=-1)  # type: ignore[arg-type]
-
 
     @torch.no_grad()
     def act_groups(self, obs: dict[str, Tensor], deterministic: bool = True) -> dict[str, Tensor]:

@@ -301,7 +301,9 @@ class MecCore:
     OBSERVATIONS = ("state", "agents")
 
     def observation_dim(self, mode: str) -> int:
-        """Width of ``observe(mode)``."""
+        """Width of ``observe(mode)``; a ``ValueError`` for a mode that is not one of ``OBSERVATIONS``."""
+        if mode not in self.OBSERVATIONS:
+            raise ValueError(f"observation: {mode!r} is not one of {self.OBSERVATIONS}")
         if mode == "state":
             return self.state_dim
         return self.state_dim + 1 + self.M * self.uav_obs_dim + self.K * self.user_obs_dim
@@ -424,7 +426,7 @@ class MecCore:
         p_j = model.jitter_penalty(p_ok, c.rho_trj)
         if M == 1:
             p_e, p_j = p_e[:, 0], p_j[:, 0]
-            sep, p_sep = self._no_separation, 1.0
+            sep, p_sep = self._no_separation, self._ones_b
         else:  # products over UAVs, and the separation of the closest pair at the actual positions
             p_e, p_j = np.prod(p_e, axis=-1), np.prod(p_j, axis=-1)
             gap = actual[:, :, None, :] - actual[:, None, :, :]
@@ -437,7 +439,7 @@ class MecCore:
         result = SlotResult(
             self._slot_index[n], planned, actual, nxt, self.users.copy(), bits, dens, gamma, alpha, cpu_hz, assoc, rate_up,
             rate_relay, costs.delay, costs.e_lr, costs.e_off, costs.user_energy, e_fly, e_uav_sum, energy_cum, p_ok,
-            violation, p_t, p_e, p_j, self._ones_b if M == 1 else p_sep, sep, e_sum, r,
+            violation, p_t, p_e, p_j, p_sep, sep, e_sum, r,
         )  # fmt: skip
 
         self._episode.append(result)  # totals are summed once, at episode_stats()
@@ -503,7 +505,7 @@ class MecCore:
         return {"uav": uav, "user": user}
 
     def joint_from_groups(self, uav: Array, user: Array) -> Array:
-        """Group actions (B, M, 3 + K) and (B, K, 2) -> the flat joint action (B, 3M + 3K)."""
+        """Group actions (B, M, 3 + K) and (B, K, 2) -> the flat joint action (B, action_dim)."""
         flat = np.empty((uav.shape[0], self.action_dim))
         flat[:, self.action_index["uav"]] = uav
         flat[:, self.action_index["user"]] = user

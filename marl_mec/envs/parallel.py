@@ -70,7 +70,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self._history_planned: list[Array] = []
         self._history_actual: list[Array] = []
         self._fig: Any = None
-        self._association = None
+        self._association: NDArray[np.int64] | None = None  # the last slot's, for rendering
         self.clipped_actions = 0
 
     # ------------------------------------------------------------------------------------------ spaces
@@ -98,7 +98,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.core.reset([self.np_random])
         self.agents = list(self.possible_agents)
         self.clipped_actions = 0
-        self._association: NDArray[np.int64] | None = None
+        self._association = None
         self._history_planned = [self.core.planned[0].copy()]
         self._history_actual = []
         return self._observations(), {a: {} for a in self.agents}

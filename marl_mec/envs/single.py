@@ -39,10 +39,8 @@ class MecEnv(gym.Env[Array, Array]):
         self.scenario = self.parallel.scenario
         self.render_mode = render_mode
         core = self.parallel.core
-        if observation not in core.OBSERVATIONS:
-            raise ValueError(f"observation: {observation!r} is not one of {core.OBSERVATIONS}")
-        self.observation = observation
         self.observation_space = spaces.Box(0.0, 1.0, (core.observation_dim(observation),), np.float64)
+        self.observation = observation
         self.action_space = spaces.Box(0.0, 1.0, (core.action_dim,), np.float64)
         self._shape = self.action_space.shape
 

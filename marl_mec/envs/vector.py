@@ -39,11 +39,9 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     ) -> None:  # fmt: skip
         self.scenario = scenario_from(config, **overrides)
         self.core = MecCore(self.scenario, batch_size=num_envs)
-        if observation not in self.core.OBSERVATIONS:
-            raise ValueError(f"observation: {observation!r} is not one of {self.core.OBSERVATIONS}")
+        self.single_observation_space = spaces.Box(0.0, 1.0, (self.core.observation_dim(observation),), np.float64)
         self.observation = observation
         self.num_envs = num_envs
-        self.single_observation_space = spaces.Box(0.0, 1.0, (self.core.observation_dim(observation),), np.float64)
         self.single_action_space = spaces.Box(0.0, 1.0, (self.core.action_dim,), np.float64)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)

@@ -80,9 +80,8 @@ class GymCollector:
         totals = [dict(info.get("episode_totals", {}))] if done else []
         if done:
             obs, _ = self.log.reset(self.env)
-        as_b = lambda x, dt=None: np.asarray([x], dtype=dt)  # noqa: E731
-        return Step(np.asarray(next_obs)[None], as_b(reward, float), as_b(terminated, bool), as_b(done, bool), totals,
-                    np.asarray(obs)[None])  # fmt: skip
+        return Step(np.asarray(next_obs)[None], np.array([reward], float), np.array([terminated], bool),
+                    np.array([done]), totals, np.asarray(obs)[None])  # fmt: skip
 
     def state_dict(self) -> dict[str, Any]:
         return env_state(self.env, self.log)

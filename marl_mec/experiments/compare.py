@@ -8,45 +8,45 @@ evaluated on the same seeds; uniform random actions on those seeds as the floor.
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from marl_mec.algos.registry import algo_spec
 from marl_mec.config import Config, load_config
 from marl_mec.experiments.evaluate import mean_ci95, random_reference
-from marl_mec.experiments.jobs import Job, run_jobs
+from marl_mec.experiments.jobs import Job, over_seeds, reference_row, run_jobs, summaries, write_csv
 
 METHODS = ("redq", "ma-redq", "ippo")
 LABELS = {"redq": "REDQ (single agent)", "ma-redq": "MA-REDQ (CTDE)", "ippo": "IPPO (shared PPO)", "random": "uniform random"}
 
+def _redq_family(*settings: str) -> dict[str, list[str]]:
+    """The same learner settings for single- and multi-agent REDQ, each in its own config section."""
+    return {m: [f"{algo_spec(m).section}.{kv}" for kv in settings] for m in ("redq", "ma-redq")}
+
+
 # Each profile: the shared scenario/run settings, then each learner's own. Budgets are environment steps.
 PROFILES: dict[str, dict[str, Any]] = {
-    "smoke": {  # CI: the plumbing, in about a minute
+    "smoke": {  # CI: the plumbing, in about ten seconds
         "seeds": 2,
         "common": ["scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=300", "run.eval_every=150",
                    "run.eval_episodes=2", "run.checkpoint_every=100000", "run.log_every=50"],
-        "redq": ["redq.random_steps=100", "redq.utd_ratio=1", "redq.batch_size=32", "redq.hidden_sizes=32",
-                 "redq.num_critics=3", "redq.buffer_size=1000"],
-        "ma-redq": ["ma_redq.random_steps=100", "ma_redq.utd_ratio=1", "ma_redq.batch_size=32",
-                    "ma_redq.hidden_sizes=32", "ma_redq.num_critics=3", "ma_redq.buffer_size=1000"],
+        **_redq_family("random_steps=100", "utd_ratio=1", "batch_size=32", "hidden_sizes=32", "num_critics=3",
+                       "buffer_size=1000"),
         "ippo": ["ippo.n_steps=16", "ippo.batch_size=64", "ippo.n_epochs=2", "ippo.hidden_sizes=32", "ippo.copies=2"],
     },
-    "quick": {  # the paper scenario (K = 15), 8,000 steps, G = 5: about 30 minutes on a 2-core machine
+    "quick": {  # the paper scenario (K = 15), 8,000 steps, G = 5: about 50 minutes on a 2-core machine
         "seeds": 3,
         "common": ["run.total_steps=8000", "run.eval_every=1000", "run.eval_episodes=5", "run.checkpoint_every=2000",
                    "run.log_every=500"],
-        "redq": ["redq.random_steps=1000", "redq.utd_ratio=5"],
-        "ma-redq": ["ma_redq.random_steps=1000", "ma_redq.utd_ratio=5"],
+        **_redq_family("random_steps=1000", "utd_ratio=5"),
         "ippo": ["ippo.n_steps=128", "ippo.copies=4"],
     },
     "paper": {  # the paper's budget: 40,000 steps, G = 20, 5 seeds (a cluster or a GPU)
         "seeds": 5,
         "common": ["run.total_steps=40000", "run.eval_every=2000", "run.eval_episodes=10"],
-        "redq": [],
-        "ma-redq": [],
+        **_redq_family(),
         "ippo": [],
     },
 }  # fmt: skip
@@ -76,28 +76,11 @@ def compare_formulations(profile: str = "smoke", seeds: int | None = None, out: 
     return {"profile": profile, "seeds": n_seeds, "rows": rows}
 
 
-def _summaries(out: Path, method: str, n_seeds: int) -> list[dict[str, Any]]:
-    return [json.loads((out / f"{method}_seed{s}" / "summary.json").read_text()) for s in range(n_seeds)]
-
-
 def table(out: Path, n_seeds: int, profile: str, base: str | Path | None = None) -> list[dict[str, Any]]:
     """Final energy (mean and 95% interval over training seeds), violation rates and wall time per method."""
-    rows = []
-    for m in METHODS:
-        ss = _summaries(out, m, n_seeds)
-        e, h = mean_ci95([s["energy_J_mean"] for s in ss])
-        rows.append({"method": m, "seeds": n_seeds, "energy_J_mean": e, "energy_J_ci95": h,
-                     "deadline_violation_rate": float(np.mean([s["deadline_violation_rate_mean"] for s in ss])),
-                     "outage_rate": float(np.mean([s["outage_rate_mean"] for s in ss])),
-                     "wall_s_mean": float(np.mean([s["wall_s"] for s in ss])), "steps": ss[0]["steps"]})  # fmt: skip
-    ref = random_reference(run_config(profile, "redq", 0, base))
-    rows.append({"method": "random", "seeds": 1, "energy_J_mean": ref["energy_J_mean"], "energy_J_ci95": ref["energy_J_ci95"],
-                 "deadline_violation_rate": ref["deadline_violation_rate_mean"], "outage_rate": ref["outage_rate_mean"],
-                 "wall_s_mean": 0.0, "steps": 0})  # fmt: skip
-    with open(out / "table.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    rows = [{"method": m} | over_seeds(summaries([out / f"{m}_seed{s}" for s in range(n_seeds)])) for m in METHODS]
+    rows.append({"method": "random"} | reference_row(random_reference(run_config(profile, "redq", 0, base))))
+    write_csv(out / "table.csv", rows)
     lines = ["| method | final energy (J), mean ± 95% CI over seeds | vs random | deadline violations | outage | wall time / run |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     floor = rows[-1]["energy_J_mean"]

@@ -5,6 +5,8 @@ thread a worker) with a progress bar."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import csv
+import json
 import multiprocessing
 import os
 import shutil
@@ -70,3 +72,36 @@ def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs"
             for fut in cf.as_completed([pool.submit(_train, j) for j in todo]):
                 fut.result()
                 bar.update(1)
+
+
+# ------------------------------------------------------------------------------------------- results
+def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
+    """The ``summary.json`` of each run."""
+    return [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs]
+
+
+def over_seeds(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One method's runs (one per training seed): final energy with its 95% interval over the seeds, the mean
+    violation rates and wall time."""
+    from marl_mec.experiments.evaluate import mean_ci95
+
+    e, h = mean_ci95([s["energy_J_mean"] for s in runs])
+    mean = lambda key: float(sum(s[key] for s in runs) / len(runs))  # noqa: E731
+    return {"seeds": len(runs), "energy_J_mean": e, "energy_J_ci95": h,
+            "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": mean("outage_rate_mean"),
+            "wall_s_mean": mean("wall_s"), "steps": runs[0]["steps"]}  # fmt: skip
+
+
+def reference_row(summary: dict[str, float]) -> dict[str, Any]:
+    """A non-learning policy's evaluation (``evaluate.summarise``) in the same columns; its interval is over the
+    evaluation episodes."""
+    return {"seeds": 1, "energy_J_mean": summary["energy_J_mean"], "energy_J_ci95": summary["energy_J_ci95"],
+            "deadline_violation_rate": summary["deadline_violation_rate_mean"],
+            "outage_rate": summary["outage_rate_mean"], "wall_s_mean": 0.0, "steps": 0}  # fmt: skip
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)

@@ -8,16 +8,13 @@ evaluation seeds for scale.
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from marl_mec.algos.registry import algo_spec
 from marl_mec.config import load_config
-from marl_mec.experiments.evaluate import mean_ci95, random_reference
-from marl_mec.experiments.jobs import Job, run_jobs
+from marl_mec.experiments.evaluate import random_reference
+from marl_mec.experiments.jobs import Job, over_seeds, reference_row, run_jobs, summaries, write_csv
 
 UAV_COUNTS = (1, 2, 3)
 UAV_METHODS = ("ma-redq", "redq")
@@ -41,7 +38,7 @@ UAV_PROFILES: dict[str, dict[str, Any]] = {
 
 def uav_overrides(profile: str, method: str, uavs: int, seed: int) -> list[str]:
     p = UAV_PROFILES[profile]
-    section = {"redq": "redq", "ma-redq": "ma_redq"}[method]
+    section = algo_spec(method).section
     return [f"scenario.num_users={p['users']}", f"scenario.num_uavs={uavs}", *p["common"],
             *(f"{section}.{kv}" for kv in p["learner"]), f"run.algo={method}", f"run.seed={seed}"]  # fmt: skip
 
@@ -57,27 +54,13 @@ def reproduce_uavs(profile: str = "smoke", seeds: int | None = None, out: str | 
     run_jobs(jobs, workers, desc=f"reproduce uavs ({profile})")
     rows = []
     for u in UAV_COUNTS:
-        for m in UAV_METHODS:
-            ss = [json.loads((out / "uavs" / f"{m}_M{u}_seed{s}" / "summary.json").read_text()) for s in range(n)]
-            e, h = mean_ci95([s["energy_J_mean"] for s in ss])
-            rows.append({"method": m, "num_uavs": u, "seeds": n, "energy_J_mean": e, "energy_J_ci95": h,
-                         "deadline_violation_rate": float(np.mean([s["deadline_violation_rate_mean"] for s in ss])),
-                         "outage_rate": float(np.mean([s["outage_rate_mean"] for s in ss])),
-                         "steps": ss[0]["steps"]})  # fmt: skip
-        rows.append(_random_row(profile, u))
-    with open(out / "uavs.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+        rows += [{"method": m, "num_uavs": u} | over_seeds(summaries([out / "uavs" / f"{m}_M{u}_seed{s}" for s in range(n)]))
+                 for m in UAV_METHODS]  # fmt: skip
+        random = random_reference(load_config(None, uav_overrides(profile, "redq", u, 0)))
+        rows.append({"method": "random", "num_uavs": u} | reference_row(random))
+    write_csv(out / "uavs.csv", rows)
     _plot_uavs(out, rows, n, profile)
     return rows
-
-
-def _random_row(profile: str, uavs: int) -> dict[str, Any]:
-    s = random_reference(load_config(None, uav_overrides(profile, "redq", uavs, 0)))
-    return {"method": "random", "num_uavs": uavs, "seeds": 1, "energy_J_mean": s["energy_J_mean"],
-            "energy_J_ci95": s["energy_J_ci95"], "deadline_violation_rate": s["deadline_violation_rate_mean"],
-            "outage_rate": s["outage_rate_mean"], "steps": 0}  # fmt: skip
 
 
 def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str) -> None:

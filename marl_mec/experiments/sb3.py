@@ -74,6 +74,7 @@ class SharedAgentPolicy:
         self.obs_width = max(g["obs_dim"] for g in groups)
         self.act_width = max(g["act_dim"] for g in groups)
         self.act_dim = sum(g["n_agents"] * g["act_dim"] for g in groups)
+        self._indicator = np.eye(self.n_agents, dtype=np.float32)
 
     def agent_observations(self, joint: np.ndarray) -> np.ndarray:
         """(B, D) joint observations -> (B * agents, padded width + agents), in ``possible_agents`` order."""
@@ -84,7 +85,7 @@ class SharedAgentPolicy:
             n, d, off = g["n_agents"], g["obs_dim"], g["obs_offset"]
             out[:, i : i + n, :d] = joint[:, off : off + n * d].reshape(B, n, d)
             i += n
-        out[:, :, self.obs_width :] = np.eye(self.n_agents, dtype=np.float32)
+        out[:, :, self.obs_width :] = self._indicator
         return out.reshape(B * self.n_agents, -1)
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
