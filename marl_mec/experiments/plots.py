@@ -24,7 +24,7 @@ def plot_run(run_dir: str | Path) -> list[Path]:
     half = [r["energy_J_ci95"] for r in rows]
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     if all(e == e for e in energy):  # energy is NaN for envs other than the scenario
-        ax.plot(steps, energy, "o-", label="REDQ (deterministic eval)")
+        ax.plot(steps, energy, "o-", label=f"{_algo(run_dir)} (deterministic eval)")
         ax.fill_between(steps, [e - h for e, h in zip(energy, half)], [e + h for e, h in zip(energy, half)], alpha=0.25)
         ax.set_ylabel("total user energy per episode (J)")
         for i, path in enumerate(sorted(run_dir.glob("evaluate_*.json"))):
@@ -35,6 +35,15 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         ax.plot(steps, [r["return_mean"] for r in rows], "o-", label="deterministic eval")
         ax.set_ylabel("episode return")
     return finish_figure(fig, ax, run_dir / "eval_curve", legend_size=7)
+
+
+def _algo(run_dir: Path) -> str:
+    """The run's learner, from its ``config.yaml``."""
+    from marl_mec.config import yaml_load
+
+    path = run_dir / "config.yaml"
+    run = (yaml_load(path.read_text()) or {}).get("run", {}) if path.is_file() else {}
+    return str(run.get("algo", "policy"))
 
 
 def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8) -> list[Path]:
