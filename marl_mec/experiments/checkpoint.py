@@ -13,6 +13,7 @@ import hashlib
 import io
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -111,25 +112,26 @@ def load_weights_only(source: str | Path | io.BytesIO, path: str | Path) -> Any:
         raise CheckpointError(f"{str(path)!r}: {reason}") from None
 
 
+def map_leaves(tree: Any, fn: Callable[[Any], Any]) -> Any:
+    """``fn`` applied to every leaf inside nested dicts, lists and tuples (the containers are kept)."""
+    if isinstance(tree, dict):
+        return {k: map_leaves(v, fn) for k, v in tree.items()}
+    if isinstance(tree, list | tuple):
+        return type(tree)(map_leaves(v, fn) for v in tree)
+    return fn(tree)
+
+
+def _to_tensor(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return torch.from_numpy(np.array(x, copy=True, order="C"))
+    return x.item() if isinstance(x, np.generic) else x
+
+
 def to_tensors(tree: Any) -> Any:
     """Numpy arrays and scalars inside dicts, lists and tuples turned into tensors and Python numbers (exact)."""
-    if isinstance(tree, np.ndarray):
-        return torch.from_numpy(np.array(tree, copy=True, order="C"))
-    if isinstance(tree, np.generic):
-        return tree.item()
-    if isinstance(tree, dict):
-        return {k: to_tensors(v) for k, v in tree.items()}
-    if isinstance(tree, list | tuple):
-        return type(tree)(to_tensors(v) for v in tree)
-    return tree
+    return map_leaves(tree, _to_tensor)
 
 
 def to_arrays(tree: Any) -> Any:
     """The inverse of ``to_tensors``: tensors inside dicts, lists and tuples turned back into numpy arrays."""
-    if isinstance(tree, torch.Tensor):
-        return tree.numpy()
-    if isinstance(tree, dict):
-        return {k: to_arrays(v) for k, v in tree.items()}
-    if isinstance(tree, list | tuple):
-        return type(tree)(to_arrays(v) for v in tree)
-    return tree
+    return map_leaves(tree, lambda x: x.numpy() if isinstance(x, torch.Tensor) else x)
