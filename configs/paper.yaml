@@ -80,7 +80,7 @@ run:
     init_alpha: 1.0  # initial entropy weight [[decision]]
     random_steps: 5000  # initial uniform-random steps [REDQ default [decision]]
     target_entropy_scale: 1.0  # target entropy = -scale * dim(A) [REDQ default]
-    precision: float32  # matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser)
+    precision: auto  # bfloat16 autocast where the device has native bf16 (AVX512-BF16, AMX, CUDA 8.0+), else float32
   ma_redq:
     num_critics: 10  # X, ensemble size [paper]
     num_target_min: 2  # Y, target critics in the min [paper]
@@ -97,7 +97,7 @@ run:
     init_alpha: 1.0  # initial entropy weight [[decision]]
     random_steps: 5000  # initial uniform-random steps [REDQ default [decision]]
     target_entropy_scale: 1.0  # target entropy = -scale * dim(A) [REDQ default]
-    precision: float32  # matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser)
+    precision: auto  # bfloat16 autocast where the device has native bf16 (AVX512-BF16, AMX, CUDA 8.0+), else float32
     share_user_actor: true  # one user actor shared by all users, with a one-hot user index (false: K independent user actors, held as one stacked ensemble)
   ippo:
     learning_rate: 0.0003  # Adam learning rate [SB3 default]

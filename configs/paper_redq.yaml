@@ -1,4 +1,5 @@
-# The paper scenario trained with REDQ at the paper's hyperparameters (SPEC.md §6) for 40,000 steps.
+# The paper scenario trained with REDQ at the paper's hyperparameters (SPEC.md §6) for 40,000 steps, G = 20.
+# precision: auto runs bfloat16 autocast where the CPU has AVX512-BF16 or AMX (about 40 min on 2 such cores).
 scenario: {}
 run:
   algo: redq
@@ -8,5 +9,3 @@ run:
   checkpoint_every: 2000
   log_every: 500
   threads: 2
-  redq:
-    utd_ratio: 10  # REDQ's default is 20; 10 halves the wall time of this 40k-step run on a 2-core CPU

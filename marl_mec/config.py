@@ -354,8 +354,10 @@ class RedqConfig:
     random_steps: int = param(5000, lo=0, doc="initial uniform-random steps", source="REDQ default [decision]")
     target_entropy_scale: float = param(1.0, lo=0, doc="target entropy = -scale * dim(A)", source="REDQ default")
     precision: str = param(
-        "float32", choices=("float32", "bfloat16"),
-        doc="matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser)",
+        "auto", choices=("auto", "float32", "bfloat16"),
+        doc="matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser; "
+            "auto: bfloat16 where the device has native bf16, AVX512-BF16/AMX or a CUDA GPU of compute "
+            "capability 8+, else float32; config.yaml records the resolved one)",
     )  # fmt: skip
 
 

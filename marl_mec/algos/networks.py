@@ -74,7 +74,7 @@ class EnsembleCritic(nn.Module):
         for i, layer in enumerate(self.layers):
             h = layer(h, idx)
             if i < last:
-                h = F.relu(h)
+                h = F.relu_(h)  # in place: the layer's product is not needed for its backward, the ReLU's output is
         return h.squeeze(-1)
 
 

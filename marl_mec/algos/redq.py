@@ -20,6 +20,7 @@ from torch import Tensor
 from marl_mec.algos.actors import JointActor, single_agent_spec
 from marl_mec.algos.buffer import Batch, ReplayBuffer
 from marl_mec.algos.networks import EnsembleCritic
+from marl_mec.algos.precision import resolve_precision
 from marl_mec.config import RedqConfig
 
 
@@ -68,7 +69,8 @@ class REDQ:
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
         # bfloat16 autocast: matmuls in bf16 with fp32 accumulation, weights and Adam state stay fp32.
-        self._autocast = cfg.precision == "bfloat16"
+        self.precision = resolve_precision(cfg.precision, self.device)
+        self._autocast = self.precision == "bfloat16"
         self._online = list(self.critic.parameters())
         self._target = list(self.critic_target.parameters())
         self.updates = 0
@@ -83,11 +85,12 @@ class REDQ:
         return obs if self.critic_obs_dim == self.obs_dim else obs[:, : self.critic_obs_dim]
 
     # ---------------------------------------------------------------------------------------- update
-    def critic_target_value(self, batch: Batch) -> Tensor:
+    def critic_target_value(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """y = r + gamma (1 - terminated) (min over a random Y-subset of target critics - sum_g alpha_g log pi_g),
-        with the next actions drawn from every group's current actor at s'."""
+        with the next actions (and their log-probabilities per group) drawn from every group's current actor at
+        s', or given as ``next_action`` when drawn already."""
         with torch.no_grad():
-            next_a, next_logp = self.actor(batch.next_obs)
+            next_a, next_logp = next_action if next_action is not None else self.actor(batch.next_obs)
             idx = torch.randperm(self.cfg.num_critics, generator=self.generator, device=self.device)[: self.cfg.num_target_min]
             q_next = self.critic_target(self.critic_obs(batch.next_obs), next_a, idx).min(dim=0).values
             entropy = (self.alpha * next_logp).sum(-1)
@@ -98,11 +101,11 @@ class REDQ:
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
-    def critic_update(self, batch: Batch) -> Tensor:
+    def critic_update(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """One gradient step of every critic towards the shared target, then the polyak step; the mean member
         loss as a 0-d tensor (no host synchronisation here)."""
         with self._precision():
-            y = self.critic_target_value(batch)
+            y = self.critic_target_value(batch, next_action)
             q = self.critic(self.critic_obs(batch.obs), batch.act)  # [X, batch]
         # Sum over members of each member's MSE: the gradient each critic would get from its own loss.
         loss = ((q.float() - y.float().unsqueeze(0)) ** 2).mean(dim=1).sum()
@@ -150,14 +153,20 @@ class REDQ:
         Returns named statistics (``losses/...``, ``charts/...``) as 0-d tensors; the loop logs them as they
         come and reads them only when it logs.
         """
+        g, n = self.cfg.utd_ratio, self.cfg.batch_size
+        # The actor and alpha stay fixed through the G critic updates, so the G minibatches and their next
+        # actions are drawn at once: one index and one actor pass over G x batch rows instead of G of each.
+        draws = buffer.sample(g * n, self.generator)
+        with torch.no_grad(), self._precision():
+            next_a, next_logp = self.actor(draws.next_obs)
         total = None
-        batch = None
-        for _ in range(self.cfg.utd_ratio):
-            batch = buffer.sample(self.cfg.batch_size, self.generator)
-            loss = self.critic_update(batch)
+        for i in range(g):
+            rows = slice(i * n, (i + 1) * n)
+            batch = Batch(*(field[rows] for field in draws))
+            loss = self.critic_update(batch, (next_a[rows], next_logp[rows]))
             total = loss if total is None else total + loss
-        assert batch is not None and total is not None
-        return {"losses/critic": total / self.cfg.utd_ratio} | self.actor_alpha_update(batch)
+        assert total is not None
+        return {"losses/critic": total / g} | self.actor_alpha_update(batch)
 
     # ---------------------------------------------------------------------------------------- acting
     @torch.no_grad()

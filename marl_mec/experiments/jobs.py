@@ -40,6 +40,7 @@ def job_config(job: Job) -> Any:
 def finished(job: Job) -> bool:
     """The run has its ``summary.json`` and was made with this job's configuration (else it is run again)."""
     from marl_mec.config import ConfigError, config_from_dict, yaml_load
+    from marl_mec.experiments.train import resolve_run
 
     d = Path(job.run_dir)
     if not (d / "summary.json").is_file() or not (d / "config.yaml").is_file():
@@ -47,7 +48,7 @@ def finished(job: Job) -> bool:
     data = yaml_load((d / "config.yaml").read_text())
     data.pop("meta", None)
     try:
-        return bool(config_from_dict(data) == job_config(job))
+        return bool(config_from_dict(data) == resolve_run(job_config(job)))
     except ConfigError:
         return False
 

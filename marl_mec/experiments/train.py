@@ -17,7 +17,7 @@ import signal
 import subprocess
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -31,6 +31,7 @@ from marl_mec import __version__
 from marl_mec.algos.base import Learner, Stats
 from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy
+from marl_mec.algos.precision import resolve_precision
 from marl_mec.algos.registry import algo_spec, hyperparameters
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
 from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, to_arrays, to_tensors
@@ -82,6 +83,17 @@ def resolve_device(name: str) -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise ConfigError("run.device: 'cuda' was asked for but torch sees no CUDA device; use cpu or auto")
     return torch.device(name)
+
+
+def resolve_run(cfg: Config) -> Config:
+    """The config with its device-dependent choices made: ``precision: auto`` of the learner sections resolved
+    for ``run.device`` (``marl_mec.algos.precision``). The run's ``config.yaml`` records this one."""
+    device = resolve_device(cfg.run.device)
+    sections = {}
+    for name in ("redq", "ma_redq"):
+        section = getattr(cfg.run, name)
+        sections[name] = replace(section, precision=resolve_precision(section.precision, device))
+    return replace(cfg, run=replace(cfg.run, **sections))
 
 
 def git_revision() -> str | None:
@@ -214,7 +226,7 @@ class Trainer:
     """
 
     def __init__(self, cfg: Config, run_dir: str | Path) -> None:
-        self.cfg = cfg
+        self.cfg = cfg = resolve_run(cfg)
         self.run_dir = Path(run_dir)
         run = cfg.run
         self.spec = algo_spec(run.algo)
@@ -389,7 +401,7 @@ class Trainer:
         return rec.summary({
             "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
             "steps_this_session": st.step - step_at_start, "threads": torch.get_num_threads(),
-            "device": str(self.device), "actor_checksum": params_checksum(learner.actor),
+            "device": str(self.device), "precision": getattr(self.hp, "precision", "float32"), "actor_checksum": params_checksum(learner.actor),
             "critic_updates": learner.updates,
         }, st.eval_rows)  # fmt: skip
 

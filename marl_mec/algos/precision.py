@@ -1,0 +1,48 @@
+"""Which matmul precision a learner runs in: ``run.<learner>.precision: auto`` becomes bfloat16 where the
+hardware computes it natively and float32 elsewhere, resolved once, before the run's ``config.yaml`` is written.
+
+bfloat16 autocast at the paper's 40k-step scale (``reports/paper_redq_40k``) ends no worse than float32, and
+each update is cheaper only where bf16 matrix products run natively: AVX512-BF16 or AMX on x86 CPUs, compute
+capability 8.0+ on NVIDIA GPUs. Without them autocast emulates bf16 and is slower than float32.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import torch
+
+PRECISIONS = ("auto", "float32", "bfloat16")
+BF16_CPU_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
+
+
+@functools.cache
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags as Linux reports them (empty where /proc/cpuinfo is absent)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return frozenset()
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return frozenset(line.split(":", 1)[1].split())
+    return frozenset()
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether ``device`` multiplies bfloat16 matrices natively."""
+    if device.type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.get_device_capability(device)[0] >= 8
+    if device.type == "cpu":
+        return bool(cpu_flags() & BF16_CPU_FLAGS)
+    return False
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """``auto`` -> ``bfloat16`` where ``device`` has native bf16, else ``float32``; the others unchanged."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
+    if precision != "auto":
+        return precision
+    return "bfloat16" if native_bf16(device) else "float32"
