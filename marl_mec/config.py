@@ -22,7 +22,10 @@ __all__ = [
     "ScenarioConfig",
     "RedqConfig",
     "MaRedqConfig",
+    "A2cConfig",
     "IppoConfig",
+    "PpoConfig",
+    "ReferenceConfig",
     "RunConfig",
     "ALGOS",
     "Config",
@@ -388,7 +391,50 @@ class IppoConfig:
     copies: int = param(4, lo=1, hi=1024, doc="copies of the parallel env (SuperSuit concat_vec_envs)")
 
 
-ALGOS = ("redq", "ma-redq", "ippo")  # the learner registry (marl_mec.algos.registry) must list exactly these
+@dataclass(frozen=True)
+class PpoConfig:
+    """SB3 PPO on the single-agent MDP, Gaussian policy, over ``copies`` scenarios of the batched core. Defaults:
+    the quick profile's sweep (``marl-mec reproduce sweep``, reports/sweep_sb3_quick)."""
+
+    learning_rate: float = param(1e-3, lo=0, lo_open=True, doc="Adam learning rate", source="sweep [decision]")
+    n_steps: int = param(64, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
+    batch_size: int = param(128, lo=2, doc="minibatch size", source="[decision]")
+    n_epochs: int = param(10, lo=1, hi=100, doc="epochs per rollout", source="SB3 default")
+    discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
+    gae_lambda: float = param(0.95, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
+    clip_range: float = param(0.2, lo=0, lo_open=True, doc="PPO clip range", source="SB3 default")
+    ent_coef: float = param(0.0, lo=0, doc="entropy bonus coefficient", source="SB3 default")
+    hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer (policy and value)", source="paper")
+    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
+    copies: int = param(8, lo=1, hi=1024, doc="scenarios stepped together (one SB3 VecEnv over the batched core)")
+
+
+@dataclass(frozen=True)
+class A2cConfig:
+    """SB3 A2C on the single-agent MDP, Gaussian policy, over ``copies`` scenarios of the batched core. Defaults:
+    the quick profile's sweep (``marl-mec reproduce sweep``)."""
+
+    learning_rate: float = param(7e-4, lo=0, lo_open=True, doc="RMSprop learning rate", source="sweep [decision]")
+    n_steps: int = param(5, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
+    discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
+    gae_lambda: float = param(1.0, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
+    ent_coef: float = param(0.0, lo=0, doc="entropy bonus coefficient", source="SB3 default")
+    hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer (policy and value)", source="paper")
+    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
+    copies: int = param(8, lo=1, hi=1024, doc="scenarios stepped together (one SB3 VecEnv over the batched core)")
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """The non-learning optimisation reference (``marl_mec.algos.reference``): grid sizes of its per-slot search."""
+
+    gamma_points: int = param(241, lo=3, hi=100_000, doc="compression ratios searched per user, on [gamma_min, 1]")
+    cpu_units: int = param(120, lo=2, hi=10_000, doc="units the UAV CPU is split in (exact allocation by dynamic programming)")
+    alpha_points: int = param(101, lo=2, hi=100_000, doc="relay shares tried on [0, 1] beside the balancing one")
+    move_points: int = param(7, lo=2, hi=51, doc="candidate displacements per axis within the robust speed radius")
+
+
+ALGOS = ("redq", "ma-redq", "ippo", "ppo", "a2c", "reference")  # the learner registry (marl_mec.algos.registry) must list exactly these
 
 
 @dataclass(frozen=True)
@@ -411,6 +457,9 @@ class RunConfig:
     redq: RedqConfig = field(default_factory=RedqConfig)
     ma_redq: MaRedqConfig = field(default_factory=MaRedqConfig)
     ippo: IppoConfig = field(default_factory=IppoConfig)
+    ppo: PpoConfig = field(default_factory=PpoConfig)
+    a2c: A2cConfig = field(default_factory=A2cConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
 
 
 @dataclass(frozen=True)

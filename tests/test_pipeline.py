@@ -71,10 +71,22 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
 
 
 def test_bench_redq_json(capsys):
+    assert main(["bench", "redq", "--repeats", "1", "--updates", "3", "--threads", "1", "--num-users", "2", "--json",
+                 "--compile-mode", "none"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    rates = out["updates_per_s"]["1"]
+    assert rates["ours"] > 0 and rates["ours_bf16"] > 0 and rates["reference"] > 0 and "ours_compiled" not in rates
+    assert out["speedup"]["1"]["ours"] > 0 and out["sizes"]["obs"] == 8
+    assert set(out["redq_env_steps_per_s"]["1"]) == {"float32", "bfloat16"}
+
+
+@pytest.mark.slow
+def test_bench_redq_compiled(capsys):
+    """torch.compile's variants (tens of seconds of code generation)."""
     assert main(["bench", "redq", "--repeats", "1", "--updates", "3", "--threads", "1", "--num-users", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["updates_per_s"]["1"]["ours"] > 0 and out["updates_per_s"]["1"]["reference"] > 0
-    assert out["speedup"]["1"] > 0 and out["sizes"]["obs"] == 8
+    assert out["updates_per_s"]["1"]["ours_compiled"] > 0 and out["updates_per_s"]["1"]["ours_bf16_compiled"] > 0
+    assert out["compile"]["warmup_s"]["ours_compiled"] > 0
 
 
 def test_same_seed_same_numbers(tmp_path):

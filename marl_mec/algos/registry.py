@@ -26,7 +26,8 @@ class AlgoSpec:
     :param observation: the env view it learns from: ``"state"`` (the paper's MDP) or ``"agents"`` (the joint
         observation of every agent, for decentralised actors with a centralised critic).
     :param kind: ``"off_policy"``: built by ``build`` and run on the shared loop; ``"sb3"``: an SB3 algorithm with
-        its own rollout loop, joined to the shared recorder and evaluator (``marl_mec.experiments.sb3``).
+        its own rollout loop, joined to the shared recorder and evaluator (``marl_mec.experiments.sb3``);
+        ``"planner"``: a non-learning policy, evaluated into the same run directory (``marl_mec.algos.reference``).
     :param build: ``(obs_dim, act_dim, hyperparameters, device, seed, layout) -> Learner`` for off-policy learners;
         ``layout`` is the env's ``agent_layout()`` (or ``None``).
     :param doc: one line for ``--help``.
@@ -67,6 +68,10 @@ ALGOS: dict[str, AlgoSpec] = {
         AlgoSpec("ma-redq", "ma_redq", "agents", "off_policy", _build_ma_redq,
                  "multi-agent REDQ: UAV and user actors, one centralised critic ensemble on (state, joint action)"),
         AlgoSpec("ippo", "ippo", "agents", "sb3", None, "SB3 PPO, one policy shared by every agent (SuperSuit)"),
+        AlgoSpec("ppo", "ppo", "state", "sb3", None, "SB3 PPO on the paper's single-agent MDP (batched-core VecEnv)"),
+        AlgoSpec("a2c", "a2c", "state", "sb3", None, "SB3 A2C on the paper's single-agent MDP (batched-core VecEnv)"),
+        AlgoSpec("reference", "reference", "state", "planner", None,
+                 "no learning: per-slot optimisation of compression, relay and CPU split, greedy robust flight"),
     )
 }  # fmt: skip
 

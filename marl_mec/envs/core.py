@@ -367,6 +367,19 @@ class MecCore:
             gamma = d.gamma * (1.0 - c.gamma_min) + c.gamma_min
         return disp, share * c.uav_cpu_hz, d.alpha, gamma
 
+    def channel(self, uavs: Array, nodes: Array) -> tuple[Array, Array, Array]:
+        """(distance, elevation sine, logistic channel power), each (X, K+1, M), from every node (K users, then the
+        BS; ``nodes`` (X or 1, K+1, 3)) to every UAV at ``uavs`` (X, M, 3)."""
+        diff = uavs[:, None, :, :] - nodes[:, :, None, :]  # (X, K+1, M, 3)
+        dist = np.sqrt(np.add.reduce(diff * diff, axis=-1))
+        u = model.elevation_sine(diff[..., 2], dist)
+        return dist, u, model.logistic_fading(u, *self._fading)
+
+    def link_rates(self, gain: Array, dist: Array) -> Array:
+        """Rates (X, K+1, M) in bit/s of the users' uplinks and the UAV-BS links (the last node) for ``channel``'s
+        channel powers and distances."""
+        return model.link_rate(self._bw, self._node_tx_power, gain, dist, **self._link)
+
     def step(self, decisions: Decisions) -> SlotResult:
         """Simulate one slot for every batch element; returns its results and advances the state."""
         if self.n >= self.N:
@@ -378,16 +391,12 @@ class MecCore:
 
         # Links node -> UAV m at the actual positions, nodes = K users then the BS, in one expression; each user
         # is served by its best UAV.
-        nodes = self.nodes
-        diff = actual[:, None, :, :] - nodes[:, :, None, :]  # (B, K+1, M, 3)
-        dist = np.sqrt(np.add.reduce(diff * diff, axis=-1))  # (B, K+1, M)
-        u = model.elevation_sine(diff[..., 2], dist)
-        gain = model.logistic_fading(u, *self._fading)
+        dist, u, gain = self.channel(actual, self.nodes)
         if self.tape_fading is not None:
             # Sampled: a unit-mean Rician draw on top of the logistic mean power, so both modes agree on average.
             k_factor = model.rician_k_factor(u, c.rician_k_min_db, c.rician_k_max_db)
             gain = gain * model.rician_power(k_factor, self.tape_fading[n].reshape(B, K + 1, M, 2))
-        rates = model.link_rate(self._bw, self._node_tx_power, gain, dist, **self._link)  # (B, K+1, M)
+        rates = self.link_rates(gain, dist)  # (B, K+1, M)
         if M == 1:
             assoc = np.zeros((B, K), dtype=np.int64)
             served = None

@@ -118,22 +118,38 @@ class _ReferenceEnsemble:
         return float(loss.detach())
 
 
+def _compile(learner: Any, mode: str | None) -> None:
+    """``torch.compile`` the learner's critic, target and actor forward passes in place (backward passes are
+    compiled with them by AOTAutograd)."""
+    import torch
+
+    for module in (learner.critic, learner.critic_target, learner.actor):
+        module.forward = torch.compile(module.forward, mode=mode, dynamic=False)
+
+
 def bench_redq(
-    repeats: int = 5, updates: int = 100, threads: Sequence[int] = (1, 2), device: str = "cpu", num_users: int = 15
+    repeats: int = 5, updates: int = 100, threads: Sequence[int] = (1, 2), device: str = "cpu", num_users: int = 15,
+    compile_mode: str | None = "default",
 ) -> dict[str, Any]:
-    """Critic-ensemble updates/s (ours: stacked weights, one fused Adam, foreach polyak, in float32 and with
-    bfloat16 autocast; reference: X modules, float32) and full REDQ steps/s (G critic updates + actor + alpha,
-    float32), and multi-agent REDQ's full steps at the same X, G and batch, at the paper's sizes, repeats
-    interleaved. ``speedup`` compares float32 with float32; ``ma_redq_cost_ratio`` is MA-REDQ's cost over REDQ's."""
+    """Critic-ensemble updates/s at the paper's sizes, repeats interleaved, in one process:
+    - ``ours``: stacked weights, one fused Adam, foreach polyak, G minibatches and next actions drawn at once, in
+      float32; ``ours_bf16``: the same under bfloat16 autocast; ``ours_compiled`` / ``ours_bf16_compiled``: with
+      ``torch.compile`` (``compile_mode``; None skips them) of the forward passes, warm-up timed apart;
+    - ``reference``: X per-member modules and optimisers, float32;
+    and full REDQ steps/s (G critic updates + actor + alpha) in both precisions, and multi-agent REDQ's at the same
+    X, G and batch. ``speedup*`` compare with the reference; ``ma_redq_cost_ratio`` is MA-REDQ's cost over REDQ's
+    (float32 both)."""
     import torch
 
     from marl_mec.algos.buffer import ReplayBuffer
+    from marl_mec.algos.precision import native_bf16
     from marl_mec.algos.redq import REDQ
     from marl_mec.algos.registry import ma_actor_spec
     from marl_mec.config import MaRedqConfig, RedqConfig, ScenarioConfig
     from marl_mec.envs import MecCore
 
-    cfg = RedqConfig()
+    cfg = RedqConfig(precision="float32")
+    bf16 = replace(cfg, precision="bfloat16")
     core = MecCore(ScenarioConfig(num_users=num_users))
     obs_dim, act_dim = core.state_dim, core.action_dim
     dev = torch.device(device)
@@ -141,18 +157,26 @@ def bench_redq(
     buffer = ReplayBuffer(obs_dim, act_dim, 20000, dev)
     for _ in range(5000):
         buffer.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), False)
-    ours = REDQ(obs_dim, act_dim, cfg, dev, seed=0)
+    learners = {"ours": REDQ(obs_dim, act_dim, cfg, dev, seed=0), "ours_bf16": REDQ(obs_dim, act_dim, bf16, dev, seed=0)}
+    warmup_s: dict[str, float] = {}
+    if compile_mode is not None:
+        for name, c in (("ours_compiled", cfg), ("ours_bf16_compiled", bf16)):
+            learner = REDQ(obs_dim, act_dim, c, dev, seed=0)
+            _compile(learner, None if compile_mode == "default" else compile_mode)
+            t0 = time.perf_counter()
+            learner.update(buffer)  # traces and generates code for the critic update and the actor update
+            warmup_s[name] = time.perf_counter() - t0
+            learners[name] = learner
     # Multi-agent REDQ at the same X, G and batch: the critic sees the state (+ n/N) and the same joint action.
     layout = core.agent_layout()
-    ma_cfg = MaRedqConfig()
+    ma_cfg = MaRedqConfig(precision="float32")
     ma_obs = layout["groups"]["user"]["obs_offset"] + num_users * layout["groups"]["user"]["obs_dim"]
     ma = REDQ(ma_obs, act_dim, ma_cfg, dev, seed=0, critic_obs_dim=layout["state_dim"],
               actor_spec=ma_actor_spec(layout, ma_cfg.hidden_sizes, ma_cfg.num_hidden_layers, ma_cfg.share_user_actor))
     ma_buffer = ReplayBuffer(ma_obs, act_dim, 20000, dev)
     ma_buffer.add_batch(rng.random((5000, ma_obs)), rng.uniform(-1, 1, (5000, act_dim)), -rng.random(5000),
                         rng.random((5000, ma_obs)), np.zeros(5000, bool))  # fmt: skip
-    ours_bf16 = REDQ(obs_dim, act_dim, replace(cfg, precision="bfloat16"), dev, seed=0)
-    ref = _ReferenceEnsemble(obs_dim, act_dim, cfg, ours.actor, dev)
+    ref = _ReferenceEnsemble(obs_dim, act_dim, cfg, learners["ours"].actor, dev)
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
 
     def timed(fn: Callable[[], object], n: int) -> float:
@@ -165,38 +189,34 @@ def bench_redq(
         sync()
         return n / (time.perf_counter() - t0)
 
-    def ours_update() -> None:
-        ours.critic_update(buffer.sample(cfg.batch_size, ours.generator))
-
-    def bf16_update() -> None:
-        ours_bf16.critic_update(buffer.sample(cfg.batch_size, ours_bf16.generator))
-
-    def ref_update() -> None:
-        ref.critic_update(buffer.sample(cfg.batch_size, ours.generator))
+    def critic_step(learner: Any) -> Callable[[], object]:
+        return lambda: learner.critic_update(buffer.sample(cfg.batch_size, learner.generator))
 
     steps = max(1, updates // cfg.utd_ratio)
     results: dict[str, dict[str, list[float]]] = {}
     for th in threads:
         torch.set_num_threads(th)
-        r = results.setdefault(str(th), {"ours": [], "ours_bf16": [], "reference": [], "redq_steps": [], "ma_steps": []})
+        r = results.setdefault(str(th), {})
         for _ in range(repeats):
-            r["ours"].append(timed(ours_update, updates))
-            r["ours_bf16"].append(timed(bf16_update, updates))
-            r["reference"].append(timed(ref_update, updates))
-            r["redq_steps"].append(timed(lambda: ours.update(buffer), steps))
-            r["ma_steps"].append(timed(lambda: ma.update(ma_buffer), steps))
+            for name, learner in learners.items():
+                r.setdefault(name, []).append(timed(critic_step(learner), updates))
+            r.setdefault("reference", []).append(timed(lambda: ref.critic_update(buffer.sample(cfg.batch_size, learners["ours"].generator)), updates))
+            r.setdefault("redq_steps", []).append(timed(lambda: learners["ours"].update(buffer), steps))
+            r.setdefault("redq_steps_bf16", []).append(timed(lambda: learners["ours_bf16"].update(buffer), steps))
+            r.setdefault("ma_steps", []).append(timed(lambda: ma.update(ma_buffer), steps))
     med = {th: {k: float(statistics.median(v)) for k, v in r.items()} for th, r in results.items()}
+    variants = [name for name in learners]
     return {
         "device": str(dev),
+        "native_bf16": native_bf16(dev),
         "sizes": {"obs": obs_dim, "act": act_dim, "hidden": [cfg.hidden_sizes] * cfg.num_hidden_layers,
                   "critics": cfg.num_critics, "target_min": cfg.num_target_min, "batch": cfg.batch_size,
                   "utd": cfg.utd_ratio},  # fmt: skip
         "repeats": repeats,
-        "updates_per_s": {th: {"ours": m["ours"], "ours_bf16": m["ours_bf16"], "reference": m["reference"]}
-                          for th, m in med.items()},  # fmt: skip
-        "redq_env_steps_per_s": {th: m["redq_steps"] for th, m in med.items()},
+        "compile": {"mode": compile_mode, "warmup_s": warmup_s},
+        "updates_per_s": {th: {k: m[k] for k in (*variants, "reference")} for th, m in med.items()},
+        "redq_env_steps_per_s": {th: {"float32": m["redq_steps"], "bfloat16": m["redq_steps_bf16"]} for th, m in med.items()},
         "ma_redq_env_steps_per_s": {th: m["ma_steps"] for th, m in med.items()},
         "ma_redq_cost_ratio": {th: m["redq_steps"] / m["ma_steps"] for th, m in med.items()},
-        "speedup": {th: m["ours"] / m["reference"] for th, m in med.items()},
-        "speedup_bf16": {th: m["ours_bf16"] / m["reference"] for th, m in med.items()},
+        "speedup": {th: {k: m[k] / m["reference"] for k in variants} for th, m in med.items()},
     }

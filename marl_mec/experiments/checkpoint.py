@@ -72,6 +72,15 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     return payload
 
 
+# The kinds of ``actor.pt`` (its ``kind`` key; None: an off-policy actor): their size keys and what holds the policy.
+POLICY_KINDS: dict[str | None, tuple[tuple[str, ...], str]] = {
+    None: (("obs_dim", "act_dim"), "actor"),
+    "sb3_shared_agents": (("obs_width", "act_width", "hidden", "layers"), "actor"),
+    "sb3_single_agent": (("obs_dim", "act_dim", "hidden", "layers"), "actor"),
+    "reference": (("obs_dim", "act_dim"), "reference"),
+}
+
+
 def load_policy_file(path: str | Path) -> dict[str, Any]:
     """A run's exported policy (``actor.pt``): ``{"actor": state dict, "obs_dim": int, "act_dim": int, ...}``.
 
@@ -81,16 +90,21 @@ def load_policy_file(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise CheckpointError(f"{str(path)!r} does not exist (the run has not finished; resume it first)")
     saved = load_weights_only(path, path)
-    sizes = ("obs_width", "act_width", "hidden", "layers") if isinstance(saved, dict) and saved.get("kind") else ("obs_dim", "act_dim")
+    kind = saved.get("kind") if isinstance(saved, dict) else None
+    sizes, weights = POLICY_KINDS.get(kind, POLICY_KINDS[None])
     ok = (
-        isinstance(saved, dict) and isinstance(saved.get("actor"), dict)
-        and all(isinstance(v, torch.Tensor) for v in saved["actor"].values())
+        isinstance(saved, dict) and kind in POLICY_KINDS
         and all(isinstance(saved.get(k), int) and saved[k] > 0 for k in sizes)
+        and (weights != "actor" or (isinstance(saved.get("actor"), dict)
+                                    and all(isinstance(v, torch.Tensor) for v in saved["actor"].values())))
+        and (weights != "reference" or (isinstance(saved.get("reference"), dict)
+                                        and all(isinstance(v, int) for v in saved["reference"].values())))
     )  # fmt: skip
     if not ok:
         keys = sorted(saved) if isinstance(saved, dict) else type(saved).__name__
-        raise CheckpointError(f"{str(path)!r} is not a marl-mec policy file: expected the keys actor (a dict of "
-                              f"tensors) and {', '.join(sizes)} (positive ints); found {keys}")  # fmt: skip
+        what = "a dict of tensors" if weights == "actor" else "a dict of ints"
+        raise CheckpointError(f"{str(path)!r} is not a marl-mec policy file: expected the keys {weights} ({what}) "
+                              f"and {', '.join(sizes)} (positive ints); found {keys}")  # fmt: skip
     return saved
 
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from marl_mec.config import ConfigError, config_from_dict, load_config, yaml_load
+from marl_mec.config import ConfigError, load_config
 
 
 def int_at_least(name: str, lo: int):  # type: ignore[no-untyped-def]
@@ -49,7 +49,7 @@ def resolve_config_arg(args: argparse.Namespace) -> None:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from marl_mec.experiments.checkpoint import CheckpointError
-    from marl_mec.experiments.train import TrainingInterrupted, train
+    from marl_mec.experiments.train import TrainingInterrupted, read_run_config, train
 
     overrides = list(args.overrides)
     for flag, key in ((args.total_steps, "run.total_steps"), (args.seed, "run.seed"), (args.device, "run.device"),
@@ -63,7 +63,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     resume = Path(args.resume) if args.resume else None
     if resume is not None:
         run_dir = resume if resume.is_dir() else resume.parent.parent
-        base = _run_config(run_dir)
+        base = read_run_config(run_dir)
         cfg = base.with_overrides(overrides) if overrides else base
         if args.config is not None:
             print("marl-mec: note: --resume uses the run's own config.yaml; CONFIG is ignored", file=sys.stderr)
@@ -82,27 +82,41 @@ def _cmd_train(args: argparse.Namespace) -> int:
         print(f"marl-mec: {exc}", file=sys.stderr)
         return 128 + exc.signum
     print(json.dumps(summary, indent=2))
+    if args.baselines and "energy_J_mean" in summary:
+        print_baselines(cfg, summary, run_dir)
     print(f"run written to {run_dir} (tensorboard --logdir {run_dir})", file=sys.stderr)
     return 0
 
 
-def _run_config(run_dir: Path) -> Any:
-    path = run_dir / "config.yaml"
-    if not path.is_file():
-        raise ConfigError(f"{run_dir}: no config.yaml; is this a run directory?")
-    data = yaml_load(path.read_text())
-    data.pop("meta", None)
-    return config_from_dict(data)
+def print_baselines(cfg: Any, summary: dict[str, Any], run_dir: Path) -> None:
+    """The trained policy's energy beside uniform random and the optimisation reference on the same evaluation
+    seeds (what the number means); also written to ``baselines.json``."""
+    from marl_mec.experiments.evaluate import optimisation_reference, random_reference
+
+    rows = {cfg.run.algo: summary, "uniform random": random_reference(cfg)}
+    if cfg.scenario.num_uavs == 1 and not cfg.scenario.randomize_layout and cfg.run.algo != "reference":
+        rows["reference (optimisation)"] = optimisation_reference(cfg)
+    ref = rows.get("reference (optimisation)", summary if cfg.run.algo == "reference" else None)
+    table = {}
+    print(f"\nenergy per episode on the {cfg.run.eval_episodes} evaluation seeds (mean ± 95% interval over episodes):")
+    for name, s in rows.items():
+        ratio = s["energy_J_mean"] / ref["energy_J_mean"] if ref else float("nan")
+        table[name] = {"energy_J_mean": s["energy_J_mean"], "energy_J_ci95": s["energy_J_ci95"],
+                       "deadline_violation_rate": s["deadline_violation_rate_mean"],
+                       "outage_rate": s["outage_rate_mean"], "ratio_to_reference": ratio}  # fmt: skip
+        print(f"  {name:<26} {s['energy_J_mean']:7.2f} ± {s['energy_J_ci95']:.2f} J   {ratio:5.2f}x reference   "
+              f"deadline misses {100 * s['deadline_violation_rate_mean']:.1f}%")  # fmt: skip
+    (run_dir / "baselines.json").write_text(json.dumps(table, indent=2) + "\n")
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from marl_mec.algos.policy import RandomPolicy
     from marl_mec.experiments.checkpoint import CheckpointError, load_policy_file
     from marl_mec.experiments.evaluate import evaluate_policy, policy_from_file, summarise
-    from marl_mec.experiments.train import make_env
+    from marl_mec.experiments.train import make_env, read_run_config
 
     run_dir = Path(args.run_dir)
-    cfg = _run_config(run_dir)
+    cfg = read_run_config(run_dir)
     overrides = list(args.overrides)
     if args.scheme:
         overrides.append(f"scenario.scheme={args.scheme}")
@@ -149,7 +163,8 @@ def _cmd_bench_redq(args: argparse.Namespace) -> int:
     from marl_mec.experiments.bench import bench_redq
 
     result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, device=args.device,
-                        num_users=args.num_users)  # fmt: skip
+                        num_users=args.num_users,
+                        compile_mode=None if args.compile_mode == "none" else args.compile_mode)  # fmt: skip
     if args.json:
         print(json.dumps(result))
     else:
@@ -171,6 +186,8 @@ def add_verbs(verbs: Any) -> None:
     tr.add_argument("--run-dir", default=None, help="default runs/{algo}_{scheme}_K{K}_seed{seed}")
     tr.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run from its latest checkpoint")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.add_argument("--no-baselines", dest="baselines", action="store_false",
+                    help="skip evaluating uniform random and the optimisation reference beside the trained policy")
     tr.set_defaults(func=_cmd_train)
 
     ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
@@ -198,15 +215,25 @@ def add_verbs(verbs: Any) -> None:
     cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
     cf.set_defaults(func=_cmd_compare)
 
-    from marl_mec.experiments.reproduce import UAV_PROFILES
+    from marl_mec.experiments.jobs import BACKENDS
+    from marl_mec.experiments.paper import FIGURES, PROFILES as PAPER_PROFILES
 
-    rp = verbs.add_parser("reproduce", help="experiments as figures with their numbers (PNG, PDF, CSV), resumable")
-    rp.add_argument("what", choices=["uavs"], help="uavs: energy against the number of UAVs (M = 1, 2, 3, K = 30)")
-    rp.add_argument("--profile", choices=list(UAV_PROFILES), default="smoke",
-                    help="smoke: CI plumbing; quick: 5,000 steps, G = 3, 3 seeds; paper: 40,000 steps, G = 20, 5 seeds")
+    rp = verbs.add_parser("reproduce", help="the paper's figures with their numbers (PNG, PDF, CSV, headline.md), "
+                                            "resumable, on a local pool or Ray")  # fmt: skip
+    rp.add_argument("what", choices=[*FIGURES, "all", "uavs"],
+                    help="a figure of the paper (SPEC.md §7), all of them, or uavs: energy against the number of "
+                         "UAVs (M = 1, 2, 3, K = 30; the extension, not part of all)")  # fmt: skip
+    rp.add_argument("--profile", choices=list(PAPER_PROFILES), default="smoke",
+                    help="smoke: CI plumbing in minutes; quick: the paper's grids, 4,000 steps, REDQ G = 2, 3 seeds "
+                         "(all in about an hour on 2 cores); paper: 40,000 steps, G = 20, 5 seeds (a cluster or GPU)")  # fmt: skip
     rp.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per point")
     rp.add_argument("--out", default=None, help="default runs/reproduce_{profile}; finished runs in it are reused")
-    rp.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel runs (default: cores)")
+    rp.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
+                    help="local backend: parallel runs (default: cores)")  # fmt: skip
+    rp.add_argument("--backend", choices=list(BACKENDS), default="local",
+                    help="local: a process pool, one torch thread a run; ray: Ray Tune trials (pip install "
+                         "'marl-mec[sweep]')")  # fmt: skip
+    rp.add_argument("--ray-address", default=None, help="backend ray: a cluster's address (default: a local Ray)")
     rp.set_defaults(func=_cmd_reproduce)
 
     pl = verbs.add_parser("plot", help="figures of a run (PNG and PDF): the evaluation curve with reference lines")
@@ -225,15 +252,29 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from marl_mec.experiments.reproduce import reproduce_uavs
-
     out = Path(args.out or f"runs/reproduce_{args.profile}")
-    rows = reproduce_uavs(args.profile, seeds=args.seeds, out=out, workers=args.workers)
-    for r in rows:
-        print(f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} ± {r['energy_J_ci95']:.3f} J  "
-              f"deadline violations {100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%")
-    print(f"uavs.csv, uavs.png, uavs.pdf in {out}", file=sys.stderr)
-    return 0
+    if args.ray_address is not None and args.backend != "ray":
+        raise ConfigError("--ray-address: only with --backend ray")
+    if args.what == "uavs":
+        from marl_mec.experiments.reproduce import reproduce_uavs
+
+        rows = reproduce_uavs(args.profile, seeds=args.seeds, out=out, workers=args.workers, backend=args.backend,
+                              ray_address=args.ray_address)  # fmt: skip
+        for r in rows:
+            print(f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} ± {r['energy_J_ci95']:.3f} J  "
+                  f"deadline violations {100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%")
+        print(f"uavs.csv, uavs.png, uavs.pdf in {out}", file=sys.stderr)
+        return 0
+    from marl_mec.experiments.paper import reproduce_paper
+
+    result = reproduce_paper(args.what, args.profile, seeds=args.seeds, out=out, workers=args.workers,
+                             backend=args.backend, ray_address=args.ray_address)  # fmt: skip
+    print(result["headline"])
+    if result["failed"]:
+        print(f"marl-mec: {len(result['failed'])} runs failed twice and are left out: {', '.join(result['failed'])}",
+              file=sys.stderr)  # fmt: skip
+    print(f"figures (PNG, PDF), their CSVs, sweep.csv and headline.md in {out}", file=sys.stderr)
+    return 1 if result["failed"] else 0
 
 
 def add_bench_verbs(bench_verbs: Any) -> None:
@@ -243,5 +284,7 @@ def add_bench_verbs(bench_verbs: Any) -> None:
     br.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1, 2])
     br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
+    br.add_argument("--compile-mode", choices=["default", "reduce-overhead", "max-autotune-no-cudagraphs", "none"],
+                    default="default", help="torch.compile mode of the compiled variants (none: skip them)")
     br.add_argument("--json", action="store_true")
     br.set_defaults(func=_cmd_bench_redq)

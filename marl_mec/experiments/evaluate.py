@@ -71,6 +71,15 @@ def policy_from_file(saved: dict[str, Any], env: gym.Env) -> Policy:
 
     :raises ValueError: when the file's sizes do not fit the env's spaces.
     """
+    if saved.get("kind") == "reference":
+        from marl_mec.algos.reference import ReferencePolicy
+        from marl_mec.config import ReferenceConfig
+
+        return ReferencePolicy(env.unwrapped.scenario, ReferenceConfig(**saved["reference"]))
+    if saved.get("kind") == "sb3_single_agent":
+        from marl_mec.experiments.sb3 import sb3_policy_from_export
+
+        return sb3_policy_from_export(saved, env)
     if saved.get("kind") == "sb3_shared_agents":
         from marl_mec.experiments.sb3 import ippo_policy_from_export
 
@@ -84,6 +93,11 @@ def policy_from_file(saved: dict[str, Any], env: gym.Env) -> Policy:
     return ActorPolicy(actor_from_export(saved), env.action_space)
 
 
+def eval_seeds(cfg: Any) -> list[int]:
+    """The run's evaluation seeds, shared by every learner and baseline: ``eval_seed + i``."""
+    return [cfg.run.eval_seed + i for i in range(cfg.run.eval_episodes)]
+
+
 def random_reference(cfg: Any) -> dict[str, float]:
     """Uniform random actions on the scenario's single-agent MDP, on the run's evaluation seeds: the floor every
     learner's table shows (a learner worse than this is a bug to find)."""
@@ -91,5 +105,14 @@ def random_reference(cfg: Any) -> dict[str, float]:
     from marl_mec.envs import MecEnv
 
     space = MecEnv(cfg.scenario).action_space
-    seeds = [cfg.run.eval_seed + i for i in range(cfg.run.eval_episodes)]
-    return summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(space, seed=0), seeds))
+    return summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), RandomPolicy(space, seed=0), eval_seeds(cfg)))
+
+
+def optimisation_reference(cfg: Any) -> dict[str, float]:
+    """The non-learning optimisation reference (``marl_mec.algos.reference``) on the run's evaluation seeds: the
+    mark every learner's energy is stated against (one UAV only)."""
+    from marl_mec.algos.reference import ReferencePolicy
+    from marl_mec.envs import MecEnv
+
+    policy = ReferencePolicy(cfg.scenario, cfg.run.reference)
+    return summarise(evaluate_policy(lambda: MecEnv(cfg.scenario), policy, eval_seeds(cfg)))

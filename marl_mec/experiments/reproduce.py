@@ -44,14 +44,15 @@ def uav_overrides(profile: str, method: str, uavs: int, seed: int) -> list[str]:
 
 
 def reproduce_uavs(profile: str = "smoke", seeds: int | None = None, out: str | Path = "runs/reproduce",
-                   workers: int | None = None) -> list[dict[str, Any]]:  # fmt: skip
+                   workers: int | None = None, backend: str = "local",
+                   ray_address: str | None = None) -> list[dict[str, Any]]:  # fmt: skip
     """Train (or reuse) every run, then write ``uavs.csv`` and ``uavs.png``/``.pdf`` into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     n = seeds or UAV_PROFILES[profile]["seeds"]
     jobs = [Job(str(out / "uavs" / f"{m}_M{u}_seed{s}"), tuple(uav_overrides(profile, m, u, s)))
             for u in UAV_COUNTS for m in UAV_METHODS for s in range(n)]  # fmt: skip
-    run_jobs(jobs, workers, desc=f"reproduce uavs ({profile})")
+    run_jobs(jobs, workers, desc=f"reproduce uavs ({profile})", backend=backend, ray_address=ray_address)
     rows = []
     for u in UAV_COUNTS:
         rows += [{"method": m, "num_uavs": u} | over_seeds(summaries([out / "uavs" / f"{m}_M{u}_seed{s}" for s in range(n)]))

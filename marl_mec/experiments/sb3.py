@@ -2,6 +2,9 @@
 into the run directory (TensorBoard at environment steps, ``eval.csv`` on the shared evaluation seeds,
 ``summary.json``), and the exported policy is weights-only (the SB3 policy's state dict and its sizes).
 
+``ppo`` / ``a2c``: SB3's PPO and A2C (Gaussian ``MlpPolicy``) on the paper's single-agent MDP, collected from
+``copies`` scenarios of the batched core in one numpy call a step (``CoreVecEnv``), acting in [-1, 1].
+
 ``ippo``: one PPO policy shared by every agent of the parallel env through SuperSuit (padded observations and
 actions, a one-hot agent indicator, ``pettingzoo_env_to_vec_env_v1``, ``concat_vec_envs_v1``). SuperSuit's vector
 env has agents x copies entries, so SB3's timesteps are agent-steps; every budget here is environment steps.
@@ -39,6 +42,108 @@ def unit_box_actions(env: Any) -> Any:
             return self.env.step({a: (np.asarray(v, dtype=np.float64) + 1.0) / 2.0 for a, v in actions.items()})
 
     return UnitBoxActions(env)
+
+
+def _sb3_vec_env_base() -> type:
+    from stable_baselines3.common.vec_env import VecEnv
+
+    return VecEnv  # type: ignore[no-any-return]
+
+
+class CoreVecEnv(_sb3_vec_env_base()):  # type: ignore[misc]
+    """An SB3 ``VecEnv`` over ``copies`` scenarios of the batched core (``MecVectorEnv``, the paper's state): one
+    numpy call steps them all. Actions are in [-1, 1], mapped onto the [0, 1] box (see ``unit_box_actions``).
+    SB3's same-step autoreset: when the episodes end (they run in lockstep, truncated after N slots), each info
+    holds ``terminal_observation``, ``TimeLimit.truncated`` (so SB3 bootstraps the value) and ``episode_totals``,
+    and the returned observations are the next episodes' first.
+
+    :param cfg: the run's config (its scenario).
+    :param copies: B, the scenarios stepped together.
+    """
+
+    def __init__(self, cfg: Config, copies: int) -> None:
+        from marl_mec.envs import MecVectorEnv
+
+        self.env = MecVectorEnv(copies, cfg.scenario, observation="state")
+        shape = self.env.single_observation_space.shape
+        super().__init__(copies, spaces.Box(0.0, 1.0, shape, np.float32),
+                         spaces.Box(-1.0, 1.0, self.env.single_action_space.shape, np.float32))  # fmt: skip
+        self._actions: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        seeds = None if any(s is None for s in self._seeds) else list(self._seeds)
+        obs, _ = self.env.reset(seed=seeds)
+        self._reset_seeds()
+        return obs.astype(np.float32)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        assert self._actions is not None, "step_async first"
+        a = (np.clip(np.asarray(self._actions, dtype=np.float64), -1.0, 1.0) + 1.0) / 2.0
+        obs, reward, terminated, truncated, infos = self.env.step(a)
+        done = terminated | truncated
+        out: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done.any():
+            totals = infos["episode_totals"]
+            for b in np.flatnonzero(done):
+                out[b] = {"terminal_observation": obs[b].astype(np.float32), "TimeLimit.truncated": bool(truncated[b]),
+                          "episode_totals": {k: float(v[b]) for k, v in totals.items()}}  # fmt: skip
+            obs, _ = self.env.reset()
+        return obs.astype(np.float32), reward.astype(np.float32), done, out
+
+    def close(self) -> None:
+        self.env.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        if attr_name == "render_mode":
+            return [None] * len(self._indices(indices))
+        return [getattr(self.env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        raise AttributeError(f"CoreVecEnv: the {self.num_envs} scenarios share one core; set_attr is not supported")
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+        raise AttributeError(f"CoreVecEnv: the scenarios share one core; call {method_name} on .env")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+class StatePolicy:
+    """An SB3 policy acting on the paper's state, its [-1, 1] actions mapped onto the [0, 1] box."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        a, _ = self.policy.predict(np.asarray(obs, dtype=np.float32), deterministic=deterministic)
+        return (np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0) + 1.0) / 2.0
+
+
+def sb3_policy_from_export(saved: dict[str, Any], env: Any) -> StatePolicy:
+    """Rebuild a ``ppo``/``a2c`` policy from ``actor.pt`` (weights-only: state dict and sizes) for ``env``."""
+    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
+        raise ValueError(f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the policy was "
+                         f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)")  # fmt: skip
+    return StatePolicy(_rebuild_policy(saved, saved["obs_dim"], saved["act_dim"]))
+
+
+def _rebuild_policy(saved: dict[str, Any], obs_dim: int, act_dim: int) -> Any:
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    obs_space = spaces.Box(0.0, 1.0, (obs_dim,), np.float32)
+    act_space = spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
+    policy = ActorCriticPolicy(obs_space, act_space, lambda _: 0.0, **_policy_kwargs(saved["hidden"], saved["layers"]))
+    policy.load_state_dict(saved["actor"])
+    policy.set_training_mode(False)
+    return policy
 
 
 def ippo_vec_env(cfg: Config, copies: int) -> tuple[Any, Any]:
@@ -106,37 +211,39 @@ class SharedAgentPolicy:
 
 def ippo_policy_from_export(saved: dict[str, Any], layout: dict[str, Any]) -> SharedAgentPolicy:
     """Rebuild the shared policy from ``actor.pt`` (weights-only: state dict, spaces' sizes, network sizes)."""
-    from stable_baselines3.common.policies import ActorCriticPolicy
-
-    obs_space = spaces.Box(0.0, 1.0, (saved["obs_width"],), np.float32)
-    act_space = spaces.Box(-1.0, 1.0, (saved["act_width"],), np.float32)
-    policy = ActorCriticPolicy(obs_space, act_space, lambda _: 0.0, **_policy_kwargs(saved["hidden"], saved["layers"]))
-    policy.load_state_dict(saved["actor"])
-    policy.set_training_mode(False)
-    return SharedAgentPolicy(policy, layout)
+    return SharedAgentPolicy(_rebuild_policy(saved, saved["obs_width"], saved["act_width"]), layout)
 
 
 def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
-    """Train ``ippo`` for ``run.total_steps`` environment steps, evaluating every ``run.eval_every``."""
-    from stable_baselines3 import PPO
+    """Train ``ippo``, ``ppo`` or ``a2c`` for ``run.total_steps`` environment steps, evaluating every
+    ``run.eval_every``."""
+    from stable_baselines3 import A2C, PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.utils import set_random_seed
     from tqdm import tqdm
 
-    run, hp = cfg.run, cfg.run.ippo
+    run = cfg.run
+    algo = run.algo
+    hp = getattr(run, algo)
     if run.num_envs != 1:
-        raise ConfigError(f"run.num_envs: {run.num_envs}; ippo collects ippo.copies parallel envs through SuperSuit, "
-                          "so leave run.num_envs at 1 (allowed [1, 1]) and set ippo.copies")  # fmt: skip
+        raise ConfigError(f"run.num_envs: {run.num_envs}; {algo} collects {algo}.copies scenarios in its own vector "
+                          f"env, so leave run.num_envs at 1 (allowed [1, 1]) and set {algo}.copies")  # fmt: skip
     if run.env != "marl_mec":
-        raise ConfigError(f"run.env: {run.env!r}; ippo trains on the marl_mec parallel env only (allowed: marl_mec)")
+        raise ConfigError(f"run.env: {run.env!r}; {algo} trains on the marl_mec env only (allowed: marl_mec)")
     if run.threads:
         torch.set_num_threads(run.threads)
     device = resolve_device(run.device)
-    eval_env = make_env(cfg)
-    layout = eval_env.unwrapped.agent_layout()
-    eval_env.close()
-    n_agents = sum(g["n_agents"] for g in layout["groups"].values())
-    vec, concat = ippo_vec_env(cfg, hp.copies)
+    if algo == "ippo":
+        eval_env = make_env(cfg)
+        layout = eval_env.unwrapped.agent_layout()
+        eval_env.close()
+        stride = sum(g["n_agents"] for g in layout["groups"].values())  # SuperSuit: one entry per agent and copy
+        vec, seeded = ippo_vec_env(cfg, hp.copies)
+        as_policy: Any = lambda p: SharedAgentPolicy(p, layout)  # noqa: E731
+    else:
+        stride = 1
+        vec = seeded = CoreVecEnv(cfg, hp.copies)
+        as_policy = StatePolicy
     rec = Recorder(cfg, run_dir)
     rows: list[dict[str, float]] = []
     t0 = time.perf_counter()
@@ -147,17 +254,17 @@ def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
         """SB3's steps into the run directory: episodes, losses and evaluations at environment steps."""
 
         def env_steps(self) -> int:
-            return self.num_timesteps // n_agents
+            return self.num_timesteps // stride
 
         def _on_step(self) -> bool:
             step = self.env_steps()
             infos, rewards = self.locals["infos"], self.locals["rewards"]
-            state["returns"] += rewards[::n_agents]  # the shared reward, once per copy
-            ended = [c for c in range(hp.copies) if "episode_totals" in infos[c * n_agents]]
+            state["returns"] += rewards[::stride]  # the shared reward, once per copy
+            ended = [c for c in range(hp.copies) if "episode_totals" in infos[c * stride]]
             if ended:
                 state["episodes"] += len(ended)
                 rec.episodes([float(state["returns"][c]) for c in ended],
-                             [infos[c * n_agents]["episode_totals"] for c in ended], step)  # fmt: skip
+                             [infos[c * stride]["episode_totals"] for c in ended], step)  # fmt: skip
                 state["returns"][ended] = 0.0
             done = step >= run.total_steps
             if step >= state["next_eval"] or done:
@@ -172,28 +279,39 @@ def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
             rec.stats({f"losses/{k[6:]}": v for k, v in values.items() if k.startswith("train/")}, self.env_steps())
 
         def evaluate(self, step: int) -> None:
-            policy = SharedAgentPolicy(self.model.policy, layout)
             self.model.policy.set_training_mode(False)
-            rec.evaluate(policy, lambda: make_env(cfg), rows, step, time.perf_counter() - t0)
+            rec.evaluate(as_policy(self.model.policy), lambda: make_env(cfg), rows, step, time.perf_counter() - t0)
 
+    common = dict(learning_rate=hp.learning_rate, n_steps=hp.n_steps, gamma=hp.discount, gae_lambda=hp.gae_lambda,
+                  ent_coef=hp.ent_coef, policy_kwargs=_policy_kwargs(hp.hidden_sizes, hp.num_hidden_layers),
+                  device=device, verbose=0)  # fmt: skip
     try:
         # SB3's seed= (and set_random_seed on the model) fails on SuperSuit's vector env: seed the RNGs and the
-        # envs' reset instead.
+        # envs' reset instead (the same for every SB3 learner here).
         set_random_seed(run.seed)
-        concat.reset(seed=run.seed)
-        model = PPO("MlpPolicy", vec, learning_rate=hp.learning_rate, n_steps=hp.n_steps, batch_size=hp.batch_size,
-                    n_epochs=hp.n_epochs, gamma=hp.discount, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range,
-                    ent_coef=hp.ent_coef, policy_kwargs=_policy_kwargs(hp.hidden_sizes, hp.num_hidden_layers),
-                    device=device, verbose=0)  # fmt: skip
+        if algo == "ippo":
+            seeded.reset(seed=run.seed)
+        else:
+            seeded.seed(run.seed)
+        if algo == "a2c":
+            model = A2C("MlpPolicy", vec, **common)
+        else:
+            model = PPO("MlpPolicy", vec, batch_size=hp.batch_size, n_epochs=hp.n_epochs, clip_range=hp.clip_range,
+                        **common)  # fmt: skip
         report = Report()
-        model.learn(total_timesteps=run.total_steps * n_agents, callback=report, log_interval=None)
+        model.learn(total_timesteps=run.total_steps * stride, callback=report, log_interval=None)
     finally:
         bar.close()
         vec.close()
         rec.close()
-    obs_width = int(model.observation_space.shape[0])
-    rec.export({"actor": model.policy.state_dict(), "obs_width": obs_width, "act_width": int(model.action_space.shape[0]),
-                "hidden": hp.hidden_sizes, "layers": hp.num_hidden_layers, "kind": "sb3_shared_agents"})  # fmt: skip
+    obs_width, act_width = int(model.observation_space.shape[0]), int(model.action_space.shape[0])
+    sizes = {"hidden": hp.hidden_sizes, "layers": hp.num_hidden_layers}
+    if algo == "ippo":
+        rec.export({"actor": model.policy.state_dict(), "obs_width": obs_width, "act_width": act_width, **sizes,
+                    "kind": "sb3_shared_agents"})  # fmt: skip
+    else:
+        rec.export({"actor": model.policy.state_dict(), "obs_dim": obs_width, "act_dim": act_width, **sizes,
+                    "kind": "sb3_single_agent", "algo": algo})  # fmt: skip
     return rec.summary({
         "steps": report.env_steps(), "agent_steps": model.num_timesteps, "train_episodes": state["episodes"],
         "wall_s": time.perf_counter() - t0, "threads": torch.get_num_threads(), "device": str(device),

@@ -15,6 +15,7 @@ import os
 import shutil
 import signal
 import subprocess
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -36,7 +37,7 @@ from marl_mec.algos.registry import algo_spec, hyperparameters
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
 from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, to_arrays, to_tensors
 from marl_mec.experiments.collect import CoreCollector, GymCollector, restore_collector
-from marl_mec.experiments.evaluate import evaluate_policy, summarise
+from marl_mec.experiments.evaluate import eval_seeds, evaluate_policy, summarise
 from marl_mec.rng import generator_from_state
 
 EVAL_FIELDS = ("step", "wall_s", "return_mean", "return_ci95", "energy_J_mean", "energy_J_ci95",
@@ -185,9 +186,7 @@ class Recorder:
     def evaluate(self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int,
                  wall_s: float) -> dict[str, float]:  # fmt: skip
         """Evaluate ``policy`` deterministically on seeds ``eval_seed + i``; append the row, write ``eval.csv``."""
-        run = self.cfg.run
-        seeds = [run.eval_seed + i for i in range(run.eval_episodes)]
-        summ = summarise(evaluate_policy(make_env, policy, seeds))
+        summ = summarise(evaluate_policy(make_env, policy, eval_seeds(self.cfg)))
         rows.append({"step": step, "wall_s": wall_s} | summ)
         self.writer.add_scalar("eval/return", summ["return_mean"], step)
         if "energy_J_mean" in summ:
@@ -339,7 +338,10 @@ class Trainer:
         collector, learner, buffer = self.collector, self.learner, self.buffer
         space = collector.action_space
         low, high = space.low, space.high
-        old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        # Interrupts checkpoint and stop cleanly; Python delivers signals to the main thread only, so a run in a
+        # worker thread (a Ray Tune trial) leaves them to its host.
+        in_main = threading.current_thread() is threading.main_thread()
+        old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
         bar = tqdm(total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True)
         t_start, step_at_start = time.perf_counter(), st.step
         wall_at_start = st.wall_s
@@ -409,7 +411,13 @@ class Trainer:
 def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) -> dict[str, Any]:
     """Train (or resume) a run of ``run.algo``: the shared off-policy loop, or an SB3 learner's own rollout loop
     on the same recorder and evaluator."""
-    if algo_spec(cfg.run.algo).kind == "sb3":
+    cfg = resolve_run(cfg)  # every kind's config.yaml records the resolved settings (jobs.finished compares them)
+    kind = algo_spec(cfg.run.algo).kind
+    if kind == "planner":
+        if resume is not None:
+            raise ConfigError(f"--resume: {cfg.run.algo} does not train; run it again (it only evaluates)")
+        return evaluate_reference(cfg, Path(run_dir))
+    if kind == "sb3":
         from marl_mec.experiments.sb3 import train_sb3
 
         if resume is not None:
@@ -418,6 +426,26 @@ def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) ->
         return train_sb3(cfg, Path(run_dir))
     trainer = Trainer(cfg, run_dir)
     return trainer.run(Path(resume) if resume is not None else None)
+
+
+def evaluate_reference(cfg: Config, run_dir: Path) -> dict[str, Any]:
+    """The non-learning reference's run directory: its evaluation on the shared seeds (at step 0, nothing is
+    trained), ``summary.json`` and ``actor.pt`` (its grid sizes only)."""
+    from marl_mec.algos.reference import ReferencePolicy, reference_policy_file
+
+    if cfg.run.env != "marl_mec":
+        raise ConfigError(f"run.env: {cfg.run.env!r}; the reference plans on the marl_mec model only (allowed: marl_mec)")
+    policy = ReferencePolicy(cfg.scenario, cfg.run.reference)
+    rec = Recorder(cfg, run_dir)
+    rows: list[dict[str, float]] = []
+    t0 = time.perf_counter()
+    try:
+        rec.evaluate(policy, lambda: make_env(cfg), rows, 0, 0.0)
+    finally:
+        rec.close()
+    rec.export(reference_policy_file(cfg.scenario, cfg.run.reference))
+    return rec.summary({"steps": 0, "train_episodes": 0, "wall_s": time.perf_counter() - t0,
+                        "threads": torch.get_num_threads(), "device": "cpu"}, rows)  # fmt: skip
 
 
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -438,6 +466,21 @@ def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
+
+
+def read_run_config(run_dir: str | Path) -> Config:
+    """A run directory's configuration, from its ``config.yaml``.
+
+    :raises ConfigError: when there is none or it does not validate.
+    """
+    from marl_mec.config import yaml_load
+
+    path = Path(run_dir) / "config.yaml"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir}: no config.yaml; is this a run directory?")
+    data = yaml_load(path.read_text())
+    data.pop("meta", None)
+    return config_from_dict(data)
 
 
 def read_eval_csv(path: str | Path) -> list[dict[str, float]]:

@@ -1,0 +1,191 @@
+"""The non-learning optimisation reference (SPEC.md §6 "Beyond the paper"): every slot, direct optimisation of the
+users' compression, the relay shares and the UAV's CPU split at the current position, and a one-step greedy flight
+within the robust speed radius. Every learner's energy is stated as a ratio to it.
+
+Per slot, with the rates fixed by the UAV's planned position (the jitter is zero-mean and unknown when acting):
+- for a CPU share F of user k and a compression ratio gamma, the relay share that finishes first balances the UAV
+  and the BS branches, ``alpha* = a / (a + b)`` with ``a = C D / F`` and ``b = gamma D / r_relay + C D / F_BS``;
+  ``alpha`` and ``F`` change the user's delay only, never its energy (SPEC.md §2);
+- user energy ``e_k(gamma)`` is convex in gamma; over a grid of gamma the cheapest one meeting the deadline gives
+  ``V_k(F)`` (when none meets it, the one of least delay, ranked after every feasible choice);
+- the CPU, in ``cpu_units`` equal units, goes to the users by an exact dynamic programme on ``sum_k V_k``.
+The optimum is over these grids: a test holds it against a brute-force search of the same model.
+
+Flight: among candidate displacements on a grid inside the ball of radius ``max_safe_displacement`` (the largest
+step whose speed constraint holds with probability 1 - rho_trj), the one whose next planned position minimises the
+users' energy for tasks of mean size and an equal CPU split, every user at its cheapest deadline-feasible gamma.
+
+The policy reads only the observation (the paper's state) and the scenario it was built for (the user layout is
+the scenario's fixed one); it plans for one UAV.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from marl_mec import model
+from marl_mec.config import ConfigError, ReferenceConfig, ScenarioConfig
+from marl_mec.envs.core import MecCore
+
+Array = NDArray[np.float64]
+
+# Infeasible choices rank after every feasible one: their score is this many joules plus their delay in seconds.
+INFEASIBLE_J = 1e6
+
+
+class ReferencePolicy:
+    """Per-slot optimisation of (gamma, alpha, F_u) and a greedy robust flight, acting in the [0, 1] action box.
+
+    :param scenario: the scenario it acts in (one UAV, fixed user layout).
+    :param cfg: the grid sizes of its searches.
+    """
+
+    def __init__(self, scenario: ScenarioConfig, cfg: ReferenceConfig | None = None) -> None:
+        if scenario.num_uavs != 1:
+            raise ConfigError(f"scenario.num_uavs: {scenario.num_uavs}; the reference plans for one UAV (allowed [1, 1])")
+        if scenario.randomize_layout:
+            raise ConfigError("scenario.randomize_layout: the reference plans for the scenario's fixed layout "
+                              "(allowed: false)")  # fmt: skip
+        self.cfg = cfg or ReferenceConfig()
+        self.scenario = c = scenario
+        self.core = core = MecCore(scenario)
+        self.K = K = c.num_users
+        self.nodes = core.nodes[:1]  # (1, K+1, 3): users, then the BS
+        if c.scheme == "no_compression":
+            self.gammas = np.ones(1)
+        else:
+            self.gammas = np.linspace(c.gamma_min, 1.0, self.cfg.gamma_points)
+        S = self.cfg.cpu_units
+        self.units = np.arange(S + 1)
+        self.radius = model.max_safe_displacement(c.max_step_m, c.modelled_jitter_std_m, c.rho_trj)
+        p = self.cfg.move_points
+        axis = np.linspace(-1.0, 1.0, p)
+        grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+        grid = grid[np.sqrt((grid**2).sum(-1)) <= 1.0 + 1e-12]
+        self.moves = np.unique(np.vstack([np.zeros((1, 3)), grid * self.radius]), axis=0)  # always includes hovering
+        self.mean_bits = np.full(K, np.mean(c.task_bits_range))
+        self.mean_density = np.full(K, np.mean(c.task_density_range))
+
+    # ------------------------------------------------------------------------------------- one slot
+    def rates(self, positions: Array) -> tuple[Array, Array]:
+        """(uplink rates (P, K), UAV-BS rate (P, 1)) for UAV positions (P, 3), logistic channel power."""
+        dist, _, gain = self.core.channel(positions[:, None, :], self.nodes)
+        r = self.core.link_rates(gain, dist)[..., 0]  # (P, K+1)
+        return r[:, : self.K], r[:, self.K :]
+
+    def costs(self, bits: Array, density: Array, rate_up: Array, rate_relay: Array,
+              cpu_hz: Array) -> tuple[model.TaskCosts, Array]:  # fmt: skip
+        """(the model's costs, the balancing relay share) on the gamma grid (last axis); the task and rates broadcast
+        as (..., K, 1), the CPU as (..., K, F) or (..., 1, 1)."""
+        c = self.scenario
+        g = self.gammas
+        t_uav_all, _ = model.uav_computing(0.0, density, bits, cpu_hz, c.kappa_uav)  # a = C D / F (inf at F = 0)
+        t_relay_all, _ = model.relay(1.0, g, bits, rate_relay, c.uav_tx_power_w)
+        b = t_relay_all + model.bs_computing(1.0, density, bits, c.bs_cpu_hz)
+        with np.errstate(invalid="ignore"):
+            alpha = np.where(np.isinf(t_uav_all), 1.0, t_uav_all / (t_uav_all + b))
+        return model.task_costs(
+            task_bits=bits, task_density=density, gamma=g, alpha=alpha, uav_cpu_hz=cpu_hz, rate_up=rate_up,
+            rate_relay=rate_relay, eps=c.compression_eps, user_cpu_hz=c.user_cpu_hz, bs_cpu_hz=c.bs_cpu_hz,
+            kappa_user=c.kappa_user, kappa_uav=c.kappa_uav, user_tx_power_w=c.user_tx_power_w,
+            uav_tx_power_w=c.uav_tx_power_w,
+        ), alpha  # fmt: skip
+
+    def score(self, costs: model.TaskCosts) -> Array:
+        """Per choice: the user energy where the deadline holds, else INFEASIBLE_J + the delay."""
+        late = costs.delay > self.scenario.deadline_s
+        return np.where(late, INFEASIBLE_J + np.minimum(costs.delay, 1e9), costs.user_energy)
+
+    def plan_slot(self, position: Array, bits: Array, density: Array) -> dict[str, Array]:
+        """The slot's decisions at planned ``position`` (3,) for tasks ``bits``, ``density`` (K,): gamma, alpha, the
+        CPU units per user and each user's predicted energy, delay and score."""
+        S, F_max = self.cfg.cpu_units, self.scenario.uav_cpu_hz
+        up, relay = self.rates(position[None])
+        cpu = (self.units * (F_max / S))[None, :, None]  # (1, S+1, 1)
+        costs, alpha = self.costs(bits[:, None, None], density[:, None, None], up[0][:, None, None],
+                                  relay[0][:, None, None], cpu)  # fmt: skip
+        score = self.score(costs)  # (K, S+1, G)
+        best_g = score.argmin(-1)  # (K, S+1)
+        value = np.take_along_axis(score, best_g[..., None], -1)[..., 0]  # V_k(s), non-increasing in s
+        units = allocate(value, S)
+        k = np.arange(self.K)
+        g = best_g[k, units]
+        # The env splits the CPU in proportion to the weights (units left over by ties go to everyone): at that
+        # split the chosen gamma keeps its energy and is no slower; alpha rebalances for it.
+        total = units.sum()
+        applied = F_max * (units / total if total else np.full(self.K, 1.0 / self.K))
+        costs, alpha = self.costs(bits[:, None], density[:, None], up[0][:, None], relay[0][:, None], applied[:, None])
+        pick = lambda a: np.broadcast_to(a, costs.delay.shape)[k, g]  # noqa: E731
+        return {"gamma": self.gammas[g], "alpha": pick(alpha), "units": units, "cpu_hz": applied,
+                "energy": pick(costs.user_energy), "delay": pick(costs.delay), "score": value[k, units]}  # fmt: skip
+
+    def plan_move(self, position: Array) -> Array:
+        """The displacement (3,) whose next planned position is cheapest for mean tasks and an equal CPU split."""
+        c = self.scenario
+        core = self.core
+        nxt = np.clip(position + self.moves, core.box_lo, core.box_hi)
+        up, relay = self.rates(nxt)  # (P, K), (P, 1)
+        cpu = np.full((1, 1, 1), c.uav_cpu_hz / self.K)
+        costs, _ = self.costs(self.mean_bits[None, :, None], self.mean_density[None, :, None], up[..., None],
+                           relay[..., None], cpu)  # (P, K, G)  # fmt: skip
+        total = self.score(costs).min(-1).sum(-1)  # (P,)
+        # Ties (a plateau): the shortest move, so the UAV hovers rather than wanders.
+        best = np.flatnonzero(total <= total.min() * (1.0 + 1e-12))
+        return nxt[best[np.argmin(np.linalg.norm(self.moves[best], axis=-1))]] - position
+
+    # ------------------------------------------------------------------------------------- acting
+    def decode(self, obs: Array) -> tuple[Array, Array, Array]:
+        """(planned position (3,), task bits (K,), densities (K,)) from the paper's scaled state."""
+        core, K = self.core, self.K
+        position = core.box_lo + obs[:3] * core.box_span
+        bits = core.bits_lo + obs[4 : 4 + K] * (core.bits_hi - core.bits_lo)
+        density = core.dens_lo + obs[4 + K : 4 + 2 * K] * (core.dens_hi - core.dens_lo)
+        return position, bits, density
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        if x.ndim == 2:
+            return np.stack([self.act(row) for row in x])
+        c, K = self.scenario, self.K
+        position, bits, density = self.decode(x)
+        plan = self.plan_slot(position, bits, density)
+        move = self.plan_move(position)
+        action = np.empty(3 * K + 3)
+        action[:3] = (move / c.max_step_m + 1.0) / 2.0  # d^ = (2a - 1) v_max delta, inside the ball already
+        action[3 : 3 + K] = plan["units"] / self.cfg.cpu_units
+        action[3 + K : 3 + 2 * K] = plan["alpha"]
+        span = 1.0 - c.gamma_min
+        action[3 + 2 * K :] = (plan["gamma"] - c.gamma_min) / span if span > 0 else 1.0
+        return np.clip(action, 0.0, 1.0)
+
+
+def allocate(value: Array, units: int) -> NDArray[np.int64]:
+    """The CPU units per user (K,) minimising sum_k value[k, s_k] subject to sum_k s_k <= units: an exact dynamic
+    programme over the users (value (K, units + 1))."""
+    K, S = value.shape[0], units
+    s = np.arange(S + 1)
+    valid = s[None, :] <= s[:, None]  # [c, t]: t of c units to the next user
+    left = np.clip(s[:, None] - s[None, :], 0, S)
+    best = np.zeros(S + 1)  # best[c]: the optimum of the users so far with at most c units (none yet: 0)
+    choice = np.zeros((K, S + 1), dtype=np.int64)
+    for k in range(K):
+        total = np.where(valid, best[left], np.inf) + value[k][None, :]
+        choice[k] = total.argmin(1)
+        best = total[s, choice[k]]
+    out = np.zeros(K, dtype=np.int64)
+    c = S
+    for k in range(K - 1, -1, -1):
+        out[k] = choice[k, c]
+        c -= out[k]
+    return out
+
+
+def reference_policy_file(scenario: ScenarioConfig, cfg: ReferenceConfig) -> dict[str, Any]:
+    """``actor.pt`` of a reference run: plain data (the grid sizes), no weights; the scenario comes from the env."""
+    from dataclasses import asdict
+
+    return {"kind": "reference", "reference": asdict(cfg), "obs_dim": MecCore(scenario).state_dim,
+            "act_dim": 3 * scenario.num_users + 3}  # fmt: skip

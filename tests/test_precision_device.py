@@ -1,0 +1,96 @@
+"""Precision (auto: bfloat16 where the hardware has it) and the CUDA path (buffer on the device, no host
+synchronisation in the update, the same numbers as on the CPU)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from marl_mec.algos import REDQ, ReplayBuffer
+from marl_mec.algos import precision as prec
+from marl_mec.config import RedqConfig
+
+cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+
+
+def test_auto_precision_follows_the_cpu_flags(monkeypatch):
+    cpu = torch.device("cpu")
+    monkeypatch.setattr(prec, "cpu_flags", lambda: frozenset({"avx2", "avx512f"}))
+    assert prec.resolve_precision("auto", cpu) == "float32"
+    for flag in ("avx512_bf16", "amx_bf16"):
+        monkeypatch.setattr(prec, "cpu_flags", lambda flag=flag: frozenset({"avx2", flag}))
+        assert prec.resolve_precision("auto", cpu) == "bfloat16"
+    assert prec.resolve_precision("float32", cpu) == "float32" and prec.resolve_precision("bfloat16", cpu) == "bfloat16"
+    with pytest.raises(ValueError, match="precision"):
+        prec.resolve_precision("fp8", cpu)
+    monkeypatch.setattr(prec, "cpu_flags", lambda: frozenset())
+    assert REDQ(4, 2, RedqConfig(hidden_sizes=8), seed=0).precision == "float32"
+
+
+def test_the_run_records_the_resolved_precision(tmp_path, monkeypatch):
+    from marl_mec.experiments.train import train
+    from test_redq import bandit_config
+
+    for flags, expect in ((frozenset({"amx_bf16"}), "bfloat16"), (frozenset(), "float32")):
+        monkeypatch.setattr(prec, "cpu_flags", lambda flags=flags: flags)
+        run = tmp_path / expect
+        summary = train(bandit_config(steps=60), run)
+        saved = yaml.safe_load((run / "config.yaml").read_text())
+        assert saved["run"]["redq"]["precision"] == expect and saved["run"]["ma_redq"]["precision"] == expect
+        assert summary["precision"] == expect == json.loads((run / "summary.json").read_text())["precision"]
+
+
+def _filled(device: str, obs_dim: int = 6, act_dim: int = 3, n: int = 300) -> ReplayBuffer:
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(obs_dim, act_dim, 1000, device)
+    buf.add_batch(rng.random((n, obs_dim)), rng.uniform(-1, 1, (n, act_dim)), -rng.random(n), rng.random((n, obs_dim)),
+                  rng.random(n) < 0.1)  # fmt: skip
+    return buf
+
+
+@cuda
+def test_cuda_update_matches_the_cpu_within_float_tolerance():
+    cfg = RedqConfig(num_critics=4, num_target_min=4, hidden_sizes=32, batch_size=64, utd_ratio=2, precision="float32")
+    cpu, gpu = REDQ(6, 3, cfg, "cpu", seed=0), REDQ(6, 3, cfg, "cuda", seed=0)
+    for name in ("actor", "critic", "critic_target"):
+        getattr(gpu, name).load_state_dict(getattr(cpu, name).state_dict())
+    batch = _filled("cpu").sample(64, torch.Generator().manual_seed(1))
+    on_gpu = type(batch)(*(t.cuda() for t in batch))
+    with torch.no_grad():  # the next actions drawn once on the CPU (the two devices' noise streams differ)
+        next_a, next_logp = cpu.actor(batch.next_obs)
+    # Y = X: the min is over every target member, so the random subset cannot differ between the devices.
+    loss_cpu = cpu.critic_update(batch, (next_a, next_logp))
+    loss_gpu = gpu.critic_update(on_gpu, (next_a.cuda(), next_logp.cuda()))
+    assert torch.allclose(loss_cpu, loss_gpu.cpu(), rtol=1e-4, atol=1e-5)
+    for a, b in zip(cpu.critic.parameters(), gpu.critic.parameters(), strict=True):
+        assert torch.allclose(a, b.cpu(), rtol=1e-4, atol=1e-5)
+    obs = batch.obs[:8]
+    assert torch.allclose(cpu.act(obs, deterministic=True), gpu.act(obs.cuda(), deterministic=True).cpu(), atol=1e-5)
+
+
+@cuda
+def test_cuda_update_never_synchronises_with_the_host():
+    cfg = RedqConfig(num_critics=4, num_target_min=2, hidden_sizes=32, batch_size=64, utd_ratio=4)
+    learner, buf = REDQ(6, 3, cfg, "cuda", seed=0), _filled("cuda")
+    assert buf.obs.device.type == "cuda"
+    learner.update(buf)  # warm-up: lazy initialisation may synchronise once
+    torch.cuda.synchronize()
+    torch.cuda.set_sync_debug_mode("error")
+    try:
+        stats = learner.update(buf)
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+    assert all(v.device.type == "cuda" for v in stats.values())  # read by the loop only when it logs
+
+
+@cuda
+def test_a_tiny_cuda_run_trains_and_records_its_device(tmp_path):
+    from marl_mec.experiments.train import train
+    from test_redq import bandit_config
+
+    summary = train(bandit_config(steps=300, **{"run.device": "cuda"}), tmp_path / "run")
+    assert summary["device"].startswith("cuda") and np.isfinite(summary["return_mean"])

@@ -1,0 +1,88 @@
+"""``marl-mec reproduce``: every figure of the paper from one command (smoke profile), resumable, with its CSVs
+and headline; a failed run reported and retried once; the Ray Tune backend (when the extra is installed)."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from marl_mec.cli import main
+from marl_mec.experiments.jobs import Job, finished, run_jobs
+
+FILES = ["convergence", "users", "energy_vs_jitter", "outage_vs_jitter", "task_size", "trajectory"]
+
+
+def test_reproduce_all_smoke_writes_every_figure_and_resumes(tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "all", "--profile", "smoke", "--out", str(out), "--workers", "2"]) == 0
+    text = capsys.readouterr().out
+    for name in FILES:
+        for suffix in (".png", ".pdf"):
+            assert (out / f"{name}{suffix}").stat().st_size > 3000, name
+        assert (out / f"{name}.csv").is_file()
+    head = (out / "headline.md").read_text()
+    assert head == text.strip() + "\n" or head.strip() in text
+    for claim in ("REDQ uses less energy than PPO, K = 3 (paper: K = 15)", "than A2C, K = 4 (paper: K = 17)",
+                  "REDQ < PPO < A2C at every K", "random move is the worst", "compression saves more",
+                  "than random move, D in [1.5, 1.75] Mbit", "proposed outage < 10%", "untreated outage rises",
+                  "conventional (no jitter) slightly below"):  # fmt: skip
+        assert claim in head, claim
+    assert "ratio to reference" in head and "| users | PPO |" in head
+    users = list(csv.DictReader((out / "users.csv").open()))
+    assert {r["method"] for r in users} == {"redq", "ppo", "a2c", "random_move", "no_compression", "reference"}
+    assert all(float(r["ratio_to_reference"]) > 0 for r in users)
+    assert all(int(r["seeds"]) == 2 for r in users if r["method"] != "reference")
+    sweep = list(csv.DictReader((out / "sweep.csv").open()))
+    assert {r["algo"] for r in sweep} == {"ppo", "a2c"} and sum(r["chosen"] == "True" for r in sweep) == 2
+    tuned = json.loads((out / "tuned.json").read_text())
+    assert set(tuned) == {"ppo", "a2c"}
+    # Every run directory has the common layout; evaluation seeds are the shared ones, not the sweep's.
+    runs = sorted((out / "runs").iterdir())
+    assert all((r / "summary.json").is_file() and (r / "eval.csv").is_file() for r in runs)
+    # Resumable: a second call trains nothing (summaries untouched) and writes the same tables.
+    stamps = {r: (r / "summary.json").stat().st_mtime_ns for r in runs}
+    before = (out / "users.csv").read_text()
+    assert main(["reproduce", "users", "--profile", "smoke", "--out", str(out)]) == 0
+    assert {r: (r / "summary.json").stat().st_mtime_ns for r in runs} == stamps
+    assert (out / "users.csv").read_text() == before
+
+
+def test_a_failing_run_is_reported_retried_once_and_the_others_go_on(tmp_path, capsys):
+    ok = Job(str(tmp_path / "ok"), ("scenario.num_users=2", "scenario.num_slots=4", "run.algo=reference",
+                                     "run.eval_episodes=1"))  # fmt: skip
+    bad = Job(str(tmp_path / "bad"), ("scenario.num_users=0",))
+    failed = run_jobs([bad, ok], workers=2)
+    assert failed == [bad] and finished(ok) and not Path(bad.run_dir).exists()
+    captured = capsys.readouterr()
+    err = captured.out + captured.err  # tqdm.write prints beside the bar
+    assert err.count("bad: failed") == 2 and "retrying" in err and "giving up" in err and "num_users" in err
+
+
+def test_bad_figure_and_address_without_ray_are_usage_errors(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["reproduce", "fig9", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert main(["reproduce", "users", "--ray-address", "auto", "--out", str(tmp_path)]) == 2
+    assert "--ray-address" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="the ray[tune] extra is not installed")
+def test_ray_backend_gives_the_local_results(tmp_path):
+    """The same runs as Ray Tune trials write the same run directories with the same numbers."""
+    overrides = ("scenario.num_users=2", "scenario.num_slots=6", "run.total_steps=60", "run.eval_every=60",
+                 "run.eval_episodes=2", "redq.random_steps=20", "redq.utd_ratio=1", "redq.batch_size=16",
+                 "redq.hidden_sizes=16", "redq.num_critics=2", "redq.buffer_size=100")  # fmt: skip
+    local = [Job(str(tmp_path / "local" / f"s{s}"), (*overrides, f"run.seed={s}")) for s in range(2)]
+    ray = [Job(str(tmp_path / "ray" / f"s{s}"), (*overrides, f"run.seed={s}")) for s in range(2)]
+    bad = Job(str(tmp_path / "ray" / "bad"), ("scenario.num_users=0",))
+    assert run_jobs(local, workers=1) == []
+    assert run_jobs([*ray, bad], backend="ray") == [bad]
+    for a, b in zip(local, ray, strict=True):
+        sa, sb = (json.loads((Path(j.run_dir) / "summary.json").read_text()) for j in (a, b))
+        assert sa["energy_J_mean"] == sb["energy_J_mean"] and sa["actor_checksum"] == sb["actor_checksum"]
+        assert sorted(p.name for p in Path(a.run_dir).iterdir() if not p.name.startswith("events")) == \
+            sorted(p.name for p in Path(b.run_dir).iterdir() if not p.name.startswith("events"))

@@ -1,0 +1,87 @@
+"""PPO and A2C (SB3) on the single-agent MDP: the batched-core VecEnv against single envs, SB3's conventions,
+learning with a negative control, the shared run directory, and weights-only export."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from marl_mec.config import ConfigError, load_config
+from marl_mec.envs import MecEnv
+from marl_mec.experiments.sb3 import CoreVecEnv
+from marl_mec.experiments.train import train
+
+SMALL = ["scenario.num_users=3", "scenario.num_slots=10", "run.threads=1", "run.progress=false"]
+
+
+def test_core_vec_env_equals_single_envs_with_sb3_autoreset():
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+    cfg = load_config(None, SMALL)
+    B = 3
+    vec = CoreVecEnv(cfg, B)
+    assert isinstance(vec, VecEnv) and not isinstance(vec, DummyVecEnv) and vec.env.core.B == B  # one core, B rows
+    vec.seed(7)
+    obs = vec.reset()
+    singles = [MecEnv(cfg.scenario) for _ in range(B)]
+    ref = np.stack([e.reset(seed=7 + b)[0] for b, e in enumerate(singles)])
+    assert np.allclose(obs, ref, atol=1e-6)
+    rng = np.random.default_rng(0)
+    for t in range(cfg.scenario.num_slots):
+        u = rng.random((B, vec.action_space.shape[0]))
+        obs, rew, done, infos = vec.step(2 * u - 1)  # SB3 acts in [-1, 1]
+        steps = [e.step(u[b]) for b, e in enumerate(singles)]
+        assert np.allclose(rew, [s[1] for s in steps], rtol=1e-5)
+        if t < cfg.scenario.num_slots - 1:
+            assert not done.any() and np.allclose(obs, [s[0] for s in steps], atol=1e-6)
+    assert done.all()
+    for b in range(B):
+        info = infos[b]
+        assert np.allclose(info["terminal_observation"], steps[b][0], atol=1e-6)
+        assert info["TimeLimit.truncated"] is True  # truncation: SB3 bootstraps the value of the last state
+        assert info["episode_totals"]["energy_J"] == pytest.approx(steps[b][4]["episode_totals"]["energy_J"])
+        assert "episode" not in info
+    # the returned observations are the next episodes' first, as SB3's same-step autoreset has it
+    assert np.allclose(obs, [e.reset()[0] for e in singles], atol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c"])
+def test_sb3_learner_beats_random_and_its_control_does_not(tmp_path, algo):
+    from marl_mec.experiments.evaluate import random_reference
+
+    base = [*SMALL, "run.total_steps=6000", "run.eval_every=3000", "run.eval_episodes=10", f"run.algo={algo}"]
+    random = random_reference(load_config(None, base))["energy_J_mean"]
+    learned = train(load_config(None, base), tmp_path / "learn")
+    control = train(load_config(None, [*base, f"{algo}.learning_rate=1e-9"]), tmp_path / "control")
+    assert learned["energy_J_mean"] < 0.92 * random, (learned["energy_J_mean"], random)
+    assert control["energy_J_mean"] > 0.92 * random  # the same check fails without learning
+    assert learned["steps"] == 6000 and learned["agent_steps"] == 6000
+
+
+def test_sb3_run_directory_and_weights_only_policy(tmp_path, capsys):
+    from marl_mec.cli import main
+    from marl_mec.experiments.checkpoint import load_weights_only
+
+    run = tmp_path / "ppo"
+    assert main(["train", "--algo", "ppo", "--total-steps", "400", "--no-progress", "--no-baselines", "--run-dir",
+                 str(run), "--set", "scenario.num_users=3", "--set", "scenario.num_slots=10", "--set",
+                 "run.eval_every=200", "--set", "run.eval_episodes=2"]) == 0  # fmt: skip
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["algo"] == "ppo" and summary["steps"] == 400
+    rows = (run / "eval.csv").read_text().splitlines()
+    assert rows[0].startswith("step,") and [r.split(",")[0] for r in rows[1:]] == ["200", "400"]
+    assert list(run.glob("events.out.tfevents.*"))
+    saved = load_weights_only(run / "actor.pt", run / "actor.pt")
+    assert saved["kind"] == "sb3_single_agent" and saved["algo"] == "ppo"
+    assert main(["evaluate", str(run)]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["energy_J_mean"] == pytest.approx(summary["energy_J_mean"], rel=1e-9)
+
+
+def test_sb3_learners_refuse_run_num_envs_and_resume(tmp_path):
+    with pytest.raises(ConfigError, match="a2c.copies"):
+        train(load_config(None, [*SMALL, "run.algo=a2c", "run.num_envs=2"]), tmp_path / "x")
+    with pytest.raises(ConfigError, match="not resumable"):
+        train(load_config(None, [*SMALL, "run.algo=ppo"]), tmp_path / "y", resume=tmp_path / "y")
