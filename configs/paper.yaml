@@ -111,3 +111,28 @@ run:
     hidden_sizes: 128  # units per hidden layer (policy and value) [paper]
     num_hidden_layers: 2  # hidden layers [paper]
     copies: 4  # copies of the parallel env (SuperSuit concat_vec_envs)
+  ppo:
+    learning_rate: 0.001  # Adam learning rate [sweep [decision]]
+    n_steps: 64  # rollout length per scenario copy [sweep [decision]]
+    discount: 0.9  # discount factor [paper]
+    gae_lambda: 0.95  # GAE lambda [SB3 default]
+    ent_coef: 0.0  # entropy bonus coefficient [SB3 default]
+    hidden_sizes: 128  # units per hidden layer (policy and value) [paper]
+    num_hidden_layers: 2  # hidden layers [paper]
+    copies: 8  # scenarios stepped together (one SB3 VecEnv over the batched core)
+    batch_size: 128  # minibatch size [[decision]]
+    n_epochs: 10  # epochs per rollout [SB3 default]
+    clip_range: 0.2  # PPO clip range [SB3 default]
+  a2c:
+    learning_rate: 0.0007  # RMSprop learning rate [sweep [decision]]
+    n_steps: 5  # rollout length per scenario copy [sweep [decision]]
+    discount: 0.9  # discount factor [paper]
+    gae_lambda: 1.0  # GAE lambda [SB3 default]
+    ent_coef: 0.0  # entropy bonus coefficient [SB3 default]
+    hidden_sizes: 128  # units per hidden layer (policy and value) [paper]
+    num_hidden_layers: 2  # hidden layers [paper]
+    copies: 8  # scenarios stepped together (one SB3 VecEnv over the batched core)
+  reference:
+    gamma_points: 241  # compression ratios searched per user, on [gamma_min, 1]
+    cpu_units: 120  # units the UAV CPU is split in (exact allocation by dynamic programming)
+    move_points: 7  # candidate displacements per axis within the robust speed radius

@@ -374,54 +374,51 @@ class MaRedqConfig(RedqConfig):
 
 
 @dataclass(frozen=True)
-class IppoConfig:
+class OnPolicyConfig:
+    """What SB3's on-policy learners share: Gaussian ``MlpPolicy`` of the paper's sizes over ``copies`` scenarios
+    stepped together. Budgets are environment steps."""
+
+    learning_rate: float = param(3e-4, lo=0, lo_open=True, doc="optimiser learning rate", source="SB3 default")
+    n_steps: int = param(64, lo=1, doc="rollout length per scenario copy", source="[decision]")
+    discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
+    gae_lambda: float = param(0.95, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
+    ent_coef: float = param(0.0, lo=0, doc="entropy bonus coefficient", source="SB3 default")
+    hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer (policy and value)", source="paper")
+    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
+    copies: int = param(8, lo=1, hi=1024, doc="scenarios stepped together (one SB3 VecEnv over the batched core)")
+
+
+@dataclass(frozen=True)
+class A2cConfig(OnPolicyConfig):
+    """SB3 A2C on the single-agent MDP. Learning rate and rollout length: the quick profile's sweep
+    (``reports/reproduce_quick/sweep.csv``); the rest SB3's defaults."""
+
+    learning_rate: float = param(7e-4, lo=0, lo_open=True, doc="RMSprop learning rate", source="sweep [decision]")
+    n_steps: int = param(5, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
+    gae_lambda: float = param(1.0, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
+
+
+@dataclass(frozen=True)
+class PpoConfig(OnPolicyConfig):
+    """SB3 PPO on the single-agent MDP. Learning rate and rollout length: the quick profile's sweep
+    (``reports/reproduce_quick/sweep.csv``)."""
+
+    learning_rate: float = param(1e-3, lo=0, lo_open=True, doc="Adam learning rate", source="sweep [decision]")
+    n_steps: int = param(64, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
+    batch_size: int = param(128, lo=2, doc="minibatch size", source="[decision]")
+    n_epochs: int = param(10, lo=1, hi=100, doc="epochs per rollout", source="SB3 default")
+    clip_range: float = param(0.2, lo=0, lo_open=True, doc="PPO clip range", source="SB3 default")
+
+
+@dataclass(frozen=True)
+class IppoConfig(PpoConfig):
     """Shared-policy PPO (SB3) over every agent through SuperSuit: padded observations and actions, an agent
     indicator. ``n_steps`` and ``batch_size`` count agent-steps, as SB3 sees them; budgets are environment steps."""
 
     learning_rate: float = param(3e-4, lo=0, lo_open=True, doc="Adam learning rate", source="SB3 default")
     n_steps: int = param(128, lo=1, doc="rollout length per agent and env copy (agent-steps)", source="[decision]")
     batch_size: int = param(256, lo=2, doc="minibatch size (agent-steps)", source="[decision]")
-    n_epochs: int = param(10, lo=1, hi=100, doc="epochs per rollout", source="SB3 default")
-    discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
-    gae_lambda: float = param(0.95, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
-    clip_range: float = param(0.2, lo=0, lo_open=True, doc="PPO clip range", source="SB3 default")
-    ent_coef: float = param(0.0, lo=0, doc="entropy bonus coefficient", source="SB3 default")
-    hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer (policy and value)", source="paper")
-    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
     copies: int = param(4, lo=1, hi=1024, doc="copies of the parallel env (SuperSuit concat_vec_envs)")
-
-
-@dataclass(frozen=True)
-class PpoConfig:
-    """SB3 PPO on the single-agent MDP, Gaussian policy, over ``copies`` scenarios of the batched core. Defaults:
-    the quick profile's sweep (``marl-mec reproduce sweep``, reports/sweep_sb3_quick)."""
-
-    learning_rate: float = param(1e-3, lo=0, lo_open=True, doc="Adam learning rate", source="sweep [decision]")
-    n_steps: int = param(64, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
-    batch_size: int = param(128, lo=2, doc="minibatch size", source="[decision]")
-    n_epochs: int = param(10, lo=1, hi=100, doc="epochs per rollout", source="SB3 default")
-    discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
-    gae_lambda: float = param(0.95, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
-    clip_range: float = param(0.2, lo=0, lo_open=True, doc="PPO clip range", source="SB3 default")
-    ent_coef: float = param(0.0, lo=0, doc="entropy bonus coefficient", source="SB3 default")
-    hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer (policy and value)", source="paper")
-    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
-    copies: int = param(8, lo=1, hi=1024, doc="scenarios stepped together (one SB3 VecEnv over the batched core)")
-
-
-@dataclass(frozen=True)
-class A2cConfig:
-    """SB3 A2C on the single-agent MDP, Gaussian policy, over ``copies`` scenarios of the batched core. Defaults:
-    the quick profile's sweep (``marl-mec reproduce sweep``)."""
-
-    learning_rate: float = param(7e-4, lo=0, lo_open=True, doc="RMSprop learning rate", source="sweep [decision]")
-    n_steps: int = param(5, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
-    discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
-    gae_lambda: float = param(1.0, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
-    ent_coef: float = param(0.0, lo=0, doc="entropy bonus coefficient", source="SB3 default")
-    hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer (policy and value)", source="paper")
-    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
-    copies: int = param(8, lo=1, hi=1024, doc="scenarios stepped together (one SB3 VecEnv over the batched core)")
 
 
 @dataclass(frozen=True)
@@ -430,7 +427,6 @@ class ReferenceConfig:
 
     gamma_points: int = param(241, lo=3, hi=100_000, doc="compression ratios searched per user, on [gamma_min, 1]")
     cpu_units: int = param(120, lo=2, hi=10_000, doc="units the UAV CPU is split in (exact allocation by dynamic programming)")
-    alpha_points: int = param(101, lo=2, hi=100_000, doc="relay shares tried on [0, 1] beside the balancing one")
     move_points: int = param(7, lo=2, hi=51, doc="candidate displacements per axis within the robust speed radius")
 
 

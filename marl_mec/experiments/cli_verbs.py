@@ -216,7 +216,8 @@ def add_verbs(verbs: Any) -> None:
     cf.set_defaults(func=_cmd_compare)
 
     from marl_mec.experiments.jobs import BACKENDS
-    from marl_mec.experiments.paper import FIGURES, PROFILES as PAPER_PROFILES
+    from marl_mec.experiments.paper import FIGURES
+    from marl_mec.experiments.paper import PROFILES as PAPER_PROFILES
 
     rp = verbs.add_parser("reproduce", help="the paper's figures with their numbers (PNG, PDF, CSV, headline.md), "
                                             "resumable, on a local pool or Ray")  # fmt: skip

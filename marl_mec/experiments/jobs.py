@@ -172,13 +172,13 @@ def over_seeds(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     if not runs:
         nan = float("nan")
         return {"seeds": 0, "energy_J_mean": nan, "energy_J_ci95": nan, "deadline_violation_rate": nan,
-                "outage_rate": nan, "outage_rate_ci95": nan, "wall_s_mean": nan, "steps": 0}  # fmt: skip
+                "outage_rate": nan, "outage_rate_ci95": nan, "return_mean": nan, "wall_s_mean": nan, "steps": 0}  # fmt: skip
     e, h = mean_ci95([s["energy_J_mean"] for s in runs])
     o, oh = mean_ci95([s["outage_rate_mean"] for s in runs])
     mean = lambda key: float(sum(s[key] for s in runs) / len(runs))  # noqa: E731
     return {"seeds": len(runs), "energy_J_mean": e, "energy_J_ci95": h,
             "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": o, "outage_rate_ci95": oh,
-            "wall_s_mean": mean("wall_s"), "steps": runs[0]["steps"]}  # fmt: skip
+            "return_mean": mean("return_mean"), "wall_s_mean": mean("wall_s"), "steps": runs[0]["steps"]}  # fmt: skip
 
 
 def reference_row(summary: dict[str, float]) -> dict[str, Any]:
@@ -187,7 +187,7 @@ def reference_row(summary: dict[str, float]) -> dict[str, Any]:
     return {"seeds": 1, "energy_J_mean": summary["energy_J_mean"], "energy_J_ci95": summary["energy_J_ci95"],
             "deadline_violation_rate": summary["deadline_violation_rate_mean"],
             "outage_rate": summary["outage_rate_mean"], "outage_rate_ci95": summary["outage_rate_ci95"],
-            "wall_s_mean": 0.0, "steps": 0}  # fmt: skip
+            "return_mean": summary["return_mean"], "wall_s_mean": 0.0, "steps": 0}  # fmt: skip
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:

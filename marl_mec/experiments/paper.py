@@ -178,7 +178,7 @@ def with_references(points: Sequence[Point]) -> list[Point]:
 # ----------------------------------------------------------------------------------------------- sweep
 def sweep(profile: str, out: Path, workers: int | None, backend: str, ray_address: str | None) -> dict[str, list[str]]:
     """PPO's and A2C's learning rate x rollout length at the profile's budget and default scenario, on
-    validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (lowest mean energy)."""
+    validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (highest mean return)."""
     p = PROFILES[profile]
     batch = Batch(profile, p["sweep_seeds"], out / "sweep", {})
     trials: list[tuple[str, dict[str, Any], Point, list[str]]] = []
@@ -200,7 +200,9 @@ def sweep(profile: str, out: Path, workers: int | None, backend: str, ray_addres
         dirs = [out / "sweep" / f"{algo}_lr{hp['learning_rate']:g}_n{hp['n_steps']}_seed{s}" for s in range(batch.seeds)]
         r = {"algo": algo} | hp | over_seeds(summaries(dirs))
         rows.append(r)
-        if algo not in best or r["energy_J_mean"] < best[algo][0]["energy_J_mean"]:
+        # Ranked by the return, the penalised objective every learner maximises: energy bought with missed
+        # deadlines or speed outages does not win the sweep.
+        if algo not in best or r["return_mean"] > best[algo][0]["return_mean"]:
             best[algo] = (r, settings)
     for r in rows:
         r["chosen"] = r is best[r["algo"]][0]
@@ -460,8 +462,20 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
         claim("untreated outage rises with eps0", "rises",
               ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, untr, strict=True))
               + f"; slope {100 * rise:.2f} %/m", rise > 0)  # fmt: skip
+    # The floor: no tuned baseline may lose to uniform random actions on the same seeds.
+    from marl_mec.experiments.evaluate import random_reference
+
+    random = random_reference(cfg)
+    ref0 = row(Point("reference", k0))
+    learners = [m for m in ("redq", "ppo", "a2c") if any(pt.method == m for f in figures for pt in figure_points(f, batch.profile))]
+    beat = {m: row(Point(m, k0)) for m in learners}
+    claim(f"every learner beats uniform random actions, K = {k0}", "(not stated)",
+          f"random {random['energy_J_mean']:.2f} J ({random['energy_J_mean'] / ref0['energy_J_mean']:.2f}x reference); "
+          + ", ".join(f"{METHODS[m][2]} {_fmt(r)}" for m, r in beat.items()),
+          all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None)  # fmt: skip
     # Every learner's distance from direct optimisation, at every point of the figures.
     lines += ["", "## Energy as a ratio to the optimisation reference (same scenario, same evaluation seeds)", "",
+              f"The reference at K = {k0}: {_fmt(ref0)} (over evaluation episodes).", "",
               "| figure | method | points | ratio to reference: mean (min – max) |", "|---|---|---|---|"]  # fmt: skip
     for fig in figures:
         if fig in ("trajectory",):
