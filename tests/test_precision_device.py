@@ -45,6 +45,19 @@ def test_the_run_records_the_resolved_precision(tmp_path, monkeypatch):
         assert summary["precision"] == expect == json.loads((run / "summary.json").read_text())["precision"]
 
 
+def test_compare_precision_smoke(tmp_path):
+    from marl_mec.cli import main
+
+    out = tmp_path / "cmp"
+    assert main(["compare", "precision", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
+    text = (out / "table.md").read_text()
+    assert "REDQ, float32" in text and "REDQ, bfloat16 autocast" in text and "uniform random" in text
+    for variant, expect in (("float32", "float32"), ("bfloat16", "bfloat16")):
+        saved = yaml.safe_load((out / f"{variant}_seed0" / "config.yaml").read_text())
+        assert saved["run"]["redq"]["precision"] == expect
+    assert (out / "curves.png").stat().st_size > 3000
+
+
 def _filled(device: str, obs_dim: int = 6, act_dim: int = 3, n: int = 300) -> ReplayBuffer:
     rng = np.random.default_rng(0)
     buf = ReplayBuffer(obs_dim, act_dim, 1000, device)

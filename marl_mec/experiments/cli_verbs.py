@@ -206,14 +206,18 @@ def add_verbs(verbs: Any) -> None:
     cmp = verbs.add_parser("compare", help="compare learners side by side")
     cmp_verbs = cmp.add_subparsers(dest="what", metavar="WHAT")
     cmp_verbs.required = True
-    cf = cmp_verbs.add_parser("formulations", help="single-agent REDQ vs MA-REDQ vs IPPO, S seeds each, one budget")
-    cf.add_argument("--profile", choices=list(PROFILES), default="smoke",
-                    help="smoke: CI plumbing; quick: K = 15, 8,000 steps, G = 5, 3 seeds; paper: 40,000 steps, G = 20, 5 seeds")
-    cf.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per method")
-    cf.add_argument("--out", default=None, help="default runs/compare_{profile}; finished runs in it are reused")
-    cf.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel runs (default: cores)")
-    cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
-    cf.set_defaults(func=_cmd_compare)
+    helps = {"formulations": "single-agent REDQ vs MA-REDQ vs IPPO, S seeds each, one budget",
+             "precision": "REDQ in float32 vs bfloat16 autocast, S seeds each, one budget"}  # fmt: skip
+    for what, text in helps.items():
+        cf = cmp_verbs.add_parser(what, help=text)
+        cf.add_argument("--profile", choices=list(PROFILES), default="smoke",
+                        help="smoke: CI plumbing; quick: K = 15, 8,000 steps, G = 5, 3 seeds; paper: 40,000 steps, "
+                             "G = 20, 5 seeds")  # fmt: skip
+        cf.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per variant")
+        cf.add_argument("--out", default=None, help="default runs/compare_{what}_{profile}; finished runs are reused")
+        cf.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel runs (default: cores)")
+        cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
+        cf.set_defaults(func=_cmd_compare)
 
     from marl_mec.experiments.jobs import BACKENDS
     from marl_mec.experiments.paper import FIGURES
@@ -243,10 +247,10 @@ def add_verbs(verbs: Any) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from marl_mec.experiments.compare import compare_formulations
+    from marl_mec.experiments.compare import compare
 
-    out = args.out or f"runs/compare_{args.profile}"
-    result = compare_formulations(args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config)
+    out = args.out or (f"runs/compare_{args.profile}" if args.what == "formulations" else f"runs/compare_{args.what}_{args.profile}")
+    result = compare(args.what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config)
     print((Path(out) / "table.md").read_text())
     print(f"figures and tables in {out} (curves.png/.pdf, table.csv, table.md)", file=sys.stderr)
     return 0 if result["rows"] else 1

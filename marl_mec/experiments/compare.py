@@ -1,9 +1,9 @@
-"""``marl-mec compare formulations``: the single-agent and multi-agent formulations side by side.
+"""``marl-mec compare {formulations | precision}``: variants side by side on one scenario and one budget in
+environment steps, S training seeds each, evaluated on the same seeds, with uniform random actions on those
+seeds as the floor. Runs already finished in ``--out`` are reused, so an interrupted comparison resumes.
 
-Single-agent REDQ (the paper's MDP), multi-agent REDQ (decentralised actors, one centralised critic ensemble)
-and shared-policy PPO (``ippo``) on one scenario and one budget in environment steps, S training seeds each,
-evaluated on the same seeds; uniform random actions on those seeds as the floor. Runs already finished in
-``--out`` are reused, so an interrupted comparison resumes.
+``formulations``: single-agent REDQ (the paper's MDP), multi-agent REDQ (decentralised actors, one centralised
+critic ensemble) and shared-policy PPO (``ippo``). ``precision``: REDQ in float32 and under bfloat16 autocast.
 """
 
 from __future__ import annotations
@@ -18,8 +18,15 @@ from marl_mec.config import Config, load_config
 from marl_mec.experiments.evaluate import mean_ci95, random_reference
 from marl_mec.experiments.jobs import Job, over_seeds, reference_row, run_jobs, summaries, write_csv
 
-METHODS = ("redq", "ma-redq", "ippo")
-LABELS = {"redq": "REDQ (single agent)", "ma-redq": "MA-REDQ (CTDE)", "ippo": "IPPO (shared PPO)", "random": "uniform random"}
+# Each comparison: its variants as (label, learner, extra settings), and its figure's title.
+COMPARISONS: dict[str, dict[str, tuple[str, str, list[str]]]] = {
+    "formulations": {"redq": ("REDQ (single agent)", "redq", []), "ma-redq": ("MA-REDQ (CTDE)", "ma-redq", []),
+                     "ippo": ("IPPO (shared PPO)", "ippo", [])},
+    "precision": {"float32": ("REDQ, float32", "redq", ["redq.precision=float32"]),
+                  "bfloat16": ("REDQ, bfloat16 autocast", "redq", ["redq.precision=bfloat16"])},
+}  # fmt: skip
+TITLES = {"formulations": "single- vs multi-agent formulations", "precision": "REDQ in float32 and bfloat16"}
+RANDOM_LABEL = "uniform random"
 
 def _redq_family(*settings: str) -> dict[str, list[str]]:
     """The same learner settings for single- and multi-agent REDQ, each in its own config section."""
@@ -52,51 +59,59 @@ PROFILES: dict[str, dict[str, Any]] = {
 }  # fmt: skip
 
 
-def run_overrides(profile: str, method: str, seed: int) -> list[str]:
+def run_overrides(profile: str, method: str, seed: int, comparison: str = "formulations") -> list[str]:
     p = PROFILES[profile]
-    return [*p["common"], *p[method], f"run.algo={method}", f"run.seed={seed}"]
+    _, algo, extra = COMPARISONS[comparison][method]
+    return [*p["common"], *p[algo], *extra, f"run.algo={algo}", f"run.seed={seed}"]
 
 
-def run_config(profile: str, method: str, seed: int, base: str | Path | None = None) -> Config:
-    return load_config(base, run_overrides(profile, method, seed))
+def run_config(profile: str, method: str, seed: int, base: str | Path | None = None,
+               comparison: str = "formulations") -> Config:  # fmt: skip
+    return load_config(base, run_overrides(profile, method, seed, comparison))
 
 
-def compare_formulations(profile: str = "smoke", seeds: int | None = None, out: str | Path = "runs/compare",
-                         workers: int | None = None, base: str | Path | None = None) -> dict[str, Any]:  # fmt: skip
-    """Train every method for every seed (reusing finished runs), then write ``curves.png``/``.pdf``,
+def compare(comparison: str = "formulations", profile: str = "smoke", seeds: int | None = None,
+            out: str | Path = "runs/compare", workers: int | None = None,
+            base: str | Path | None = None) -> dict[str, Any]:  # fmt: skip
+    """Train every variant for every seed (reusing finished runs), then write ``curves.png``/``.pdf``,
     ``table.csv`` and ``table.md`` into ``out``; returns the table rows."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     n_seeds = seeds or PROFILES[profile]["seeds"]
-    jobs = [Job(str(out / f"{m}_seed{s}"), tuple(run_overrides(profile, m, s)), None if base is None else str(base))
-            for m in METHODS for s in range(n_seeds)]  # fmt: skip
-    run_jobs(jobs, workers, desc=f"compare {profile}")
-    rows = table(out, n_seeds, profile, base)
-    curves(out, n_seeds)
+    jobs = [Job(str(out / f"{m}_seed{s}"), tuple(run_overrides(profile, m, s, comparison)),
+                None if base is None else str(base))
+            for m in COMPARISONS[comparison] for s in range(n_seeds)]  # fmt: skip
+    run_jobs(jobs, workers, desc=f"compare {comparison} ({profile})")
+    rows = table(out, n_seeds, profile, base, comparison)
+    curves(out, n_seeds, comparison)
     return {"profile": profile, "seeds": n_seeds, "rows": rows}
 
 
-def table(out: Path, n_seeds: int, profile: str, base: str | Path | None = None) -> list[dict[str, Any]]:
-    """Final energy (mean and 95% interval over training seeds), violation rates and wall time per method."""
-    rows = [{"method": m} | over_seeds(summaries([out / f"{m}_seed{s}" for s in range(n_seeds)])) for m in METHODS]
-    rows.append({"method": "random"} | reference_row(random_reference(run_config(profile, "redq", 0, base))))
+def table(out: Path, n_seeds: int, profile: str, base: str | Path | None = None,
+          comparison: str = "formulations") -> list[dict[str, Any]]:  # fmt: skip
+    """Final energy (mean and 95% interval over training seeds), violation rates and wall time per variant."""
+    variants = COMPARISONS[comparison]
+    labels = {m: v[0] for m, v in variants.items()} | {"random": RANDOM_LABEL}
+    rows = [{"method": m} | over_seeds(summaries([out / f"{m}_seed{s}" for s in range(n_seeds)])) for m in variants]
+    first = next(iter(variants))
+    rows.append({"method": "random"} | reference_row(random_reference(run_config(profile, first, 0, base, comparison))))
     write_csv(out / "table.csv", rows)
     lines = ["| method | final energy (J), mean ± 95% CI over seeds | vs random | deadline violations | outage | wall time / run |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     floor = rows[-1]["energy_J_mean"]
     for r in rows:
         ci = f" ± {r['energy_J_ci95']:.2f}" if r["method"] != "random" else f" ± {r['energy_J_ci95']:.2f} (over episodes)"
-        lines.append(f"| {LABELS[r['method']]} | {r['energy_J_mean']:.2f}{ci} | {r['energy_J_mean'] / floor:.2f}× | "
+        lines.append(f"| {labels[r['method']]} | {r['energy_J_mean']:.2f}{ci} | {r['energy_J_mean'] / floor:.2f}× | "
                      f"{100 * r['deadline_violation_rate']:.1f}% | {100 * r['outage_rate']:.1f}% | {r['wall_s_mean']:.0f} s |")  # fmt: skip
     steps = rows[0]["steps"]
     (out / "table.md").write_text(f"Profile `{profile}`: {steps:,} environment steps per run, {n_seeds} training seeds "
-                                  f"per method, evaluation on the same {run_config(profile, 'redq', 0, base).run.eval_episodes} "
+                                  f"per method, evaluation on the same {run_config(profile, first, 0, base, comparison).run.eval_episodes} "
                                   "seeds.\n\n" + "\n".join(lines) + "\n")  # fmt: skip
     return rows
 
 
-def curves(out: Path, n_seeds: int) -> list[Path]:
-    """Evaluation energy against environment steps: mean and 95% band over training seeds, per method."""
+def curves(out: Path, n_seeds: int, comparison: str = "formulations") -> list[Path]:
+    """Evaluation energy against environment steps: mean and 95% band over training seeds, per variant."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -106,14 +121,14 @@ def curves(out: Path, n_seeds: int) -> list[Path]:
     from marl_mec.experiments.train import read_eval_csv
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
-    for i, m in enumerate(METHODS):
+    for i, (m, (label, _, _)) in enumerate(COMPARISONS[comparison].items()):
         runs = [read_eval_csv(out / f"{m}_seed{s}" / "eval.csv") for s in range(n_seeds)]
         steps = [r["step"] for r in runs[0]]
         stats = [mean_ci95([run[j]["energy_J_mean"] for run in runs if j < len(run)]) for j in range(len(steps))]
         mean = np.array([s[0] for s in stats])
         half = np.array([s[1] for s in stats])
-        ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=f"{LABELS[m]} ({n_seeds} seeds)")
+        ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=f"{label} ({n_seeds} seeds)")
         ax.fill_between(steps, mean - half, mean + half, color=f"C{i}", alpha=0.2)
     ax.set_ylabel("total user energy per episode (J)")
-    ax.set_title("single- vs multi-agent formulations (mean, 95% band over seeds)", fontsize=9)
+    ax.set_title(f"{TITLES[comparison]} (mean, 95% band over seeds)", fontsize=9)
     return finish_figure(fig, ax, out / "curves")

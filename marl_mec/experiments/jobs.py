@@ -27,6 +27,8 @@ def _train(job: Job) -> str:
     from marl_mec.experiments.train import train
 
     torch.set_num_threads(1)
+    if Path(job.run_dir).exists():  # a retry (here or a Ray trial's) starts from an empty directory
+        shutil.rmtree(job.run_dir)
     train(job_config(job), job.run_dir)
     return job.run_dir
 
