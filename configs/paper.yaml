@@ -112,8 +112,8 @@ run:
     num_hidden_layers: 2  # hidden layers [paper]
     copies: 4  # copies of the parallel env (SuperSuit concat_vec_envs)
   ppo:
-    learning_rate: 0.001  # Adam learning rate [sweep [decision]]
-    n_steps: 64  # rollout length per scenario copy [sweep [decision]]
+    learning_rate: 0.001  # Adam learning rate [quick sweep [decision]]
+    n_steps: 16  # rollout length per scenario copy [quick sweep [decision]]
     discount: 0.9  # discount factor [paper]
     gae_lambda: 0.95  # GAE lambda [SB3 default]
     ent_coef: 0.0  # entropy bonus coefficient [SB3 default]
@@ -124,8 +124,8 @@ run:
     n_epochs: 10  # epochs per rollout [SB3 default]
     clip_range: 0.2  # PPO clip range [SB3 default]
   a2c:
-    learning_rate: 0.0007  # RMSprop learning rate [sweep [decision]]
-    n_steps: 5  # rollout length per scenario copy [sweep [decision]]
+    learning_rate: 0.0003  # RMSprop learning rate [quick sweep [decision]]
+    n_steps: 5  # rollout length per scenario copy [quick sweep [decision]]
     discount: 0.9  # discount factor [paper]
     gae_lambda: 1.0  # GAE lambda [SB3 default]
     ent_coef: 0.0  # entropy bonus coefficient [SB3 default]

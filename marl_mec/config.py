@@ -393,8 +393,8 @@ class A2cConfig(OnPolicyConfig):
     """SB3 A2C on the single-agent MDP. Learning rate and rollout length: the quick profile's sweep
     (``reports/reproduce_quick/sweep.csv``); the rest SB3's defaults."""
 
-    learning_rate: float = param(7e-4, lo=0, lo_open=True, doc="RMSprop learning rate", source="sweep [decision]")
-    n_steps: int = param(5, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
+    learning_rate: float = param(3e-4, lo=0, lo_open=True, doc="RMSprop learning rate", source="quick sweep [decision]")
+    n_steps: int = param(5, lo=1, doc="rollout length per scenario copy", source="quick sweep [decision]")
     gae_lambda: float = param(1.0, lo=0, hi=1, doc="GAE lambda", source="SB3 default")
 
 
@@ -403,8 +403,8 @@ class PpoConfig(OnPolicyConfig):
     """SB3 PPO on the single-agent MDP. Learning rate and rollout length: the quick profile's sweep
     (``reports/reproduce_quick/sweep.csv``)."""
 
-    learning_rate: float = param(1e-3, lo=0, lo_open=True, doc="Adam learning rate", source="sweep [decision]")
-    n_steps: int = param(64, lo=1, doc="rollout length per scenario copy", source="sweep [decision]")
+    learning_rate: float = param(1e-3, lo=0, lo_open=True, doc="Adam learning rate", source="quick sweep [decision]")
+    n_steps: int = param(16, lo=1, doc="rollout length per scenario copy", source="quick sweep [decision]")
     batch_size: int = param(128, lo=2, doc="minibatch size", source="[decision]")
     n_epochs: int = param(10, lo=1, hi=100, doc="epochs per rollout", source="SB3 default")
     clip_range: float = param(0.2, lo=0, lo_open=True, doc="PPO clip range", source="SB3 default")
