@@ -119,11 +119,12 @@ class _ReferenceEnsemble:
 
 
 def _compile(learner: Any, mode: str | None) -> None:
-    """``torch.compile`` the learner's critic, target and actor forward passes in place (backward passes are
-    compiled with them by AOTAutograd)."""
+    """``torch.compile`` the critic ensemble's and its target's forward passes in place (AOTAutograd compiles
+    the backward with them): the update's cost. The actor is left eager: it is called under four grad/autocast
+    states, and each is a recompilation."""
     import torch
 
-    for module in (learner.critic, learner.critic_target, learner.actor):
+    for module in (learner.critic, learner.critic_target):
         module.forward = torch.compile(module.forward, mode=mode, dynamic=False)
 
 
@@ -134,7 +135,7 @@ def bench_redq(
     """Critic-ensemble updates/s at the paper's sizes, repeats interleaved, in one process:
     - ``ours``: stacked weights, one fused Adam, foreach polyak, G minibatches and next actions drawn at once, in
       float32; ``ours_bf16``: the same under bfloat16 autocast; ``ours_compiled`` / ``ours_bf16_compiled``: with
-      ``torch.compile`` (``compile_mode``; None skips them) of the forward passes, warm-up timed apart;
+      ``torch.compile`` (``compile_mode``; None skips them) of the critics' forward passes, warm-up timed apart;
     - ``reference``: X per-member modules and optimisers, float32;
     and full REDQ steps/s (G critic updates + actor + alpha) in both precisions, and multi-agent REDQ's at the same
     X, G and batch. ``speedup*`` compare with the reference; ``ma_redq_cost_ratio`` is MA-REDQ's cost over REDQ's
@@ -164,7 +165,8 @@ def bench_redq(
             learner = REDQ(obs_dim, act_dim, c, dev, seed=0)
             _compile(learner, None if compile_mode == "default" else compile_mode)
             t0 = time.perf_counter()
-            learner.update(buffer)  # traces and generates code for the critic update and the actor update
+            for _ in range(2):  # traces and generates code for every state the critic is called in
+                learner.update(buffer)
             warmup_s[name] = time.perf_counter() - t0
             learners[name] = learner
     # Multi-agent REDQ at the same X, G and batch: the critic sees the state (+ n/N) and the same joint action.

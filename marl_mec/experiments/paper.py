@@ -393,6 +393,13 @@ def _less(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, bool]:
     return pct, bool(apart)
 
 
+def _slope(xs: Sequence[float], ys: Sequence[float]) -> float:
+    """The least-squares slope of ys on xs over their finite points (NaN with fewer than two: a run failed)."""
+    x, y = np.asarray(xs, float), np.asarray(ys, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
+
+
 def _fmt(r: dict[str, Any]) -> str:
     return f"{r['energy_J_mean']:.2f} ± {r['energy_J_ci95']:.2f} J"
 
@@ -411,6 +418,8 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
              "", "| claim (SPEC.md §7) | paper | ours | holds? |", "|---|---|---|---|"]  # fmt: skip
 
     def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
+        if "nan" in ours:  # a run failed twice: its point is missing
+            holds = None
         verdict = "n/a" if holds is None else ("yes" if holds else "**no**")
         lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
 
@@ -433,7 +442,7 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
         ks = list(p["users"])
         claim("REDQ < PPO < A2C at every K", "holds", f"holds at {sum(order)} of {len(ks)} K", all(order))
         claim("random move is the worst at every K", "holds", f"worst at {sum(worst)} of {len(ks)} K", all(worst))
-        slope = float(np.polyfit(ks, gaps, 1)[0]) if len(ks) > 1 else float("nan")
+        slope = _slope(ks, gaps)
         claim("compression saves more as K grows", "grows",
               "saving (no compression - REDQ): " + ", ".join(f"K={k}: {g:.2f} J" for k, g in zip(ks, gaps, strict=True))
               + f"; slope {slope:.3f} J/user", slope > 0)  # fmt: skip
@@ -458,7 +467,7 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
         claim("proposed outage < 10% at every eps0", "< 10%",
               ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, prop, strict=True)),
               all(r["outage_rate"] < 0.10 for r in prop))  # fmt: skip
-        rise = float(np.polyfit(eps, [r["outage_rate"] for r in untr], 1)[0]) if len(eps) > 1 else float("nan")
+        rise = _slope(eps, [r["outage_rate"] for r in untr])
         claim("untreated outage rises with eps0", "rises",
               ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, untr, strict=True))
               + f"; slope {100 * rise:.2f} %/m", rise > 0)  # fmt: skip

@@ -403,8 +403,8 @@ class Trainer:
         return rec.summary({
             "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
             "steps_this_session": st.step - step_at_start, "threads": torch.get_num_threads(),
-            "device": str(self.device), "precision": getattr(self.hp, "precision", "float32"), "actor_checksum": params_checksum(learner.actor),
-            "critic_updates": learner.updates,
+            "device": str(self.device), "precision": getattr(self.hp, "precision", "float32"),
+            "actor_checksum": params_checksum(learner.actor), "critic_updates": learner.updates,
         }, st.eval_rows)  # fmt: skip
 
 
