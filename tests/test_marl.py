@@ -241,3 +241,5 @@ def test_jobs_reuse_only_runs_of_the_same_settings(tmp_path):
     assert not finished(other)
     run_jobs([other], workers=1)
     assert finished(other) and not finished(job)
+    # Another learner's settings do not decide this run's numbers: a change there keeps it finished.
+    assert finished(other._replace(overrides=(*other.overrides, "ppo.learning_rate=0.5", "a2c.n_steps=7")))

@@ -48,9 +48,21 @@ def finished(job: Job) -> bool:
     if not (d / "summary.json").is_file():
         return False
     try:
-        return bool(read_run_config(d) == resolve_run(job_config(job)))
+        return relevant(read_run_config(d)) == relevant(resolve_run(job_config(job)))
     except ConfigError:
         return False
+
+
+def relevant(cfg: Any) -> dict[str, Any]:
+    """What decides a run's numbers: the scenario and the run settings with only its own learner's section (a
+    changed default of another learner must not invalidate finished runs)."""
+    from marl_mec.algos.registry import ALGOS, algo_spec
+    from marl_mec.config import config_to_dict
+
+    data = config_to_dict(cfg)
+    own = algo_spec(cfg.run.algo).section
+    data["run"] = {k: v for k, v in data["run"].items() if k == own or k not in {a.section for a in ALGOS.values()}}
+    return data
 
 
 BACKENDS = ("local", "ray")

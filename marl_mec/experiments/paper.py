@@ -246,10 +246,16 @@ def plot_convergence(batch: Batch) -> list[dict[str, Any]]:
             mean, half = np.array([r["energy_J_mean"] for r in c]), np.array([r["energy_J_ci95"] for r in c])
             ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=_label(m, c[0]["seeds"]))
             ax.fill_between(steps, mean - half, mean + half, color=f"C{i}", alpha=0.2)
+    from marl_mec.experiments.evaluate import random_reference
+
     ref = batch.row(Point("reference", k0))
+    random = random_reference(load_config(None, Point("redq", k0).overrides(batch.profile, 0, {})))
     ax.axhline(ref["energy_J_mean"], ls="--", color="k", lw=1, label=METHODS["reference"][2])
-    write_csv(batch.out / "convergence.csv", rows + [{"method": "reference", "step": 0, "energy_J_mean": ref["energy_J_mean"],
-                                                      "energy_J_ci95": ref["energy_J_ci95"], "seeds": 1}])  # fmt: skip
+    ax.axhline(random["energy_J_mean"], ls=":", color="grey", lw=1, label="uniform random actions")
+    flat = [("reference", ref["energy_J_mean"], ref["energy_J_ci95"]),
+            ("random", random["energy_J_mean"], random["energy_J_ci95"])]
+    write_csv(batch.out / "convergence.csv", rows + [{"method": m, "step": 0, "energy_J_mean": e, "energy_J_ci95": h,
+                                                      "seeds": 1} for m, e, h in flat])  # fmt: skip
     ax.set(xlabel="environment steps", ylabel="total user energy per episode (J)")
     ax.set_title(f"convergence, K = {k0} (mean, 95% band over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3)
@@ -476,6 +482,8 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
 
     random = random_reference(cfg)
     ref0 = row(Point("reference", k0))
+    ref_runs = summaries([batch.run_dir(Point("reference", k0), 0)])
+    ref_ci = ref_runs[0]["energy_J_ci95"] if ref_runs else float("nan")
     learners = [m for m in ("redq", "ppo", "a2c") if any(pt.method == m for f in figures for pt in figure_points(f, batch.profile))]
     beat = {m: row(Point(m, k0)) for m in learners}
     claim(f"every learner beats uniform random actions, K = {k0}", "(not stated)",
@@ -484,7 +492,8 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
           all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None)  # fmt: skip
     # Every learner's distance from direct optimisation, at every point of the figures.
     lines += ["", "## Energy as a ratio to the optimisation reference (same scenario, same evaluation seeds)", "",
-              f"The reference at K = {k0}: {_fmt(ref0)} (over evaluation episodes).", "",
+              f"The reference at K = {k0}: {ref0['energy_J_mean']:.2f} J (it does not learn: one run; its 95% interval "
+              f"over the evaluation episodes is ± {ref_ci:.2f} J).", "",
               "| figure | method | points | ratio to reference: mean (min – max) |", "|---|---|---|---|"]  # fmt: skip
     for fig in figures:
         if fig in ("trajectory",):
