@@ -188,16 +188,18 @@ def sweep(profile: str, out: Path, workers: int | None, backend: str, ray_addres
             for n in grid["n_steps"]:
                 settings = [f"{algo}.learning_rate={lr!r}", f"{algo}.n_steps={n}"]
                 trials.append((algo, {"learning_rate": lr, "n_steps": n}, Point(algo, p["default_users"]), settings))
+    def run_dir(algo: str, hp: dict[str, Any], s: int) -> Path:
+        return out / "sweep" / f"{algo}_lr{hp['learning_rate']:g}_n{hp['n_steps']}_seed{s}"
+
     jobs = []
     for algo, hp, pt, settings in trials:
         for s in range(batch.seeds):
-            name = f"{algo}_lr{hp['learning_rate']:g}_n{hp['n_steps']}_seed{s}"
             over = [*pt.overrides(profile, SWEEP_SEED_OFFSET + s, {algo: settings}), f"run.eval_seed={SWEEP_EVAL_SEED}"]
-            jobs.append(Job(str(out / "sweep" / name), tuple(over)))
+            jobs.append(Job(str(run_dir(algo, hp, s)), tuple(over)))
     run_jobs(jobs, workers, desc=f"sweep ({profile})", backend=backend, ray_address=ray_address)
     rows, best = [], {}
     for algo, hp, _, settings in trials:
-        dirs = [out / "sweep" / f"{algo}_lr{hp['learning_rate']:g}_n{hp['n_steps']}_seed{s}" for s in range(batch.seeds)]
+        dirs = [run_dir(algo, hp, s) for s in range(batch.seeds)]
         r = {"algo": algo} | hp | over_seeds(summaries(dirs))
         rows.append(r)
         # Ranked by the return, the penalised objective every learner maximises: energy bought with missed

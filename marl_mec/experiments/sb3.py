@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
 
 from marl_mec.config import Config, ConfigError
 from marl_mec.experiments.train import Recorder, make_env, params_checksum, resolve_device
@@ -44,13 +45,7 @@ def unit_box_actions(env: Any) -> Any:
     return UnitBoxActions(env)
 
 
-def _sb3_vec_env_base() -> type:
-    from stable_baselines3.common.vec_env import VecEnv
-
-    return VecEnv  # type: ignore[no-any-return]
-
-
-class CoreVecEnv(_sb3_vec_env_base()):  # type: ignore[misc]
+class CoreVecEnv(VecEnv):  # type: ignore[misc]
     """An SB3 ``VecEnv`` over ``copies`` scenarios of the batched core (``MecVectorEnv``, the paper's state): one
     numpy call steps them all. Actions are in [-1, 1], mapped onto the [0, 1] box (see ``unit_box_actions``).
     SB3's same-step autoreset: when the episodes end (they run in lockstep, truncated after N slots), each info
