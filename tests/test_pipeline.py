@@ -70,23 +70,18 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     assert (run / "eval_curve.png").stat().st_size > 5000 and (run / "eval_curve.pdf").stat().st_size > 1000
 
 
-def test_bench_redq_json(capsys):
-    assert main(["bench", "redq", "--repeats", "1", "--updates", "3", "--threads", "1", "--num-users", "2", "--json",
-                 "--compile-mode", "none"]) == 0  # fmt: skip
+def test_bench_redq_json(capsys, tmp_path):
+    out_file = tmp_path / "bench.json"
+    assert main(["bench", "redq", "--repeats", "1", "--updates", "20", "--threads", "1", "--num-users", "2", "--json",
+                 "--population", "1", "2", "--no-splits", "--out", str(out_file)]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
-    rates = out["updates_per_s"]["1"]
-    assert rates["ours"] > 0 and rates["ours_bf16"] > 0 and rates["reference"] > 0 and "ours_compiled" not in rates
-    assert out["speedup"]["1"]["ours"] > 0 and out["sizes"]["obs"] == 8
-    assert set(out["redq_env_steps_per_s"]["1"]) == {"float32", "bfloat16"}
-
-
-@pytest.mark.slow
-def test_bench_redq_compiled(capsys):
-    """torch.compile's variants (tens of seconds of code generation)."""
-    assert main(["bench", "redq", "--repeats", "1", "--updates", "3", "--threads", "1", "--num-users", "2", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["updates_per_s"]["1"]["ours_compiled"] > 0 and out["updates_per_s"]["1"]["ours_bf16_compiled"] > 0
-    assert out["compile"]["warmup_s"]["ours_compiled"] > 0
+    assert json.loads(out_file.read_text()) == out
+    for table in ("redq_run_steps_per_s", "critic_run_updates_per_s", "ma_redq_run_steps_per_s"):
+        assert set(out[table]) == {"float32", "bfloat16"} and set(out[table]["float32"]["1"]) == {"1", "2"}
+        assert all(v > 0 for rows in out[table].values() for row in rows.values() for v in row.values())
+    assert out["reference_critic_updates_per_s"]["1"] > 0 and out["speedup"]["float32"]["1"]["2"] > 0
+    assert out["sizes"]["obs"] == 8 and out["sizes"]["utd"] == 20
+    assert out["machine"]["cores"] >= 1 and out["machine"]["torch"] and out["best"]["population"] in (1, 2)
 
 
 def test_same_seed_same_numbers(tmp_path):

@@ -34,12 +34,12 @@ def test_stacked_ensemble_equals_separate_mlps():
     nets = separate_mlps(ens)
     obs, act = torch.randn(32, 5, dtype=torch.float64), torch.randn(32, 3, dtype=torch.float64)
     x = torch.cat([obs, act], 1)
-    q = ens(obs, act)
+    q = ens(obs[None], act[None])[0]
     ref = torch.stack([n(x).squeeze(-1) for n in nets])
     assert torch.allclose(q, ref, atol=1e-6)
     # a subset of members
     idx = torch.tensor([3, 1])
-    assert torch.allclose(ens(obs, act, idx), ref[idx], atol=1e-6)
+    assert torch.allclose(ens(obs[None], act[None], idx[None])[0], ref[idx], atol=1e-6)
     # gradients of the summed per-member MSE
     y = torch.randn(32, dtype=torch.float64)
     ((q - y) ** 2).mean(1).sum().backward()
@@ -56,7 +56,7 @@ def test_stacked_ensemble_equals_separate_mlps():
     opt.step()
     for o in opts:
         o.step()
-    q2 = ens(obs, act)
+    q2 = ens(obs[None], act[None])[0]
     ref2 = torch.stack([n(x).squeeze(-1) for n in nets])
     assert torch.allclose(q2, ref2, atol=1e-6)
 
@@ -70,11 +70,15 @@ def test_ensemble_init_like_nn_linear():
     assert not torch.equal(w[0], w[1])  # members differ
 
 
-def filled_buffer(obs_dim=4, act_dim=2, n=500, seed=0):
-    rng = np.random.default_rng(seed)
-    b = ReplayBuffer(obs_dim, act_dim, 1000)
-    for _ in range(n):
-        b.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), rng.random() < 0.1)
+def filled_buffer(obs_dim=4, act_dim=2, n=500, seed=0, population=1):
+    """``population`` members' buffers; member p holds the transitions a one-member buffer of seed + p would."""
+    b = ReplayBuffer(obs_dim, act_dim, 1000, population=population)
+    data = []
+    for p in range(population):
+        rng = np.random.default_rng(seed + p)
+        data.append((rng.random((n, obs_dim)), rng.uniform(-1, 1, (n, act_dim)), -rng.random(n), rng.random((n, obs_dim)),
+                     rng.random(n) < 0.1))
+    b.add_batch(*(np.stack([d[i] for d in data]) for i in range(5)))
     return b
 
 
@@ -87,20 +91,20 @@ def small_cfg(**kw):
 def test_target_uses_min_over_a_subset_and_termination_mask():
     r = REDQ(4, 2, small_cfg(), seed=0)
     b = filled_buffer()
-    batch = b.sample(16, r.generator)
-    gen_state = r.generator.get_state()
-    torch_state = torch.get_rng_state()
+    batch = b.sample(16, r.generators)
+    gen_state = r.generators[0].get_state()
     y = r.critic_target_value(batch)
-    # recompute by hand with the same random draws
-    r.generator.set_state(gen_state)
-    torch.set_rng_state(torch_state)
+    # recompute by hand with the same random draws (the actor's noise, then the subset, from the member's generator)
+    g = r.generators[0]
+    g.set_state(gen_state)
     with torch.no_grad():
-        a2, logp2 = r.actor(batch.next_obs)
-        idx = torch.randperm(5, generator=r.generator)[:2]
-        all_q = r.critic_target(batch.next_obs, a2)
+        a2, logp2 = r.actor(batch.next_obs, generators=[g])
+        idx = torch.randperm(5, generator=g)[:2]
+        all_q = r.critic_target(batch.next_obs, a2)[0]
         q = torch.minimum(all_q[idx[0]], all_q[idx[1]])
-        expect = batch.rew + 0.9 * (1 - batch.terminated) * (q - (r.alpha * logp2).sum(-1))
-    assert torch.allclose(y, expect, atol=1e-6)
+        expect = batch.rew[0] + 0.9 * (1 - batch.terminated[0]) * (q - (r.alpha[0] * logp2[0]).sum(-1))
+    assert torch.allclose(y[0], expect, atol=1e-6)
+    y, batch = y[0], batch._replace(rew=batch.rew[0], terminated=batch.terminated[0])
     term = batch.terminated.bool()
     assert term.any()
     assert torch.allclose(y[term], batch.rew[term])
@@ -110,14 +114,14 @@ def test_polyak_and_actor_do_not_touch_critics():
     r = REDQ(4, 2, small_cfg(polyak=0.5), seed=0)
     b = filled_buffer()
     target0 = copy.deepcopy(r.critic_target.state_dict())
-    r.critic_update(b.sample(16, r.generator))
+    r.critic_update(b.sample(16, r.generators))
     online = r.critic.state_dict()
     for k in target0:
         assert torch.allclose(r.critic_target.state_dict()[k], 0.5 * target0[k] + 0.5 * online[k], atol=1e-6)
     critic_before = copy.deepcopy(r.critic.state_dict())
     actor_before = copy.deepcopy(r.actor.state_dict())
     alpha_before = float(r.alpha)
-    r.actor_alpha_update(b.sample(16, r.generator))
+    r.actor_alpha_update(b.sample(16, r.generators))
     for k, v in critic_before.items():
         assert torch.equal(v, r.critic.state_dict()[k])
     assert any(not torch.equal(v, r.actor.state_dict()[k]) for k, v in actor_before.items())
@@ -144,9 +148,9 @@ def test_squashed_gaussian_log_prob_matches_change_of_variables():
 def test_replay_buffer_ring_and_state_roundtrip():
     b = ReplayBuffer(2, 1, 3)
     for i in range(5):
-        b.add(np.full(2, i), np.full(1, i), i, np.full(2, i + 1), False)
+        b.add_batch(np.full((1, 1, 2), i), np.full((1, 1, 1), i), np.full((1, 1), i), np.full((1, 1, 2), i + 1), np.zeros((1, 1)))
     assert b.size == 3 and b.ptr == 2
-    assert sorted(b.rew.tolist()) == [2.0, 3.0, 4.0]
+    assert sorted(b.rew[0].tolist()) == [2.0, 3.0, 4.0]
     c = ReplayBuffer(2, 1, 3)
     c.load_state_dict(b.state_dict())
     assert torch.equal(c.obs, b.obs) and c.ptr == 2

@@ -8,65 +8,69 @@ exported actor is rebuilt from its file without running code.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
-from marl_mec.algos.networks import EnsembleSquashedGaussianActor, SquashedGaussianActor
+from marl_mec.algos.networks import EnsembleSquashedGaussianActor, legacy_actor_state
 
 
 class ActorGroup(nn.Module):
-    """The actor(s) of ``n_agents`` agents of one kind.
+    """The actor(s) of ``n_agents`` agents of one kind, for each of P population members.
 
     :param n_agents: agents in the group.
     :param obs_dim: one agent's observation width.
     :param act_dim: one agent's action width.
     :param hidden: units per hidden layer.
     :param layers: hidden layers.
-    :param shared: one actor for all agents (with a one-hot agent index when ``n_agents > 1``), else one each,
-        held as a stacked ensemble (no Python loop over agents).
+    :param shared: one actor for all agents (with a one-hot agent index when ``n_agents > 1``), else one each;
+        either way held as stacked weights (P actors, or P x n_agents), no Python loop over agents or members.
     :param indexed: the agents' observations carry their index already (the env's UAV observations, M > 1).
+    :param population: P.
     """
 
     def __init__(self, n_agents: int, obs_dim: int, act_dim: int, hidden: int, layers: int, shared: bool = True,
-                 indexed: bool = False) -> None:  # fmt: skip
+                 indexed: bool = False, population: int = 1) -> None:  # fmt: skip
         super().__init__()
-        self.n, self.obs_dim, self.act_dim, self.shared = n_agents, obs_dim, act_dim, shared
+        self.n, self.obs_dim, self.act_dim, self.shared, self.population = n_agents, obs_dim, act_dim, shared, population
         self.with_index = shared and n_agents > 1 and not indexed
-        if shared:
-            self.net: nn.Module = SquashedGaussianActor(obs_dim + (n_agents if self.with_index else 0), act_dim, hidden, layers)
-        else:
-            self.net = EnsembleSquashedGaussianActor(n_agents, obs_dim, act_dim, hidden, layers)
+        width = obs_dim + (n_agents if self.with_index else 0)
+        self.net = EnsembleSquashedGaussianActor(population * (1 if shared else n_agents), width, act_dim, hidden, layers)
         self.register_buffer("index", torch.eye(n_agents), persistent=False)
 
-    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True) -> tuple[Tensor, Tensor | None]:
-        """``obs`` [batch, n, obs_dim] -> (actions [batch, n, act_dim] in [-1, 1], group log-prob [batch] or None)."""
-        B, n = obs.shape[0], self.n
+    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
+                generators: Sequence[torch.Generator] | None = None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+        """``obs`` [P, batch, n, obs_dim] -> (actions [P, batch, n, act_dim] in [-1, 1], group log-prob [P, batch])."""
+        P, B, n = obs.shape[0], obs.shape[1], self.n
         if self.shared:
-            x = torch.cat([obs, self.index.expand(B, n, n)], dim=-1) if self.with_index else obs
-            a, logp = self.net(x.reshape(B * n, -1), deterministic, with_log_prob)
-            a = a.reshape(B, n, self.act_dim)
-            return a, None if logp is None else logp.reshape(B, n).sum(-1)
-        a, logp = self.net(obs.transpose(0, 1), deterministic, with_log_prob)
-        return a.transpose(0, 1), None if logp is None else logp.sum(0)
+            x = torch.cat([obs, self.index.expand(P, B, n, n)], dim=-1) if self.with_index else obs
+            a, logp = self.net(x.reshape(P, B * n, -1), deterministic, with_log_prob, generators)
+            return a.reshape(P, B, n, self.act_dim), None if logp is None else logp.reshape(P, B, n).sum(-1)
+        x = obs.transpose(1, 2).reshape(P * n, B, self.obs_dim)  # member p's agents are rows p*n ... p*n + n - 1
+        a, logp = self.net(x, deterministic, with_log_prob, generators)
+        a = a.reshape(P, n, B, self.act_dim).transpose(1, 2)
+        return a, None if logp is None else logp.reshape(P, n, B).sum(1)
 
 
 class JointActor(nn.Module):
-    """Every group's actor on its slice of the joint observation; actions scattered into the flat joint order.
+    """Every group's actor on its slice of the joint observation; actions scattered into the flat joint order;
+    P population members' actors stacked (member p acts on ``obs[p]``).
 
     :param spec: plain data: ``groups`` {name: {n_agents, obs_dim, act_dim, shared, obs_offset, act_index}},
         ``obs_dim``, ``act_dim``, ``hidden``, ``layers``. ``act_index`` [n_agents][act_dim] are the flat positions
         of each agent's action components; together they must cover the flat action exactly once.
+    :param population: P.
     """
 
-    def __init__(self, spec: dict[str, Any]) -> None:
+    def __init__(self, spec: dict[str, Any], population: int = 1) -> None:
         super().__init__()
-        self.spec = spec
+        self.spec, self.population = spec, population
         self.groups = nn.ModuleDict({
             name: ActorGroup(g["n_agents"], g["obs_dim"], g["act_dim"], spec["hidden"], spec["layers"], g["shared"],
-                             g.get("indexed", False))
+                             g.get("indexed", False), population)
             for name, g in spec["groups"].items()
         })  # fmt: skip
         order = np.concatenate([np.asarray(g["act_index"], dtype=np.int64).ravel() for g in spec["groups"].values()])
@@ -77,26 +81,28 @@ class JointActor(nn.Module):
         self.names = list(spec["groups"])
         self.act_dim = spec["act_dim"]
 
-    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True) -> tuple[Tensor, Tensor | None]:
-        """``obs`` [batch, obs_dim] -> (flat joint action [batch, act_dim] in [-1, 1], log-probs [batch, groups])."""
-        B = obs.shape[0]
+    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
+                generators: Sequence[torch.Generator] | None = None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+        """``obs`` [P, batch, obs_dim] -> (flat joint action [P, batch, act_dim] in [-1, 1], log-probs
+        [P, batch, groups]); sampling noise of member p from ``generators[p]`` (``None``: the global generator)."""
+        P, B = obs.shape[0], obs.shape[1]
         parts, logps = [], []
         for name, group in self.groups.items():
             g = self.spec["groups"][name]
-            o = obs[:, g["obs_offset"] : g["obs_offset"] + g["n_agents"] * g["obs_dim"]].reshape(B, g["n_agents"], g["obs_dim"])
-            a, logp = group(o, deterministic, with_log_prob)
-            parts.append(a.reshape(B, -1))
+            o = obs[..., g["obs_offset"] : g["obs_offset"] + g["n_agents"] * g["obs_dim"]].reshape(P, B, g["n_agents"], g["obs_dim"])
+            a, logp = group(o, deterministic, with_log_prob, generators)
+            parts.append(a.reshape(P, B, -1))
             logps.append(logp)
         flat = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
         if not self._in_order:
-            flat = flat[:, self.gather]
+            flat = flat[..., self.gather]
         return flat, None if not with_log_prob or deterministic else torch.stack(logps, dim=-1)  # type: ignore[arg-type]
 
     @torch.no_grad()
     def act_groups(self, obs: dict[str, Tensor], deterministic: bool = True) -> dict[str, Tensor]:
         """Each group on its agents' batched observations, e.g. ``{"uav": (B, M, .), "user": (B, K, .)}`` as
-        ``MecCore.observe_groups`` gives them -> each group's actions in [-1, 1], (B, n, act_dim)."""
-        return {name: self.groups[name](o, deterministic, with_log_prob=False)[0] for name, o in obs.items()}
+        ``MecCore.observe_groups`` gives them (one member) -> each group's actions in [-1, 1], (B, n, act_dim)."""
+        return {name: self.groups[name](o[None], deterministic, with_log_prob=False)[0][0] for name, o in obs.items()}
 
 
 def single_agent_spec(obs_dim: int, act_dim: int, hidden: int, layers: int) -> dict[str, Any]:
@@ -107,17 +113,24 @@ def single_agent_spec(obs_dim: int, act_dim: int, hidden: int, layers: int) -> d
 
 
 def actor_from_export(saved: dict[str, Any]) -> JointActor:
-    """A CPU actor in eval mode from an exported policy file's content (``{"spec", "actor"}``).
+    """A CPU actor (one member) in eval mode from an exported policy file's content (``{"spec", "actor"}``).
 
-    Files written before actor specs existed hold a single-agent actor's weights with ``obs_dim``/``act_dim``.
+    Older files are read too: those written before actor specs existed hold a single-agent actor's weights with
+    ``obs_dim``/``act_dim``; those of marl-mec <= 0.2 hold shared actors as ``nn.Linear`` layers (2-D weights).
     """
     spec = saved.get("spec")
     state = saved["actor"]
     if spec is None:
-        hidden = int(state["mu.weight"].shape[1])
+        hidden = int(state["mu.weight"].shape[1])  # [act, in] (nn.Linear) or [1, in, act] (stacked)
         layers = max(1, sum(1 for k in state if k.startswith("trunk.") and k.endswith(".weight")))
         spec = single_agent_spec(saved["obs_dim"], saved["act_dim"], hidden, layers)
         state = {f"groups.agent.net.{k}": v for k, v in state.items()}
+    for name in spec["groups"]:  # a shared group's nn.Linear layers (<= 0.2) as the stacked actor's
+        prefix = f"groups.{name}.net."
+        mine = {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+        if mine.get("mu.weight") is not None and mine["mu.weight"].dim() == 2:
+            state = {k: v for k, v in state.items() if not k.startswith(prefix)}
+            state |= {prefix + k: v for k, v in legacy_actor_state(mine).items()}
     actor = JointActor(spec)
     actor.load_state_dict(state)
     return actor.eval()

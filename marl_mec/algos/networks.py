@@ -1,8 +1,15 @@
-"""Networks: a critic ensemble with stacked weights, and a tanh-squashed Gaussian actor."""
+"""Networks held as stacked weights: a critic ensemble (P members of X critics each), stacked tanh-squashed
+Gaussian actors, and the helpers that stack P solo modules into one and take member p back out.
+
+Every parameter of a stacked module has a leading axis of P x (members per population member), so stacking is
+a concatenation and a member's slice is a view; Adam and the polyak step are elementwise, so members stay
+independent through them.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from torch import Tensor, nn
@@ -52,30 +59,38 @@ class EnsembleLinear(nn.Module):
 
 
 class EnsembleCritic(nn.Module):
-    """X Q-networks Q_i(s, a) evaluated together by batched matrix products.
+    """X Q-networks Q_i(s, a) evaluated together by batched matrix products, for each of P population members
+    (P x X networks in one weight tensor per layer; member p's critics are rows p*X ... p*X + X - 1).
 
     :param obs_dim: observation width.
     :param act_dim: action width.
-    :param members: X.
+    :param members: X, critics per population member.
     :param hidden: units per hidden layer.
     :param layers: hidden layers.
+    :param population: P.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, members: int, hidden: int, layers: int) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, members: int, hidden: int, layers: int, population: int = 1) -> None:
         super().__init__()
-        self.members = members
+        self.members, self.population = members, population
         dims = [obs_dim + act_dim] + [hidden] * layers + [1]
-        self.layers = nn.ModuleList(EnsembleLinear(members, i, o) for i, o in zip(dims[:-1], dims[1:], strict=True))
+        self.layers = nn.ModuleList(EnsembleLinear(population * members, i, o) for i, o in zip(dims[:-1], dims[1:], strict=True))
+        self.register_buffer("offsets", torch.arange(population) * members, persistent=False)
 
     def forward(self, obs: Tensor, act: Tensor, idx: Tensor | None = None) -> Tensor:
-        """Q values [X (or len(idx)), batch] of the members (all, or those in ``idx``)."""
+        """``obs`` [P, batch, obs_dim], ``act`` [P, batch, act_dim] -> Q values [P, X (or Y), batch] of each member's
+        critics (all, or those in ``idx`` [P, Y], each member's own subset)."""
         h = torch.cat([obs, act], dim=-1)
+        P, n, width = h.shape
+        k = self.members if idx is None else idx.shape[1]
+        rows = None if idx is None else (idx + self.offsets[:, None]).reshape(-1)
+        h = h.unsqueeze(1).expand(P, k, n, width).reshape(P * k, n, width)
         last = len(self.layers) - 1
         for i, layer in enumerate(self.layers):
-            h = layer(h, idx)
+            h = layer(h, rows)
             if i < last:
                 h = F.relu_(h)  # in place: the layer's product is not needed for its backward, the ReLU's output is
-        return h.squeeze(-1)
+        return h.reshape(P, k, n)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -101,15 +116,27 @@ class SquashedGaussianActor(nn.Module):
         return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob)
 
 
+def member_noise(shape: torch.Size, generators: Sequence[torch.Generator] | None, like: Tensor) -> Tensor:
+    """Standard normal noise of ``shape`` whose leading axis is split evenly over the population members, member
+    p's part drawn from ``generators[p]`` alone (so a member's draws never depend on its mates); ``None``: the
+    global generator."""
+    if generators is None:
+        return torch.randn(shape, dtype=like.dtype, device=like.device)
+    part = (shape[0] // len(generators), *shape[1:])
+    draws = [torch.randn(part, generator=g, dtype=like.dtype, device=like.device) for g in generators]
+    return draws[0] if len(draws) == 1 else torch.cat(draws)
+
+
 def squash(
-    mu: Tensor, log_std_head: nn.Module, h: Tensor, deterministic: bool, with_log_prob: bool
-) -> tuple[Tensor, Tensor | None]:
+    mu: Tensor, log_std_head: nn.Module, h: Tensor, deterministic: bool, with_log_prob: bool,
+    generators: Sequence[torch.Generator] | None = None,
+) -> tuple[Tensor, Tensor | None]:  # fmt: skip
     """tanh(mu) or a tanh-squashed Gaussian sample with its log-density (summed over the last axis)."""
     if deterministic:
         return torch.tanh(mu), None
     log_std = log_std_head(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
     std = log_std.exp()
-    u = mu + std * torch.randn_like(mu)
+    u = mu + std * member_noise(mu.shape, generators, mu)
     a = torch.tanh(u)
     if not with_log_prob:
         return a, None
@@ -138,9 +165,40 @@ class EnsembleSquashedGaussianActor(nn.Module):
         self.mu = EnsembleLinear(members, trunk_out, act_dim)
         self.log_std = EnsembleLinear(members, trunk_out, act_dim)
 
-    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True) -> tuple[Tensor, Tensor | None]:
-        """``obs`` [members, batch, obs_dim] -> (actions [members, batch, act_dim], log-probs [members, batch])."""
+    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
+                generators: Sequence[torch.Generator] | None = None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+        """``obs`` [members, batch, obs_dim] -> (actions [members, batch, act_dim], log-probs [members, batch]);
+        ``generators``: one per population member, each drawing the noise of its ``members / P`` actors."""
         h = obs
         for layer in self.trunk:
             h = F.relu(layer(h))
-        return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob)
+        return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob, generators)
+
+
+def stack_states(states: Sequence[dict[str, Tensor]]) -> dict[str, Tensor]:
+    """The state dict of a stacked module from its P members' (solo modules of the same class): every tensor
+    concatenated along its leading (member) axis."""
+    return {k: torch.cat([s[k] for s in states]) for k in states[0]}
+
+
+def member_state(state: dict[str, Tensor], member: int, population: int) -> dict[str, Tensor]:
+    """Member ``member``'s solo state dict out of a stacked module's (the inverse of ``stack_states``)."""
+    out = {}
+    for k, v in state.items():
+        rows = v.shape[0] // population
+        out[k] = v[member * rows : (member + 1) * rows].clone()
+    return out
+
+
+def legacy_actor_state(state: dict[str, Tensor]) -> dict[str, Tensor]:
+    """A ``SquashedGaussianActor`` state dict (``nn.Linear`` layers, marl-mec <= 0.2 exports) as the stacked
+    actor's of one member: weights [out, in] -> [1, in, out], biases [out] -> [1, 1, out], ``trunk.{2i}`` ->
+    ``trunk.{i}``."""
+    out = {}
+    for k, v in state.items():
+        head, _, name = k.rpartition(".")
+        parts = head.split(".")
+        if parts[0] == "trunk":
+            parts[1] = str(int(parts[1]) // 2)
+        out[".".join([*parts, name])] = v.t().unsqueeze(0).contiguous() if name == "weight" else v[None, None, :].clone()
+    return out

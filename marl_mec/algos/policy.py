@@ -14,16 +14,10 @@ class Policy(Protocol):
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray: ...
 
 
-class ActorPolicy:
-    """A squashed-Gaussian actor acting in a ``Box`` space: [-1, 1] mapped affinely onto [low, high].
+class BoxScaling:
+    """The affine map between the actors' [-1, 1] and a ``Box`` space's [low, high]."""
 
-    :param actor: module returning (action in [-1, 1], log-prob) for a batch of observations.
-    :param action_space: the environment's Box.
-    :param device: where the actor lives.
-    """
-
-    def __init__(self, actor: nn.Module, action_space: spaces.Box, device: torch.device | str = "cpu") -> None:
-        self.actor, self.device = actor, torch.device(device)
+    def __init__(self, action_space: spaces.Box) -> None:
         self.low = action_space.low.astype(np.float64)
         self.scale = (action_space.high - action_space.low).astype(np.float64) / 2.0
 
@@ -33,11 +27,25 @@ class ActorPolicy:
     def from_env(self, a: np.ndarray) -> np.ndarray:
         return (a - self.low) / self.scale - 1.0
 
+
+class ActorPolicy(BoxScaling):
+    """A squashed-Gaussian actor of one member acting in a ``Box`` space: [-1, 1] mapped affinely onto [low, high].
+
+    :param actor: module returning (action in [-1, 1], log-prob) for observations [1, batch, obs_dim] (a
+        ``JointActor`` of one member).
+    :param action_space: the environment's Box.
+    :param device: where the actor lives.
+    """
+
+    def __init__(self, actor: nn.Module, action_space: spaces.Box, device: torch.device | str = "cpu") -> None:
+        super().__init__(action_space)
+        self.actor, self.device = actor, torch.device(device)
+
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device)
         squeeze = x.dim() == 1
-        a = self.actor(x.unsqueeze(0) if squeeze else x, deterministic=deterministic, with_log_prob=False)[0]
+        a = self.actor((x.unsqueeze(0) if squeeze else x)[None], deterministic=deterministic, with_log_prob=False)[0][0]
         out = a.cpu().numpy().astype(np.float64)
         return self.to_env(out[0] if squeeze else out)
 

@@ -1,6 +1,6 @@
 """REDQ (Chen et al. 2021; the paper's Algorithm 1): SAC with an ensemble of X critics, a min over a random
 subset of Y target critics, G critic updates per environment step, and automatic entropy tuning; and its
-multi-agent form (SPEC.md §6): the same learner with decentralised actor groups injected.
+multi-agent form: the same learner with decentralised actor groups injected.
 
 The learner owns only its update (``update``); collection, evaluation, checkpoints and logging live in
 ``marl_mec.experiments``. The actor (a ``JointActor`` of agent groups, one entropy weight per group) is built
@@ -11,7 +11,9 @@ The critic ensemble sees the first ``critic_obs_dim`` observation values (the st
 from __future__ import annotations
 
 import contextlib
+import copy
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -19,7 +21,7 @@ from torch import Tensor
 
 from marl_mec.algos.actors import JointActor, single_agent_spec
 from marl_mec.algos.buffer import Batch, ReplayBuffer
-from marl_mec.algos.networks import EnsembleCritic
+from marl_mec.algos.networks import EnsembleCritic, member_state, stack_states
 from marl_mec.algos.precision import resolve_precision
 from marl_mec.config import RedqConfig
 
@@ -30,38 +32,56 @@ def polyak_update(target: list[Tensor], online: list[Tensor], polyak: float) -> 
 
 
 class REDQ:
-    """The REDQ learner over [-1, 1]-scaled actions.
+    """The REDQ learner over [-1, 1]-scaled actions, for P population members at once (``seed`` a list of P
+    seeds; a solo run is P = 1).
+
+    Every tensor carries a leading member axis: critics [P x X, ...] (each member's target subset drawn from its
+    own generator), actors [P, ...], entropy weights [P, groups]; batches come from the buffer as [P, batch, ...].
+    Losses are sums of the members' own losses, and Adam and the polyak step are elementwise, so a member's
+    gradients and steps are exactly its own: nothing couples members (no shared normalisation, no global
+    gradient norm). Member p draws everything random (minibatches, target subsets, actor noise) from its own
+    generator, seeded by its own seed, and its networks are initialised as a solo learner of that seed's.
 
     :param obs_dim: observation width (what the buffer stores and the actor reads).
     :param act_dim: flat joint action width.
-    :param cfg: hyperparameters (SPEC.md §6).
+    :param cfg: hyperparameters (the learners page of the docs).
     :param device: torch device of networks and batches.
-    :param seed: seeds the learner's own generator (target subsets, minibatches) and the networks' init.
+    :param seed: a seed, or one per member: seeds each member's generator and its networks' initialisation.
     :param actor_spec: the actor groups (``marl_mec.algos.actors``); default: one agent acting on everything.
-    :param critic_obs_dim: the critic sees ``obs[:, :critic_obs_dim]`` (the state); default: all of it.
+    :param critic_obs_dim: the critic sees ``obs[..., :critic_obs_dim]`` (the state); default: all of it.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, cfg: RedqConfig, device: torch.device | str = "cpu", seed: int = 0,
-                 actor_spec: dict[str, Any] | None = None, critic_obs_dim: int | None = None) -> None:  # fmt: skip
+    def __init__(self, obs_dim: int, act_dim: int, cfg: RedqConfig, device: torch.device | str = "cpu",
+                 seed: int | Sequence[int] = 0, actor_spec: dict[str, Any] | None = None,
+                 critic_obs_dim: int | None = None) -> None:  # fmt: skip
         if cfg.num_target_min > cfg.num_critics:
             raise ValueError(f"num_target_min: {cfg.num_target_min} must be <= num_critics ({cfg.num_critics})")
         self.cfg, self.device = cfg, torch.device(device)
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.critic_obs_dim = critic_obs_dim or obs_dim
-        torch.manual_seed(seed)
-        self.generator = torch.Generator(device=self.device)
-        self.generator.manual_seed(seed)
-        h, n = cfg.hidden_sizes, cfg.num_hidden_layers
+        seeds = [int(seed)] if isinstance(seed, int) else [int(s) for s in seed]
+        self.seeds, P = seeds, len(seeds)
+        self.population = P
+        h, n, X = cfg.hidden_sizes, cfg.num_hidden_layers, cfg.num_critics
         self.actor_spec = actor_spec or single_agent_spec(obs_dim, act_dim, h, n)
-        self.actor = JointActor(self.actor_spec).to(self.device)
-        self.critic = EnsembleCritic(self.critic_obs_dim, act_dim, cfg.num_critics, h, n).to(self.device)
-        self.critic_target = EnsembleCritic(self.critic_obs_dim, act_dim, cfg.num_critics, h, n).to(self.device)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
+        # Each member initialised as a solo learner of its seed would be, then stacked.
+        actors, critics = [], []
+        for s in seeds:
+            torch.manual_seed(s)
+            actors.append(JointActor(self.actor_spec).state_dict())
+            critics.append(EnsembleCritic(self.critic_obs_dim, act_dim, X, h, n).state_dict())
+        self.actor = JointActor(self.actor_spec, population=P).to(self.device)
+        self.actor.load_state_dict(stack_states(actors))
+        self.critic = EnsembleCritic(self.critic_obs_dim, act_dim, X, h, n, population=P).to(self.device)
+        self.critic.load_state_dict(stack_states(critics))
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.generators = [torch.Generator(device=self.device) for _ in seeds]
+        for g, s in zip(self.generators, seeds, strict=True):
+            g.manual_seed(s)
         groups = self.actor_spec["groups"]
         self.group_names = list(groups)
-        # One entropy weight per group, each tuned towards -(the group's joint action dimension).
-        self.log_alpha = torch.full((len(groups),), math.log(cfg.init_alpha), device=self.device, requires_grad=True)
+        # One entropy weight per member and group, each tuned towards -(the group's joint action dimension).
+        self.log_alpha = torch.full((P, len(groups)), math.log(cfg.init_alpha), device=self.device, requires_grad=True)
         dims = [g["n_agents"] * g["act_dim"] for g in groups.values()]
         self.target_entropy = -cfg.target_entropy_scale * torch.tensor(dims, dtype=torch.float32, device=self.device)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
@@ -77,23 +97,27 @@ class REDQ:
 
     @property
     def alpha(self) -> Tensor:
-        """The entropy weights, one per actor group."""
+        """The entropy weights, [P, groups]."""
         return self.log_alpha.detach().exp()
 
     def critic_obs(self, obs: Tensor) -> Tensor:
         """The critic's view of a batch of observations: the state."""
-        return obs if self.critic_obs_dim == self.obs_dim else obs[:, : self.critic_obs_dim]
+        return obs if self.critic_obs_dim == self.obs_dim else obs[..., : self.critic_obs_dim]
 
     # ---------------------------------------------------------------------------------------- update
+    def target_subsets(self) -> Tensor:
+        """Each member's Y target critics, [P, Y], drawn from its own generator."""
+        X, Y = self.cfg.num_critics, self.cfg.num_target_min
+        return torch.stack([torch.randperm(X, generator=g, device=self.device)[:Y] for g in self.generators])
+
     def critic_target_value(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """y = r + gamma (1 - terminated) (min over a random Y-subset of target critics - sum_g alpha_g log pi_g),
-        with the next actions (and their log-probabilities per group) drawn from every group's current actor at
-        s', or given as ``next_action`` when drawn already."""
+        [P, batch], with the next actions (and their log-probabilities per group) drawn from every group's current
+        actor at s', or given as ``next_action`` when drawn already."""
         with torch.no_grad():
-            next_a, next_logp = next_action if next_action is not None else self.actor(batch.next_obs)
-            idx = torch.randperm(self.cfg.num_critics, generator=self.generator, device=self.device)[: self.cfg.num_target_min]
-            q_next = self.critic_target(self.critic_obs(batch.next_obs), next_a, idx).min(dim=0).values
-            entropy = (self.alpha * next_logp).sum(-1)
+            next_a, next_logp = next_action if next_action is not None else self.actor(batch.next_obs, generators=self.generators)
+            q_next = self.critic_target(self.critic_obs(batch.next_obs), next_a, self.target_subsets()).min(dim=1).values
+            entropy = (self.alpha[:, None, :] * next_logp).sum(-1)
             return batch.rew + self.cfg.discount * (1.0 - batch.terminated) * (q_next - entropy)
 
     def _precision(self) -> torch.autocast | contextlib.nullcontext[None]:
@@ -102,68 +126,69 @@ class REDQ:
         return contextlib.nullcontext()
 
     def critic_update(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None) -> Tensor:
-        """One gradient step of every critic towards the shared target, then the polyak step; the mean member
-        loss as a 0-d tensor (no host synchronisation here)."""
+        """One gradient step of every critic towards its member's target, then the polyak step; each member's mean
+        critic loss, [P] (no host synchronisation here)."""
         with self._precision():
             y = self.critic_target_value(batch, next_action)
-            q = self.critic(self.critic_obs(batch.obs), batch.act)  # [X, batch]
-        # Sum over members of each member's MSE: the gradient each critic would get from its own loss.
-        loss = ((q.float() - y.float().unsqueeze(0)) ** 2).mean(dim=1).sum()
+            q = self.critic(self.critic_obs(batch.obs), batch.act)  # [P, X, batch]
+        # Sum over members and critics of each critic's MSE: the gradient each critic would get from its own loss.
+        per_critic = ((q.float() - y.float().unsqueeze(1)) ** 2).mean(dim=2)  # [P, X]
         self.critic_opt.zero_grad(set_to_none=True)
-        loss.backward()
+        per_critic.sum().backward()
         self.critic_opt.step()
         with torch.no_grad():
             polyak_update(self._target, self._online, self.cfg.polyak)
         self.updates += 1
-        return loss.detach() / self.cfg.num_critics
+        return per_critic.detach().mean(dim=1)
 
     def actor_alpha_update(self, batch: Batch) -> dict[str, Tensor]:
-        """Every group's actions resampled together; the actor against the mean of all X critics (critic
-        gradients blocked), then the entropy weights. Statistics as 0-d tensors, read when logged."""
+        """Every group's actions resampled together; the actor against the mean of its member's X critics
+        (critic gradients blocked), then the entropy weights. Statistics as [P] tensors, read when logged."""
         with self._precision():
-            a, logp = self.actor(batch.obs)
+            a, logp = self.actor(batch.obs, generators=self.generators)
             self.critic.requires_grad_(False)
-            q = self.critic(self.critic_obs(batch.obs), a).mean(dim=0)
+            q = self.critic(self.critic_obs(batch.obs), a).mean(dim=1)  # [P, batch]
             self.critic.requires_grad_(True)
-        q, logp = q.float(), logp.float()  # logp: [batch, groups]
-        weighted = self.alpha * logp
-        actor_loss = (weighted.sum(-1) - q).mean()
+        q, logp = q.float(), logp.float()  # logp: [P, batch, groups]
+        weighted = self.alpha[:, None, :] * logp
+        actor_loss = (weighted.sum(-1) - q).mean(dim=1)  # [P]
         self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()
+        actor_loss.sum().backward()
         self.actor_opt.step()
         lp = logp.detach()
-        alpha_losses = -(self.log_alpha * (lp + self.target_entropy)).mean(0)
+        alpha_losses = -(self.log_alpha[:, None, :] * (lp + self.target_entropy)).mean(1)  # [P, groups]
         self.alpha_opt.zero_grad(set_to_none=True)
         alpha_losses.sum().backward()
         self.alpha_opt.step()
-        stats = {"losses/actor": actor_loss.detach(), "losses/q_mean": q.detach().mean()}
+        stats = {"losses/actor": actor_loss.detach(), "losses/q_mean": q.detach().mean(dim=1)}
         one = len(self.group_names) == 1
         for i, g in enumerate(self.group_names):
             tag = "" if one else f"_{g}"
             if not one:  # the part of the loss group g's actor minimises: its gradient is the group's
-                stats[f"losses/actor{tag}"] = (weighted[:, i].detach() - q.detach()).mean()
-            stats[f"losses/alpha{tag}"] = alpha_losses[i].detach()
-            stats[f"charts/alpha{tag}"] = self.alpha[i]
-            stats[f"losses/log_prob{tag}"] = lp[:, i].mean()
+                stats[f"losses/actor{tag}"] = (weighted[..., i].detach() - q.detach()).mean(dim=1)
+            stats[f"losses/alpha{tag}"] = alpha_losses[:, i].detach()
+            stats[f"charts/alpha{tag}"] = self.alpha[:, i]
+            stats[f"losses/log_prob{tag}"] = lp[..., i].mean(dim=1)
         return stats
 
     def update(self, buffer: ReplayBuffer) -> dict[str, Tensor]:
-        """One environment step's worth of learning: G critic updates, one actor and one alpha update.
+        """One environment step's worth of learning for every member: G critic updates, one actor and one alpha
+        update.
 
-        Returns named statistics (``losses/...``, ``charts/...``) as 0-d tensors; the loop logs them as they
-        come and reads them only when it logs.
+        Returns named statistics (``losses/...``, ``charts/...``) as [P] tensors, one value per member; the loop
+        logs them as they come and reads them only when it logs.
         """
         g, n = self.cfg.utd_ratio, self.cfg.batch_size
         # The actor and alpha stay fixed through the G critic updates, so the G minibatches and their next
         # actions are drawn at once: one index and one actor pass over G x batch rows instead of G of each.
-        draws = buffer.sample(g * n, self.generator)
+        draws = buffer.sample(g * n, self.generators)
         with torch.no_grad(), self._precision():
-            next_a, next_logp = self.actor(draws.next_obs)
+            next_a, next_logp = self.actor(draws.next_obs, generators=self.generators)
         total = None
         for i in range(g):
             rows = slice(i * n, (i + 1) * n)
-            batch = Batch(*(field[rows] for field in draws))
-            loss = self.critic_update(batch, (next_a[rows], next_logp[rows]))
+            batch = Batch(*(field[:, rows] for field in draws))
+            loss = self.critic_update(batch, (next_a[:, rows], next_logp[:, rows]))
             total = loss if total is None else total + loss
         assert total is not None
         return {"losses/critic": total / g} | self.actor_alpha_update(batch)
@@ -171,23 +196,28 @@ class REDQ:
     # ---------------------------------------------------------------------------------------- acting
     @torch.no_grad()
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
-        """Actions in [-1, 1] for a batch of observations."""
-        return self.actor(obs, deterministic=deterministic, with_log_prob=False)[0]
+        """Actions in [-1, 1] for a batch of observations per member, [P, batch, obs_dim] -> [P, batch, act_dim]."""
+        return self.actor(obs, deterministic=deterministic, with_log_prob=False, generators=self.generators)[0]
 
-    def export(self) -> dict[str, Any]:
-        """The acting policy as weights-only data: the actor spec and weights (``actor_from_export`` reads it)."""
-        return {"spec": self.actor_spec, "actor": self.actor.state_dict(), "obs_dim": self.obs_dim, "act_dim": self.act_dim}
+    def export(self, member: int = 0) -> dict[str, Any]:
+        """Member ``member``'s acting policy as weights-only data: the actor spec and its weights, a solo actor's
+        (``actor_from_export`` reads it)."""
+        state = member_state(self.actor.state_dict(), member, self.population)
+        return {"spec": self.actor_spec, "actor": state, "obs_dim": self.obs_dim, "act_dim": self.act_dim}
 
     # ------------------------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
         return {
-            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+            "seeds": list(self.seeds), "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
             "critic_target": self.critic_target.state_dict(), "log_alpha": self.log_alpha.detach().clone(),
             "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "alpha_opt": self.alpha_opt.state_dict(), "generator": self.generator.get_state(), "updates": self.updates,
+            "alpha_opt": self.alpha_opt.state_dict(), "generators": [g.get_state() for g in self.generators],
+            "updates": self.updates,
         }  # fmt: skip
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        if list(state["seeds"]) != self.seeds:
+            raise ValueError(f"learner: the checkpoint's members have seeds {list(state['seeds'])}, these {self.seeds}")
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.critic_target.load_state_dict(state["critic_target"])
@@ -196,5 +226,6 @@ class REDQ:
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.alpha_opt.load_state_dict(state["alpha_opt"])
-        self.generator.set_state(state["generator"])
+        for g, s in zip(self.generators, state["generators"], strict=True):
+            g.set_state(s)
         self.updates = state["updates"]

@@ -28,8 +28,9 @@ class AlgoSpec:
     :param kind: ``"off_policy"``: built by ``build`` and run on the shared loop; ``"sb3"``: an SB3 algorithm with
         its own rollout loop, joined to the shared recorder and evaluator (``marl_mec.experiments.sb3``);
         ``"planner"``: a non-learning policy, evaluated into the same run directory (``marl_mec.algos.reference``).
-    :param build: ``(obs_dim, act_dim, hyperparameters, device, seed, layout) -> Learner`` for off-policy learners;
-        ``layout`` is the env's ``agent_layout()`` (or ``None``).
+    :param build: ``(obs_dim, act_dim, hyperparameters, device, seeds, layout) -> Learner`` for off-policy learners,
+        one member per seed (a population; a solo run is one seed); ``layout`` is the env's ``agent_layout()``
+        (or ``None``).
     :param doc: one line for ``--help``.
     """
 
@@ -37,12 +38,12 @@ class AlgoSpec:
     section: str
     observation: str
     kind: str
-    build: Callable[[int, int, Any, torch.device, int, dict[str, Any] | None], Learner] | None
+    build: Callable[[int, int, Any, torch.device, list[int], dict[str, Any] | None], Learner] | None
     doc: str
 
 
-def _build_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seed: int, layout: Any) -> Learner:
-    return REDQ(obs_dim, act_dim, cfg, device, seed=seed)
+def _build_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seeds: list[int], layout: Any) -> Learner:
+    return REDQ(obs_dim, act_dim, cfg, device, seed=seeds)
 
 
 def ma_actor_spec(layout: dict[str, Any], hidden: int, layers: int, share_user_actor: bool) -> dict[str, Any]:
@@ -53,12 +54,12 @@ def ma_actor_spec(layout: dict[str, Any], hidden: int, layers: int, share_user_a
     return {"groups": groups, "obs_dim": obs_dim, "act_dim": act_dim, "hidden": hidden, "layers": layers}
 
 
-def _build_ma_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seed: int, layout: Any) -> Learner:
+def _build_ma_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seeds: list[int], layout: Any) -> Learner:
     if layout is None:
         raise ConfigError("run.env: ma-redq needs the marl_mec env (allowed: marl_mec); it learns from every agent's "
                           "own observation")  # fmt: skip
     spec = ma_actor_spec(layout, cfg.hidden_sizes, cfg.num_hidden_layers, cfg.share_user_actor)
-    return REDQ(obs_dim, act_dim, cfg, device, seed=seed, actor_spec=spec, critic_obs_dim=layout["state_dim"])
+    return REDQ(obs_dim, act_dim, cfg, device, seed=seeds, actor_spec=spec, critic_obs_dim=layout["state_dim"])
 
 
 ALGOS: dict[str, AlgoSpec] = {

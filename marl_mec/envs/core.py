@@ -12,7 +12,8 @@ q^[n+1] = clip(q^[n] + d^[n]); draw dq[n+1] and the next tasks.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import fields
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -95,6 +96,15 @@ class EpisodeStats(NamedTuple):
         }
 
 
+def _where_rows(mask: NDArray[np.bool_], yes: Array | float, no: Array) -> Array:
+    """``yes`` in the rows of ``mask`` and ``no`` elsewhere (arrays batch first); no copy when all rows agree."""
+    if mask.all():
+        return np.broadcast_to(yes, no.shape).copy() if np.ndim(yes) == 0 else yes
+    if not mask.any():
+        return no
+    return np.where(mask.reshape(-1, *([1] * (no.ndim - 1))), yes, no)
+
+
 def user_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Array:
     """User positions w_k = [x_k, y_k, 0] drawn uniformly over the region, shape (K, 3)."""
     out = np.zeros((cfg.num_users, 3))
@@ -103,16 +113,38 @@ def user_layout(cfg: ScenarioConfig, rng: np.random.Generator) -> Array:
     return out
 
 
+# Scenario values that may differ from row to row of one batch (a population's members): none changes a shape.
+ROW_FIELDS = ("scheme", "jitter_std_m", "task_bits_range", "task_density_range", "layout_seed")
+
+
+def check_rows(scenario: ScenarioConfig, rows: Sequence[ScenarioConfig]) -> None:
+    """Rows of one batch may differ from ``scenario`` only in ``ROW_FIELDS``; a ``ValueError`` names the others."""
+    for b, row in enumerate(rows):
+        other = [f.name for f in fields(ScenarioConfig) if f.name not in ROW_FIELDS
+                 and getattr(row, f.name) != getattr(scenario, f.name)]  # fmt: skip
+        if other:
+            raise ValueError(f"scenario rows: row {b} differs in {', '.join(other)}; rows of one batch may differ only "
+                             f"in {', '.join(ROW_FIELDS)}")  # fmt: skip
+
+
 class MecCore:
-    """B copies of the scenario, stepped together.
+    """B copies of the scenario, stepped together; each row may carry its own scenario values (``rows``).
 
     :param scenario: the validated scenario configuration.
     :param batch_size: B, the number of scenarios simulated together.
+    :param rows: B scenarios, one per row, differing from ``scenario`` only in ``ROW_FIELDS`` (scheme, jitter,
+        task ranges, layout): the per-row parameters that let one call step a population's members (gymnax-style
+        explicit parameters). ``None``: every row is ``scenario``.
     """
 
-    def __init__(self, scenario: ScenarioConfig, batch_size: int = 1) -> None:
+    def __init__(self, scenario: ScenarioConfig, batch_size: int = 1, rows: Sequence[ScenarioConfig] | None = None) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size: {batch_size} must be >= 1")
+        rows = [scenario] * batch_size if rows is None else list(rows)
+        if len(rows) != batch_size:
+            raise ValueError(f"rows: {len(rows)} scenarios for batch size {batch_size}")
+        check_rows(scenario, rows)
+        self.rows = rows
         c = self.cfg = scenario
         self.B, self.K, self.M, self.N = batch_size, c.num_users, c.num_uavs, c.num_slots
         self.box_lo = np.array([c.region_x_m[0], c.region_y_m[0], c.altitude_m[0]])
@@ -121,13 +153,22 @@ class MecCore:
         self.start = np.array(c.uav_start_m, dtype=float)  # (M, 3)
         self.bs = np.array(c.bs_position_m, dtype=float)
         self.max_step = c.max_step_m
-        self.world_std = c.world_jitter_std_m
-        self.model_std = c.modelled_jitter_std_m
-        self.safe_radius = (
-            model.max_safe_displacement(self.max_step, self.model_std, c.rho_trj) if c.scheme == "projection" else np.inf
-        )
-        self.bits_lo, self.bits_hi = c.task_bits_range
+        self.bits_lo, self.bits_hi = c.task_bits_range  # the base scenario's (what a planner of one row reads)
         self.dens_lo, self.dens_hi = c.task_density_range
+        # Per-row values, shaped to broadcast against the slot-major tapes (N + 1, B, ...); the products are the
+        # same floats a scalar would give, so a row equals a solo core of its scenario.
+        col = lambda values: np.array(values, dtype=float)[None, :, None]  # noqa: E731
+        self._world_std = col([r.world_jitter_std_m for r in rows])[..., None]  # (1, B, 1, 1)
+        self._bits_lo, self._bits_span = col([r.task_bits_range[0] for r in rows]), col([r.task_bits_range[1] - r.task_bits_range[0] for r in rows])
+        self._dens_lo, self._dens_span = col([r.task_density_range[0] for r in rows]), col([r.task_density_range[1] - r.task_density_range[0] for r in rows])
+        model_std = np.array([r.modelled_jitter_std_m for r in rows])
+        # P_ok per distinct modelled jitter (rows of one value in one call: the solo expression, row for row).
+        self._std_groups = [(float(v), np.flatnonzero(model_std == v)) for v in np.unique(model_std)]
+        safe = [model.max_safe_displacement(self.max_step, r.modelled_jitter_std_m, c.rho_trj) if r.scheme == "projection"
+                else np.inf for r in rows]  # fmt: skip
+        self._limit = np.minimum(self.max_step, np.array(safe))[:, None]  # (B, 1): the radius actions are scaled onto
+        self._random_move = np.array([r.scheme == "random_move" for r in rows])
+        self._no_compression = np.array([r.scheme == "no_compression" for r in rows])
         self.sampled = c.fading == "sampled"
         self._propulsion = c.propulsion_params()
         self._link = dict(
@@ -145,13 +186,13 @@ class MecCore:
         )
         self._bw = c.user_bandwidth_hz
         B, K, M, N = self.B, self.K, self.M, self.N
-        layout = user_layout(c, np.random.default_rng(c.layout_seed))
         self.nodes = np.empty((B, K + 1, 3))  # users, then the BS: every link in one array
-        self.nodes[:, :K] = layout
+        layouts = {seed: user_layout(c, np.random.default_rng(seed)) for seed in {r.layout_seed for r in rows}}
+        for b, r in enumerate(rows):
+            self.nodes[b, :K] = layouts[r.layout_seed]
         self.nodes[:, K] = self.bs
         self._node_tx_power = np.array([c.user_tx_power_w] * K + [c.uav_tx_power_w])[:, None]
         self._slot_index = np.repeat(np.arange(N + 1)[:, None], B, axis=1)
-        self._limit = min(self.max_step, self.safe_radius)
         self._ones_k = np.ones((1, K))
         self._violation_sq = (self.max_step * (1.0 + 1e-9)) ** 2  # rounding on the ball's surface is no outage
         self._diag = float(np.linalg.norm(self.box_span[:2]) ** 2 + self.box_hi[2] ** 2) ** 0.5  # user obs' distance scale
@@ -196,9 +237,9 @@ class MecCore:
 
     def _scale_tapes(self) -> None:
         """The episode's jitter (m), task sizes (bit) and densities (cycles/bit) from its uniform/normal tapes."""
-        self.jitter = self.world_std * self.tape_jitter
-        self.bits = self.bits_lo + (self.bits_hi - self.bits_lo) * self.tape_bits
-        self.density = self.dens_lo + (self.dens_hi - self.dens_lo) * self.tape_density
+        self.jitter = self._world_std * self.tape_jitter
+        self.bits = self._bits_lo + self._bits_span * self.tape_bits
+        self.density = self._dens_lo + self._dens_span * self.tape_density
 
     # ------------------------------------------------------------------------------------ state
     _STATE_ARRAYS = ("nodes", "tape_jitter", "tape_bits", "tape_density", "tape_move", "tape_fading", "planned",
@@ -341,7 +382,7 @@ class MecCore:
             users it serves by its own weights, equally when they are all zero.
         """
         c = self.cfg
-        traj = self.tape_move[self.n] if c.scheme == "random_move" else d.trajectory
+        traj = _where_rows(self._random_move, self.tape_move[self.n], d.trajectory)
         disp = traj * (2.0 * self.max_step) - self.max_step
         norm = np.sqrt(np.add.reduce(disp * disp, axis=-1))
         disp *= (self._limit / np.maximum(norm, self._limit))[..., None]  # onto the ball of radius limit
@@ -361,10 +402,7 @@ class MecCore:
             total_k = np.einsum("bm,bkm->bk", total, served)
             count_k = np.einsum("bm,bkm->bk", count, served)
             share = np.where(total_k > 0.0, w / np.maximum(total_k, 1e-300), 1.0 / np.maximum(count_k, 1))
-        if c.scheme == "no_compression":
-            gamma = np.ones_like(d.gamma)
-        else:
-            gamma = d.gamma * (1.0 - c.gamma_min) + c.gamma_min
+        gamma = _where_rows(self._no_compression, 1.0, d.gamma * (1.0 - c.gamma_min) + c.gamma_min)
         return disp, share * c.uav_cpu_hz, d.alpha, gamma
 
     def channel(self, uavs: Array, nodes: Array) -> tuple[Array, Array, Array]:
@@ -425,7 +463,12 @@ class MecCore:
             e_uav_sum = np.einsum("bk,bkm->bm", costs.e_relay + costs.e_uav, served) + e_fly
         energy_cum = self.energy_cum + e_uav_sum
         cmd_norm = np.sqrt(np.add.reduce(cmd * cmd, axis=-1))
-        p_ok = model.speed_ok_probability(cmd_norm, self.max_step, self.model_std)
+        if len(self._std_groups) == 1:
+            p_ok = model.speed_ok_probability(cmd_norm, self.max_step, self._std_groups[0][0])
+        else:
+            p_ok = np.empty_like(cmd_norm)
+            for std, at in self._std_groups:
+                p_ok[at] = model.speed_ok_probability(cmd_norm[at], self.max_step, std)
 
         moved = (nxt + self.jitter[n + 1]) - actual
         violation = np.add.reduce(moved * moved, axis=-1) > self._violation_sq

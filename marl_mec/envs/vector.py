@@ -29,16 +29,18 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     :param num_envs: B, the number of scenarios.
     :param config: scenario config object, a full ``Config``, a YAML path, or ``None`` for the paper defaults.
     :param overrides: scenario fields to override.
+    :param rows: one scenario per sub-env, differing from the base only in ``MecCore``'s ``ROW_FIELDS`` (a
+        population's members: scheme, jitter, task ranges, layout); ``None``: all the base scenario.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(
         self, num_envs: int, config: ScenarioConfig | Config | str | Path | None = None, observation: str = "state",
-        **overrides: Any,
+        rows: Sequence[ScenarioConfig] | None = None, **overrides: Any,
     ) -> None:  # fmt: skip
         self.scenario = scenario_from(config, **overrides)
-        self.core = MecCore(self.scenario, batch_size=num_envs)
+        self.core = MecCore(self.scenario, batch_size=num_envs, rows=rows)
         self.single_observation_space = spaces.Box(0.0, 1.0, (self.core.observation_dim(observation),), np.float64)
         self.observation = observation
         self.num_envs = num_envs

@@ -1,11 +1,11 @@
-"""Benchmarks that print their figures: medians of interleaved repeats, measured in one process."""
+"""Benchmarks that print their figures: medians of interleaved repeats, measured in one process (the
+processes x threads splits of ``bench_redq`` excepted, which time processes side by side on purpose)."""
 
 from __future__ import annotations
 
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -118,107 +118,168 @@ class _ReferenceEnsemble:
         return float(loss.detach())
 
 
-def _compile(learner: Any, mode: str | None) -> None:
-    """``torch.compile`` the critic ensemble's and its target's forward passes in place (AOTAutograd compiles
-    the backward with them): the update's cost. The actor is left eager: it is called under four grad/autocast
-    states, and each is a recompilation."""
+def machine() -> dict[str, Any]:
+    """What a benchmark ran on: CPU model and the flags that decide the kernels, cores, torch and numpy."""
+    import os
+    import platform
+
     import torch
 
-    for module in (learner.critic, learner.critic_target):
-        module.forward = torch.compile(module.forward, mode=mode, dynamic=False)
+    from marl_mec.algos.precision import cpu_flags
+
+    model = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo").read().splitlines():  # noqa: SIM115 - a short read
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    wanted = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile", "avx512_vnni")
+    return {"cpu": model, "flags": [f for f in wanted if f in cpu_flags()], "cores": os.cpu_count(),
+            "torch": torch.__version__, "numpy": np.__version__, "python": platform.python_version(),
+            "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
+            "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None}  # fmt: skip
 
 
-def bench_redq(
-    repeats: int = 5, updates: int = 100, threads: Sequence[int] = (1, 2), device: str = "cpu", num_users: int = 15,
-    compile_mode: str | None = "default",
-) -> dict[str, Any]:
-    """Critic-ensemble updates/s at the paper's sizes, repeats interleaved, in one process:
-    - ``ours``: stacked weights, one fused Adam, foreach polyak, G minibatches and next actions drawn at once, in
-      float32; ``ours_bf16``: the same under bfloat16 autocast; ``ours_compiled`` / ``ours_bf16_compiled``: with
-      ``torch.compile`` (``compile_mode``; None skips them) of the critics' forward passes, warm-up timed apart;
-    - ``reference``: X per-member modules and optimisers, float32;
-    and full REDQ steps/s (G critic updates + actor + alpha) in both precisions, and multi-agent REDQ's at the same
-    X, G and batch. ``speedup*`` compare with the reference; ``ma_redq_cost_ratio`` is MA-REDQ's cost over REDQ's
-    (float32 both)."""
+def _learner(kind: str, population: int, precision: str, num_users: int, device: str) -> tuple[Any, Any]:
+    """A REDQ or MA-REDQ learner of ``population`` members (seeds 0 ... P-1) at the paper's sizes, and its buffer
+    holding 5,000 random transitions per member."""
     import torch
 
     from marl_mec.algos.buffer import ReplayBuffer
-    from marl_mec.algos.precision import native_bf16
     from marl_mec.algos.redq import REDQ
     from marl_mec.algos.registry import ma_actor_spec
     from marl_mec.config import MaRedqConfig, RedqConfig, ScenarioConfig
     from marl_mec.envs import MecCore
 
-    cfg = RedqConfig(precision="float32")
-    bf16 = replace(cfg, precision="bfloat16")
     core = MecCore(ScenarioConfig(num_users=num_users))
-    obs_dim, act_dim = core.state_dim, core.action_dim
-    dev = torch.device(device)
-    rng = np.random.default_rng(0)
-    buffer = ReplayBuffer(obs_dim, act_dim, 20000, dev)
-    for _ in range(5000):
-        buffer.add(rng.random(obs_dim), rng.uniform(-1, 1, act_dim), -rng.random(), rng.random(obs_dim), False)
-    learners = {"ours": REDQ(obs_dim, act_dim, cfg, dev, seed=0), "ours_bf16": REDQ(obs_dim, act_dim, bf16, dev, seed=0)}
-    warmup_s: dict[str, float] = {}
-    if compile_mode is not None:
-        for name, c in (("ours_compiled", cfg), ("ours_bf16_compiled", bf16)):
-            learner = REDQ(obs_dim, act_dim, c, dev, seed=0)
-            _compile(learner, None if compile_mode == "default" else compile_mode)
-            t0 = time.perf_counter()
-            for _ in range(2):  # traces and generates code for every state the critic is called in
-                learner.update(buffer)
-            warmup_s[name] = time.perf_counter() - t0
-            learners[name] = learner
-    # Multi-agent REDQ at the same X, G and batch: the critic sees the state (+ n/N) and the same joint action.
-    layout = core.agent_layout()
-    ma_cfg = MaRedqConfig(precision="float32")
-    ma_obs = layout["groups"]["user"]["obs_offset"] + num_users * layout["groups"]["user"]["obs_dim"]
-    ma = REDQ(ma_obs, act_dim, ma_cfg, dev, seed=0, critic_obs_dim=layout["state_dim"],
-              actor_spec=ma_actor_spec(layout, ma_cfg.hidden_sizes, ma_cfg.num_hidden_layers, ma_cfg.share_user_actor))
-    ma_buffer = ReplayBuffer(ma_obs, act_dim, 20000, dev)
-    ma_buffer.add_batch(rng.random((5000, ma_obs)), rng.uniform(-1, 1, (5000, act_dim)), -rng.random(5000),
-                        rng.random((5000, ma_obs)), np.zeros(5000, bool))  # fmt: skip
-    ref = _ReferenceEnsemble(obs_dim, act_dim, cfg, learners["ours"].actor, dev)
-    sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
+    act_dim, seeds, dev = core.action_dim, list(range(population)), torch.device(device)
+    if kind == "redq":
+        cfg: Any = RedqConfig(precision=precision)
+        obs_dim = core.state_dim
+        learner = REDQ(obs_dim, act_dim, cfg, dev, seed=seeds)
+    else:
+        cfg = MaRedqConfig(precision=precision)
+        layout = core.agent_layout()
+        obs_dim = core.observation_dim("agents")
+        spec = ma_actor_spec(layout, cfg.hidden_sizes, cfg.num_hidden_layers, cfg.share_user_actor)
+        learner = REDQ(obs_dim, act_dim, cfg, dev, seed=seeds, actor_spec=spec, critic_obs_dim=layout["state_dim"])
+    rng, n = np.random.default_rng(0), 5000
+    buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size, dev, population=population)
+    buffer.add_batch(rng.random((population, n, obs_dim)), rng.uniform(-1, 1, (population, n, act_dim)),
+                     -rng.random((population, n)), rng.random((population, n, obs_dim)), np.zeros((population, n)))  # fmt: skip
+    return learner, buffer
 
-    def timed(fn: Callable[[], object], n: int) -> float:
-        for _ in range(max(2, n // 10)):
-            fn()
-        sync()
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        sync()
-        return n / (time.perf_counter() - t0)
 
-    def critic_step(learner: Any) -> Callable[[], object]:
-        return lambda: learner.critic_update(buffer.sample(cfg.batch_size, learner.generator))
+def _rate(fn: Callable[[], object], n: int, device: str) -> float:
+    """Calls of ``fn`` per second over ``n`` calls, after a warm-up."""
+    import torch
 
-    steps = max(1, updates // cfg.utd_ratio)
-    results: dict[str, dict[str, list[float]]] = {}
-    for th in threads:
-        torch.set_num_threads(th)
-        r = results.setdefault(str(th), {})
-        for _ in range(repeats):
-            for name, learner in learners.items():
-                r.setdefault(name, []).append(timed(critic_step(learner), updates))
-            r.setdefault("reference", []).append(timed(lambda: ref.critic_update(buffer.sample(cfg.batch_size, learners["ours"].generator)), updates))
-            r.setdefault("redq_steps", []).append(timed(lambda: learners["ours"].update(buffer), steps))
-            r.setdefault("redq_steps_bf16", []).append(timed(lambda: learners["ours_bf16"].update(buffer), steps))
-            r.setdefault("ma_steps", []).append(timed(lambda: ma.update(ma_buffer), steps))
-    med = {th: {k: float(statistics.median(v)) for k, v in r.items()} for th, r in results.items()}
-    variants = [name for name in learners]
-    return {
-        "device": str(dev),
-        "native_bf16": native_bf16(dev),
-        "sizes": {"obs": obs_dim, "act": act_dim, "hidden": [cfg.hidden_sizes] * cfg.num_hidden_layers,
-                  "critics": cfg.num_critics, "target_min": cfg.num_target_min, "batch": cfg.batch_size,
-                  "utd": cfg.utd_ratio},  # fmt: skip
-        "repeats": repeats,
-        "compile": {"mode": compile_mode, "warmup_s": warmup_s},
-        "updates_per_s": {th: {k: m[k] for k in (*variants, "reference")} for th, m in med.items()},
-        "redq_env_steps_per_s": {th: {"float32": m["redq_steps"], "bfloat16": m["redq_steps_bf16"]} for th, m in med.items()},
-        "ma_redq_env_steps_per_s": {th: m["ma_steps"] for th, m in med.items()},
-        "ma_redq_cost_ratio": {th: m["redq_steps"] / m["ma_steps"] for th, m in med.items()},
-        "speedup": {th: {k: m[k] / m["reference"] for k in variants} for th, m in med.items()},
+    sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
+    for _ in range(max(1, n // 10)):
+        fn()
+    sync()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    sync()
+    return n / (time.perf_counter() - t0)
+
+
+def _split_worker(args: tuple[int, str, int, int, int, int, Any]) -> list[float]:
+    """One process of a processes x threads split: REDQ run-steps/s of a population, timed together with the
+    other processes (they start each repeat at a barrier)."""
+    import torch
+
+    population, precision, threads, steps, repeats, num_users, barrier = args
+    torch.set_num_threads(threads)
+    learner, buffer = _learner("redq", population, precision, num_users, "cpu")
+    learner.update(buffer)
+    rates = []
+    for _ in range(repeats):
+        barrier.wait()
+        rates.append(population * _rate(lambda: learner.update(buffer), steps, "cpu"))
+    return rates
+
+
+def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1, 2), populations: Sequence[int] = (1, 2, 4, 8),
+               device: str = "cpu", num_users: int = 15, splits: bool = True) -> dict[str, Any]:  # fmt: skip
+    """Populations of P REDQ (and MA-REDQ) runs at the paper's sizes (G = 20, X = 10, 2 x 128, batch 256), medians of
+    interleaved repeats in one process:
+    - ``critic_run_updates_per_s``: P x critic updates/s; ``redq_run_steps_per_s``: P x full REDQ steps/s (G critic
+      updates, one actor and one alpha update), each in float32 and bfloat16, at each thread count;
+    - ``ma_redq_run_steps_per_s`` and ``ma_redq_cost_ratio`` (its cost per step over REDQ's, same P, precision and
+      threads);
+    - ``reference_critic_updates_per_s``: the public REDQ code's structure (X modules, X Adams), float32, one run:
+      the in-process baseline of ``speedup``;
+    - ``splits`` (CPU, ``splits``): the cores split into processes x threads, every process a population timed
+      at once, their run-steps/s summed; ``best`` is the fastest configuration of all.
+    """
+    import multiprocessing
+    import os
+
+    import torch
+
+    G = 20
+    steps = max(1, updates // G)
+    precisions = ("float32", "bfloat16")
+    learners = {(kind, prec, P): _learner(kind, P, prec, num_users, device)
+                for kind in ("redq", "ma-redq") for prec in precisions for P in populations}  # fmt: skip
+    solo, solo_buffer = learners[("redq", "float32", populations[0])]
+    ref = _ReferenceEnsemble(solo.obs_dim, solo.act_dim, solo.cfg, lambda o: tuple(x[0] for x in solo.actor(o[None])), device)
+    raw: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        for th in threads:
+            torch.set_num_threads(th)
+            for (kind, prec, P), (learner, buffer) in learners.items():
+                if kind == "redq":
+                    step = lambda lr=learner, b=buffer: lr.critic_update(b.sample(lr.cfg.batch_size, lr.generators))  # noqa: E731
+                    raw.setdefault(f"critic|{prec}|{th}|{P}", []).append(P * _rate(step, updates, device))
+                raw.setdefault(f"{kind}|{prec}|{th}|{P}", []).append(P * _rate(lambda lr=learner, b=buffer: lr.update(b), steps, device))
+            batch = lambda: _first_member(solo_buffer.sample(solo.cfg.batch_size, solo.generators))  # noqa: E731
+            raw.setdefault(f"reference|{th}", []).append(_rate(lambda: ref.critic_update(batch()), updates, device))
+    med = {k: float(statistics.median(v)) for k, v in raw.items()}
+
+    def table(kind: str) -> dict[str, dict[str, dict[str, float]]]:
+        return {prec: {str(th): {str(P): med[f"{kind}|{prec}|{th}|{P}"] for P in populations} for th in threads}
+                for prec in precisions}  # fmt: skip
+
+    out: dict[str, Any] = {
+        "machine": machine(), "device": device,
+        "sizes": {"obs": solo.obs_dim, "act": solo.act_dim, "hidden": [solo.cfg.hidden_sizes] * solo.cfg.num_hidden_layers,
+                  "critics": solo.cfg.num_critics, "target_min": solo.cfg.num_target_min, "batch": solo.cfg.batch_size,
+                  "utd": G, "num_users": num_users},  # fmt: skip
+        "repeats": repeats, "updates": updates, "populations": list(populations), "threads": list(threads),
+        "critic_run_updates_per_s": table("critic"), "redq_run_steps_per_s": table("redq"),
+        "ma_redq_run_steps_per_s": table("ma-redq"),
+        "reference_critic_updates_per_s": {str(th): med[f"reference|{th}"] for th in threads},
     }
+    out["ma_redq_cost_ratio"] = {prec: {th: {P: out["redq_run_steps_per_s"][prec][th][P] / v for P, v in row.items()}
+                                        for th, row in rows.items()} for prec, rows in out["ma_redq_run_steps_per_s"].items()}  # fmt: skip
+    out["speedup"] = {prec: {th: {P: v / out["reference_critic_updates_per_s"][th] for P, v in row.items()}
+                             for th, row in rows.items()} for prec, rows in out["critic_run_updates_per_s"].items()}  # fmt: skip
+    candidates = [(v, f"1x{th}", prec, P) for prec, rows in out["redq_run_steps_per_s"].items() for th, row in rows.items()
+                  for P, v in row.items()]  # fmt: skip
+    cores = os.cpu_count() or 1
+    if splits and device == "cpu" and cores > 1:
+        out["splits"] = {}
+        ctx = multiprocessing.get_context("spawn")
+        for procs in (d for d in range(2, cores + 1) if cores % d == 0):
+            th, name = cores // procs, f"{procs}x{cores // procs}"
+            for prec in precisions:
+                for P in populations:
+                    with ctx.Manager() as manager, ctx.Pool(procs) as pool:
+                        barrier = manager.Barrier(procs)
+                        rates = pool.map(_split_worker, [(P, prec, th, steps, repeats, num_users, barrier)] * procs)
+                    total = float(sum(statistics.median(r) for r in rates))
+                    out["splits"].setdefault(name, {}).setdefault(prec, {})[str(P)] = total
+                    candidates.append((total, name, prec, str(P)))
+    best = max(candidates)
+    out["best"] = {"run_steps_per_s": best[0], "processes_x_threads": best[1], "precision": best[2], "population": int(best[3])}
+    return out
+
+
+def _first_member(batch: Any) -> Any:
+    """Member 0's part of a population batch, without the member axis (what the per-module reference takes)."""
+    return type(batch)(*(f[0] for f in batch))

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-FORMAT = 2  # 1 (marl-mec 0.1) pickled the env and numpy objects; it is refused, not migrated
+FORMAT = 3  # 3: populations (members stacked). 2 (marl-mec 0.2, solo) and 1 (0.1, pickled objects) are refused, not migrated
 LATEST, PREVIOUS = "latest.pt", "previous.pt"
 
 

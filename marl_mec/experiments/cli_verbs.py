@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +48,24 @@ def resolve_config_arg(args: argparse.Namespace) -> None:
         raise ConfigError("CONFIG: a YAML config file is required (positionally or as --config CONFIG)")
 
 
+def ensure_dir(path: Path, flag: str) -> Path:
+    """``path`` created (with its parents), or a one-line ``ConfigError`` naming ``flag`` (exit 2)."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{flag}: cannot create {str(path)!r} ({exc.strerror or exc}); choose a writable directory") from None
+    return path
+
+
+def holds_run(run_dir: Path) -> bool:
+    """Whether a directory holds a run of any learner (every learner writes ``config.yaml`` first)."""
+    return (run_dir / "config.yaml").is_file() or (run_dir / "checkpoints").is_dir()
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
+    from marl_mec.algos.registry import algo_spec
     from marl_mec.experiments.checkpoint import CheckpointError
-    from marl_mec.experiments.train import TrainingInterrupted, read_run_config, train
+    from marl_mec.experiments.train import POPULATION_FILE, TrainingInterrupted, read_run_config, train, train_population
 
     overrides = list(args.overrides)
     for flag, key in ((args.total_steps, "run.total_steps"), (args.seed, "run.seed"), (args.device, "run.device"),
@@ -60,30 +76,54 @@ def _cmd_train(args: argparse.Namespace) -> int:
         overrides.append(f"run.algo={args.algo}")
     if args.no_progress:
         overrides.append("run.progress=false")
+    if args.seeds and args.seed is not None:
+        raise ConfigError("--seeds: give either --seed S (one run) or --seeds S1 S2 ... (a population), not both")
     resume = Path(args.resume) if args.resume else None
+    population = None  # (configs, run dirs, population dir) of a population
     if resume is not None:
-        run_dir = resume if resume.is_dir() else resume.parent.parent
-        base = read_run_config(run_dir)
-        cfg = base.with_overrides(overrides) if overrides else base
         if args.config is not None:
             print("marl-mec: note: --resume uses the run's own config.yaml; CONFIG is ignored", file=sys.stderr)
+        if (resume / "population" / POPULATION_FILE).is_file() or (resume / POPULATION_FILE).is_file():
+            pop_dir = resume / "population" if (resume / "population").is_dir() else resume
+            members = json.loads((pop_dir / POPULATION_FILE).read_text())["run_dirs"]
+            cfgs = [read_run_config(d).with_overrides(overrides) if overrides else read_run_config(d) for d in members]
+            population = (cfgs, [Path(d) for d in members], pop_dir)
+            run_dir = resume
+        else:
+            run_dir = resume if resume.is_dir() else resume.parent.parent
+            base = read_run_config(run_dir)
+            cfg = base.with_overrides(overrides) if overrides else base
     else:
         cfg = load_config(args.config, overrides)
-        run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / f"{cfg.run.algo}_{cfg.scenario.scheme}_K{cfg.scenario.num_users}_seed{cfg.run.seed}"
-        if (run_dir / "checkpoints").exists():
+        default = f"{cfg.run.algo}_{cfg.scenario.scheme}_K{cfg.scenario.num_users}_seed{cfg.run.seed}"
+        if args.seeds:
+            default = f"{cfg.run.algo}_{cfg.scenario.scheme}_K{cfg.scenario.num_users}_seeds{'-'.join(map(str, args.seeds))}"
+        run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / default
+        if holds_run(run_dir) or (run_dir / "population").is_dir():
             raise ConfigError(
                 f"--run-dir: {run_dir} already holds a run; continue it with --resume {run_dir} or pick another --run-dir"
             )
+        ensure_dir(run_dir, "--run-dir")
+        if args.seeds:
+            cfgs = [cfg.with_overrides([f"run.seed={s}"]) for s in args.seeds]
+            if algo_spec(cfg.run.algo).kind == "off_policy":
+                population = (cfgs, [run_dir / f"seed_{s}" for s in args.seeds], run_dir / "population")
     try:
-        summary = train(cfg, run_dir, resume=resume)
+        if population is not None:
+            cfgs, dirs, pop_dir = population
+            summaries = train_population(cfgs, dirs, pop_dir, resume=resume is not None)
+        elif args.seeds and resume is None:  # SB3 learners and the reference: one process a run, one after another
+            summaries = [train(c, run_dir / f"seed_{c.run.seed}") for c in cfgs]
+        else:
+            summaries = [train(cfg, run_dir, resume=resume)]
     except CheckpointError as exc:
         raise ConfigError(f"--resume: {exc}") from None
     except TrainingInterrupted as exc:
         print(f"marl-mec: {exc}", file=sys.stderr)
         return 128 + exc.signum
-    print(json.dumps(summary, indent=2))
-    if args.baselines and "energy_J_mean" in summary:
-        print_baselines(cfg, summary, run_dir)
+    print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=2))
+    if len(summaries) == 1 and args.baselines and "energy_J_mean" in summaries[0]:
+        print_baselines(cfg, summaries[0], run_dir)
     print(f"run written to {run_dir} (tensorboard --logdir {run_dir})", file=sys.stderr)
     return 0
 
@@ -162,14 +202,40 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_bench_redq(args: argparse.Namespace) -> int:
     from marl_mec.experiments.bench import bench_redq
 
-    result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, device=args.device,
-                        num_users=args.num_users,
-                        compile_mode=None if args.compile_mode == "none" else args.compile_mode)  # fmt: skip
+    out = Path(args.out) if args.out else Path("reports") / "bench" / f"redq_{time.strftime('%Y%m%d-%H%M%S')}.json"
+    ensure_dir(out.parent, "--out")
+    result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, populations=args.population,
+                        device=args.device, num_users=args.num_users, splits=not args.no_splits)  # fmt: skip
+    out.write_text(json.dumps(result, indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
     else:
-        print(json.dumps(result, indent=2))
+        print(bench_redq_table(result))
+    print(f"written to {out}", file=sys.stderr)
     return 0
+
+
+def bench_redq_table(result: dict[str, Any]) -> str:
+    """``bench redq``'s figures as a text table: run-steps/s and critic run-updates/s per precision, threads, P."""
+    lines = [f"{result['machine']['cpu']} ({', '.join(result['machine']['flags'])}), {result['machine']['cores']} cores, "
+             f"torch {result['machine']['torch']}; G = {result['sizes']['utd']}, X = {result['sizes']['critics']}, "
+             f"batch {result['sizes']['batch']}",
+             f"{'precision':<10} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21}"]  # fmt: skip
+    for prec, rows in result["redq_run_steps_per_s"].items():
+        for th, row in rows.items():
+            for P, v in row.items():
+                lines.append(f"{prec:<10} {'1x' + th:<6} {P:>3} {v:17.2f} {result['ma_redq_run_steps_per_s'][prec][th][P]:8.2f} "
+                             f"{1 / result['ma_redq_cost_ratio'][prec][th][P]:7.2f}x {result['critic_run_updates_per_s'][prec][th][P]:21.1f}")  # fmt: skip
+    for split, precs in result.get("splits", {}).items():
+        for prec, row in precs.items():
+            for P, v in row.items():
+                lines.append(f"{prec:<10} {split:<6} {P:>3} {v:17.2f}")
+    ref = ", ".join(f"{th} thread(s) {v:.1f}" for th, v in result["reference_critic_updates_per_s"].items())
+    best = result["best"]
+    lines.append(f"per-module reference (float32, one run): {ref} critic updates/s")
+    lines.append(f"best: {best['run_steps_per_s']:.2f} REDQ run-steps/s ({best['processes_x_threads']} processes x threads, "
+                 f"{best['precision']}, P = {best['population']})")  # fmt: skip
+    return "\n".join(lines)
 
 
 def add_verbs(verbs: Any) -> None:
@@ -181,10 +247,13 @@ def add_verbs(verbs: Any) -> None:
                     help="; ".join(f"{a.name}: {a.doc}" for a in ALGOS.values()))  # fmt: skip
     tr.add_argument("--total-steps", type=int_at_least("--total-steps", 1), default=None)
     tr.add_argument("--seed", type=int_at_least("--seed", 0), default=None)
+    tr.add_argument("--seeds", type=int_at_least("--seeds", 0), nargs="+", default=None, metavar="S",
+                    help="a population: one run per seed in RUN_DIR/seed_S, trained together in one process (redq, "
+                         "ma-redq; the other learners run one after another), checkpoints in RUN_DIR/population")  # fmt: skip
     tr.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None)
     tr.add_argument("--threads", type=int_at_least("--threads", 0), default=None)
     tr.add_argument("--run-dir", default=None, help="default runs/{algo}_{scheme}_K{K}_seed{seed}")
-    tr.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run from its latest checkpoint")
+    tr.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run (or a population's RUN_DIR) from its latest checkpoint")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.add_argument("--no-baselines", dest="baselines", action="store_false",
                     help="skip evaluating uniform random and the optimisation reference beside the trained policy")
@@ -283,13 +352,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def add_bench_verbs(bench_verbs: Any) -> None:
-    br = bench_verbs.add_parser("redq", help="critic-ensemble updates/s and REDQ steps/s, ours vs a per-module reference")
-    br.add_argument("--repeats", type=int_at_least("--repeats", 1), default=5)
+    br = bench_verbs.add_parser("redq", help="critic run-updates/s and REDQ/MA-REDQ run-steps/s of populations, float32 "
+                                "and bfloat16, threads and processes x threads, against a per-module reference")
+    br.add_argument("--repeats", type=int_at_least("--repeats", 1), default=3)
     br.add_argument("--updates", type=int_at_least("--updates", 1), default=100, help="critic updates per repeat")
     br.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1, 2])
+    br.add_argument("--population", type=int_at_least("--population", 1), nargs="+", default=[1, 2, 4, 8],
+                    help="population sizes P (members trained in one process)")
     br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
-    br.add_argument("--compile-mode", choices=["default", "reduce-overhead", "max-autotune-no-cudagraphs", "none"],
-                    default="default", help="torch.compile mode of the compiled variants (none: skip them)")
-    br.add_argument("--json", action="store_true")
+    br.add_argument("--no-splits", action="store_true", help="skip the processes x threads splits of the cores")
+    br.add_argument("--out", help="the JSON file (default: reports/bench/redq_<time>.json)")
+    br.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     br.set_defaults(func=_cmd_bench_redq)

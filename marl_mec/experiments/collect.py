@@ -37,7 +37,8 @@ class CoreCollector:
     def agent_layout(self) -> dict[str, Any] | None:
         return self.env.agent_layout()
 
-    def reset(self, seed: int) -> np.ndarray:
+    def reset(self, seed: int | list[int]) -> np.ndarray:
+        """Reset every row: ``seed`` + i for row i, or one seed per row."""
         return self.env.reset(seed=seed)[0]
 
     def step(self, actions: np.ndarray) -> Step:
@@ -70,7 +71,8 @@ class GymCollector:
     def agent_layout(self) -> dict[str, Any] | None:
         return None
 
-    def reset(self, seed: int) -> np.ndarray:
+    def reset(self, seed: int | list[int]) -> np.ndarray:
+        seed = seed[0] if isinstance(seed, list) else seed
         return np.asarray(self.log.reset(self.env, seed)[0])[None]
 
     def step(self, actions: np.ndarray) -> Step:

@@ -9,6 +9,7 @@ A run directory holds ``config.yaml`` (resolved config, package version, git rev
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import json
 import os
@@ -17,7 +18,7 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
@@ -31,11 +32,11 @@ import yaml
 from marl_mec import __version__
 from marl_mec.algos.base import Learner, Stats
 from marl_mec.algos.buffer import ReplayBuffer
-from marl_mec.algos.policy import ActorPolicy
+from marl_mec.algos.policy import ActorPolicy, BoxScaling
 from marl_mec.algos.precision import resolve_precision
 from marl_mec.algos.registry import algo_spec, hyperparameters
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
-from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint, save_checkpoint, to_arrays, to_tensors
+from marl_mec.experiments.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint, to_arrays, to_tensors
 from marl_mec.experiments.collect import CoreCollector, GymCollector, restore_collector
 from marl_mec.experiments.evaluate import eval_seeds, evaluate_policy, summarise
 from marl_mec.rng import generator_from_state
@@ -65,17 +66,42 @@ def make_env(cfg: Config, observation: str | None = None) -> gym.Env:
         raise ConfigError(f"run.env: {cfg.run.env!r} is not 'marl_mec' nor a registered Gymnasium id ({exc})") from None
 
 
-def make_collector(cfg: Config) -> CoreCollector | GymCollector:
-    """The training env: ``run.num_envs`` scenarios of the batched core, or a Gymnasium id as a batch of one."""
+def make_collector(cfg: Config, members: Sequence[Config] | None = None) -> CoreCollector | GymCollector:
+    """The training env: ``run.num_envs`` scenarios of the batched core per member (``members``: a population's
+    configs, each member's rows carrying its own scenario values), or a Gymnasium id as a batch of one."""
     from marl_mec.envs import MecVectorEnv
 
     run = cfg.run
+    members = list(members or [cfg])
     if run.env == "marl_mec":
-        return CoreCollector(MecVectorEnv(run.num_envs, cfg.scenario, observation=algo_spec(run.algo).observation))
-    if run.num_envs != 1:
-        raise ConfigError(f"run.num_envs: {run.num_envs} needs run.env: marl_mec (the batched core); a Gymnasium id "
-                          "is collected one env at a time, allowed [1, 1]")  # fmt: skip
+        rows = [m.scenario for m in members for _ in range(run.num_envs)]
+        env = MecVectorEnv(len(rows), cfg.scenario, observation=algo_spec(run.algo).observation, rows=rows)
+        return CoreCollector(env)
+    if run.num_envs != 1 or len(members) != 1:
+        raise ConfigError(f"run.env: {run.env!r} is collected one env at a time (run.num_envs {run.num_envs}, "
+                          f"{len(members)} members); populations and num_envs > 1 need run.env: marl_mec (the batched core)")  # fmt: skip
     return GymCollector(make_env(cfg))
+
+
+def population_key(cfg: Config) -> dict[str, Any]:
+    """What members of one population share: everything but the run seed and the scenario's per-row values
+    (``MecCore``'s ``ROW_FIELDS``: scheme, jitter, task ranges, layout)."""
+    from marl_mec.envs.core import ROW_FIELDS
+
+    flat = _flat(config_to_dict(cfg))
+    return {k: v for k, v in flat.items() if k != "run.seed" and k.removeprefix("scenario.") not in ROW_FIELDS}
+
+
+def check_population(cfgs: Sequence[Config]) -> None:
+    """Members of one population must share ``population_key``; a ``ConfigError`` names the fields that differ."""
+    from marl_mec.envs.core import ROW_FIELDS
+
+    first = population_key(cfgs[0])
+    for i, c in enumerate(cfgs[1:], start=1):
+        diff = sorted(k for k, v in population_key(c).items() if first.get(k) != v)
+        if diff:
+            raise ConfigError(f"population: member {i} differs from member 0 in {', '.join(diff)}; members may differ "
+                              f"only in run.seed and scenario.{{{', '.join(ROW_FIELDS)}}}")  # fmt: skip
 
 
 def resolve_device(name: str) -> torch.device:
@@ -110,10 +136,11 @@ def git_revision() -> str | None:
         return None
 
 
-def params_checksum(module: torch.nn.Module) -> str:
-    """SHA-256 of a module's parameters: equal runs give equal checksums."""
+def params_checksum(module: torch.nn.Module | dict[str, torch.Tensor]) -> str:
+    """SHA-256 of a module's parameters (or of a state dict): equal runs give equal checksums."""
     h = hashlib.sha256()
-    for p in module.state_dict().values():
+    state = module.state_dict() if isinstance(module, torch.nn.Module) else module
+    for p in state.values():
         h.update(p.detach().cpu().numpy().tobytes())
     return h.hexdigest()[:16]
 
@@ -127,14 +154,15 @@ def hyperparameter_table(cfg: Config) -> str:
 
 @dataclass
 class LoopState:
-    """Everything besides the learner and buffer that a resumed run needs."""
+    """Everything besides the learner and buffer that a resumed run (or population) needs; per-member fields are
+    lists with one entry per member."""
 
     step: int = 0
     episodes: int = 0
-    ep_return: list[float] = field(default_factory=list)
+    ep_return: list[list[float]] = field(default_factory=list)  # [P][B]
     wall_s: float = 0.0
-    eval_rows: list[dict[str, float]] = field(default_factory=list)
-    last_eval_energy: float = float("nan")
+    eval_rows: list[list[dict[str, float]]] = field(default_factory=list)  # [P][evaluations]
+    last_eval_energy: list[float] = field(default_factory=list)  # [P]
 
 
 # Changing these does not change what a run computes, so a resumed run may differ in them.
@@ -218,15 +246,32 @@ class Recorder:
 
 
 class Trainer:
-    """Runs one off-policy learner of the registry for ``run.total_steps`` environment steps, resumable.
+    """Runs one off-policy learner of the registry for ``run.total_steps`` environment steps, resumable: a solo run,
+    or a population of P same-shaped runs trained in one process (``cfgs`` a list; ``population_key`` equal).
 
-    :param cfg: the resolved configuration.
-    :param run_dir: where the run's files go.
+    A population's members are stacked in the learner, the buffer and the batched core (member p's scenarios are
+    rows p*B ... p*B + B - 1, with its own scenario values); each draws from its own generators, seeded by its
+    own seed, and writes exactly a solo run's directory (config.yaml, TensorBoard, eval.csv, actor.pt,
+    summary.json). The population checkpoints as one, into ``checkpoint_dir``.
+
+    :param cfgs: the configuration, or one per member.
+    :param run_dirs: the run directory, or one per member.
+    :param checkpoint_dir: where checkpoints go (default: the solo run's ``checkpoints/``).
     """
 
-    def __init__(self, cfg: Config, run_dir: str | Path) -> None:
-        self.cfg = cfg = resolve_run(cfg)
-        self.run_dir = Path(run_dir)
+    def __init__(self, cfgs: Config | Sequence[Config], run_dirs: str | Path | Sequence[str | Path],
+                 checkpoint_dir: str | Path | None = None) -> None:  # fmt: skip
+        members = [cfgs] if isinstance(cfgs, Config) else list(cfgs)
+        dirs = [run_dirs] if isinstance(run_dirs, str | Path) else list(run_dirs)
+        if len(dirs) != len(members) or not members:
+            raise ConfigError(f"population: {len(members)} configs for {len(dirs)} run directories")
+        self.cfgs = [resolve_run(c) for c in members]
+        check_population(self.cfgs)
+        self.cfg = cfg = self.cfgs[0]
+        self.run_dirs = [Path(d) for d in dirs]
+        self.run_dir = self.run_dirs[0]
+        self.P = len(self.cfgs)
+        self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else self.run_dir / "checkpoints"
         run = cfg.run
         self.spec = algo_spec(run.algo)
         if self.spec.kind != "off_policy":
@@ -235,84 +280,101 @@ class Trainer:
         if run.threads:
             torch.set_num_threads(run.threads)
         self.device = resolve_device(run.device)
-        self.collector = make_collector(cfg)
+        self.collector = make_collector(cfg, self.cfgs)
+        self.B = run.num_envs
         obs_space, act_space = self.collector.observation_space, self.collector.action_space
         if not isinstance(act_space, gym.spaces.Box) or not isinstance(obs_space, gym.spaces.Box):
             raise ConfigError(f"run.env: {run.algo} needs Box observation and action spaces")
         self.obs_dim, self.act_dim = int(np.prod(obs_space.shape)), int(np.prod(act_space.shape))
+        self.scaling = BoxScaling(act_space)
         self.learner = self._new_learner()
-        self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, self.hp.buffer_size, self.device)
-        self.policy = ActorPolicy(self.learner.actor, act_space, self.device)
-        self.rng = np.random.default_rng(run.seed)
+        self.buffer = self._new_buffer()
+        self.rngs = [np.random.default_rng(c.run.seed) for c in self.cfgs]
         self.state = LoopState()
         self.obs: np.ndarray | None = None
         self._signal: int | None = None
 
+    @property
+    def seeds(self) -> list[int]:
+        return [c.run.seed for c in self.cfgs]
+
     def _new_learner(self) -> Learner:
         assert self.spec.build is not None
-        return self.spec.build(self.obs_dim, self.act_dim, self.hp, self.device, self.cfg.run.seed,
+        return self.spec.build(self.obs_dim, self.act_dim, self.hp, self.device, self.seeds,
                                self.collector.agent_layout())  # fmt: skip
 
-    def make_eval_env(self) -> gym.Env:
-        return make_env(self.cfg)
+    def _new_buffer(self) -> ReplayBuffer:
+        return ReplayBuffer(self.obs_dim, self.act_dim, self.hp.buffer_size, self.device, population=self.P)
+
+    def member_policy(self, p: int) -> ActorPolicy:
+        """Member p's deterministic policy as its ``actor.pt`` will hold it (a solo actor of its weights)."""
+        from marl_mec.algos.actors import actor_from_export
+
+        return ActorPolicy(actor_from_export(self.learner.export(p)), self.collector.action_space)
 
     # ------------------------------------------------------------------------------------- checkpoint
     def _payload(self) -> dict[str, Any]:
         return {
-            "format": 2, "version": __version__, "config": config_to_dict(self.cfg), "algo": self.cfg.run.algo,
+            "format": FORMAT, "version": __version__, "configs": [config_to_dict(c) for c in self.cfgs],
+            "run_dirs": [str(d) for d in self.run_dirs], "algo": self.cfg.run.algo,
             "obs_dim": self.obs_dim, "act_dim": self.act_dim,
             "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
-            "numpy_rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+            "numpy_rngs": [r.bit_generator.state for r in self.rngs], "torch_rng": torch.get_rng_state(),
             "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
             "env": self.collector.state_dict(), "obs": to_tensors(self.obs),
             "loop": to_tensors(self.state.__dict__.copy()),
         }  # fmt: skip
 
     def checkpoint(self) -> Path:
-        return save_checkpoint(self.run_dir / "checkpoints", self._payload())
+        return save_checkpoint(self.checkpoint_dir, self._payload())
 
     def restore(self, path: Path) -> None:
-        """Load a checkpoint of this very run configuration; refuses (changing nothing) on any mismatch."""
+        """Load a checkpoint of this very run (or population) configuration; refuses (changing nothing) on any
+        mismatch."""
         payload = load_checkpoint(path)  # weights-only: tensors and plain data, nothing that runs
         try:
-            theirs = config_from_dict(payload["config"])
+            theirs_all = [config_from_dict(c) for c in payload["configs"]]
             dims = (payload["obs_dim"], payload["act_dim"])
         except (KeyError, TypeError, ConfigError) as exc:
             raise CheckpointError(f"checkpoint {path} has no readable run configuration: {exc}") from None
-        mine = self.cfg
+        if len(theirs_all) != self.P:
+            raise CheckpointError(f"checkpoint {path} holds {len(theirs_all)} members; this run has {self.P}")
         section = self.spec.section
-        same = (theirs.scenario == mine.scenario and theirs.run.algo == mine.run.algo and theirs.run.env == mine.run.env
-                and theirs.run.num_envs == mine.run.num_envs
-                and getattr(theirs.run, section) == getattr(mine.run, section))  # fmt: skip
-        if not same:
-            mine_flat = _flat(config_to_dict(mine))
-            diff = [k for k, v in _flat(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
-            diff = [k for k in diff if k not in RESUMABLE_CHANGES]
-            raise CheckpointError(f"checkpoint {path} belongs to another configuration (differs in {', '.join(diff)})")
+        for p, (theirs, mine) in enumerate(zip(theirs_all, self.cfgs, strict=True)):
+            same = (theirs.scenario == mine.scenario and theirs.run.algo == mine.run.algo and theirs.run.env == mine.run.env
+                    and theirs.run.num_envs == mine.run.num_envs and theirs.run.seed == mine.run.seed
+                    and getattr(theirs.run, section) == getattr(mine.run, section))  # fmt: skip
+            if not same:
+                mine_flat = _flat(config_to_dict(mine))
+                diff = [k for k, v in _flat(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
+                diff = [k for k in diff if k not in RESUMABLE_CHANGES]
+                who = "" if self.P == 1 else f" (member {p})"
+                raise CheckpointError(f"checkpoint {path} belongs to another configuration{who} (differs in {', '.join(diff)})")
         if dims != (self.obs_dim, self.act_dim):
             raise CheckpointError(f"checkpoint {path}: dimensions {dims[0]}/{dims[1]} differ")
         obs = to_arrays(payload.get("obs"))
         if not isinstance(obs, np.ndarray) or obs.shape != (self.collector.num_envs, self.obs_dim):
             raise CheckpointError(f"checkpoint {path}: no observation batch of shape ({self.collector.num_envs}, {self.obs_dim})")
-        collector = restore_collector(lambda: make_collector(self.cfg), payload.get("env", {}), obs)
+        collector = restore_collector(lambda: make_collector(self.cfg, self.cfgs), payload.get("env", {}), obs)
         try:
             learner = self._new_learner()
             learner.load_state_dict(payload["learner"])
-            buffer = ReplayBuffer(self.obs_dim, self.act_dim, self.hp.buffer_size, self.device)
+            buffer = self._new_buffer()
             buffer.load_state_dict(payload["buffer"])
-            rng = generator_from_state(payload["numpy_rng"])
+            rngs = [generator_from_state(s) for s in payload["numpy_rngs"]]
             loop = LoopState(**payload["loop"])
             torch_rng = payload["torch_rng"]
             if not (isinstance(torch_rng, torch.Tensor) and torch_rng.dtype == torch.uint8):
                 raise TypeError("torch_rng is not a byte tensor")
+            if len(rngs) != self.P or len(loop.ep_return) != self.P:
+                raise ValueError(f"{len(rngs)} generators and {len(loop.ep_return)} loop states for {self.P} members")
         except (KeyError, RuntimeError, ValueError, TypeError) as exc:
             collector.close()
             raise CheckpointError(f"checkpoint {path} does not fit this run: {exc}") from None
         # Everything loaded: only now replace the live objects.
         self.collector.close()
         self.collector, self.learner, self.buffer = collector, learner, buffer
-        self.policy = ActorPolicy(self.learner.actor, self.collector.action_space, self.device)
-        self.rng, self.obs, self.state = rng, obs, loop
+        self.rngs, self.obs, self.state = rngs, obs, loop
         torch.set_rng_state(torch_rng)
         if payload.get("cuda_rng") is not None and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(payload["cuda_rng"])
@@ -321,31 +383,44 @@ class Trainer:
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self._signal = signum
 
-    def run(self, resume: Path | None = None) -> dict[str, Any]:
-        """Train to ``run.total_steps``; returns the summary (also written to ``summary.json``)."""
+    def _actions(self, obs: np.ndarray) -> np.ndarray:
+        """Every member's actions for its B scenarios, in the env's box, (P x B, act_dim): uniform random during
+        the warm-up (each member from its own generator), else its actor's samples."""
+        P, B = self.P, self.B
+        if self.state.step < self.hp.random_steps:
+            low, high = self.collector.action_space.low, self.collector.action_space.high
+            return np.concatenate([rng.uniform(low, high, size=(B, *low.shape)) for rng in self.rngs])
+        x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(P, B, self.obs_dim)
+        a = self.learner.act(x, deterministic=False).reshape(P * B, self.act_dim)
+        return self.scaling.to_env(a.cpu().numpy().astype(np.float64))
+
+    def run(self, resume: Path | None = None) -> list[dict[str, Any]]:
+        """Train to ``run.total_steps``; returns every member's summary (also written to its ``summary.json``)."""
         from tqdm import tqdm
 
-        run, hp = self.cfg.run, self.hp
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        run, hp, P, B = self.cfg.run, self.hp, self.P, self.B
         if resume is not None:
             self.restore(resume)
         st = self.state
-        rec = Recorder(self.cfg, self.run_dir, purge_step=st.step if resume is not None else None)
-        B = self.collector.num_envs
+        recs = [Recorder(c, d, purge_step=st.step if resume is not None else None)
+                for c, d in zip(self.cfgs, self.run_dirs, strict=True)]  # fmt: skip
         if resume is None:
-            self.obs = self.collector.reset(seed=run.seed)
-            st.ep_return = [0.0] * B
+            seeds = [c.run.seed + i for c in self.cfgs for i in range(B)]  # member p's rows as its solo run's
+            self.obs = self.collector.reset(seed=seeds)
+            st.ep_return = [[0.0] * B for _ in range(P)]
+            st.eval_rows = [[] for _ in range(P)]
+            st.last_eval_energy = [float("nan")] * P
         collector, learner, buffer = self.collector, self.learner, self.buffer
-        space = collector.action_space
-        low, high = space.low, space.high
         # Interrupts checkpoint and stop cleanly; Python delivers signals to the main thread only, so a run in a
         # worker thread (a Ray Tune trial) leaves them to its host.
         in_main = threading.current_thread() is threading.main_thread()
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
-        bar = tqdm(total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True)
+        desc = None if P == 1 else f"population of {P}"
+        bar = tqdm(total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True, desc=desc)
         t_start, step_at_start = time.perf_counter(), st.step
         wall_at_start = st.wall_s
-        stats: Stats | None = None
+        stats: dict[str, np.ndarray] | None = None
+        last: Stats | None = None
         sps_t, sps_step = time.perf_counter(), st.step
         try:
             while st.step < run.total_steps:
@@ -354,58 +429,72 @@ class Trainer:
                     path = self.checkpoint()
                     raise TrainingInterrupted(self._signal, st.step, path)
                 obs = self.obs
-                if st.step < hp.random_steps:
-                    a_env = self.rng.uniform(low, high, size=(B, *low.shape))
-                else:
-                    a_env = self.policy.act(obs, deterministic=False)
+                assert obs is not None
+                a_env = self._actions(obs)
                 out = collector.step(a_env)
-                buffer.add_batch(obs, self.policy.from_env(a_env), out.reward, out.next_obs, out.terminated)
-                st.ep_return = [g + float(r) for g, r in zip(st.ep_return, out.reward, strict=True)]
+                buffer.add_batch(obs.reshape(P, B, -1), self.scaling.from_env(a_env).reshape(P, B, -1),
+                                 out.reward.reshape(P, B), out.next_obs.reshape(P, B, -1), out.terminated.reshape(P, B))  # fmt: skip
+                st.ep_return = (np.asarray(st.ep_return) + out.reward.reshape(P, B)).tolist()
                 before, st.step = st.step, st.step + B
                 step = st.step
                 if out.done.any():
                     ended = np.flatnonzero(out.done)
-                    st.episodes += len(ended)
-                    rec.episodes([st.ep_return[b] for b in ended], out.totals, step)
-                    for b in ended:
-                        st.ep_return[b] = 0.0
+                    st.episodes += len(ended) // P
+                    for p, rec in enumerate(recs):
+                        mine = [i for i, row in enumerate(ended) if row // B == p]
+                        rec.episodes([st.ep_return[p][ended[i] % B] for i in mine], [out.totals[i] for i in mine], step)
+                        for i in mine:
+                            st.ep_return[p][ended[i] % B] = 0.0
                 self.obs = out.obs
                 if step > hp.random_steps and buffer.size >= hp.batch_size:
                     for _ in range(B):  # UTD is per environment step: B of them were just taken
-                        stats = learner.update(buffer)
+                        last = learner.update(buffer)
                 if crossed(before, step, run.log_every):
                     now = time.perf_counter()
                     sps = (step - sps_step) / max(now - sps_t, 1e-9)
                     sps_t, sps_step = now, step
-                    rec.writer.add_scalar("charts/SPS", sps, step)
-                    if stats is not None:
-                        rec.stats(stats, step)
-                    bar.set_postfix(SPS=f"{sps:.0f}", eval_J=f"{st.last_eval_energy:.3g}", refresh=False)
+                    stats = None if last is None else {k: torch.as_tensor(v).float().cpu().numpy() for k, v in last.items()}
+                    for p, rec in enumerate(recs):
+                        rec.writer.add_scalar("charts/SPS", sps, step)
+                        if P > 1:
+                            rec.writer.add_scalar("charts/population_run_SPS", sps * P, step)
+                        if stats is not None:
+                            rec.stats({k: v[p] for k, v in stats.items()}, step)
+                    bar.set_postfix(SPS=f"{sps * P:.0f}", eval_J=_fmt_energies(st.last_eval_energy), refresh=False)
                 if crossed(before, step, run.eval_every) or step >= run.total_steps:
                     st.wall_s = wall_at_start + time.perf_counter() - t_start
-                    learner.actor.eval()
-                    summ = rec.evaluate(self.policy, self.make_eval_env, st.eval_rows, step, st.wall_s)
-                    learner.actor.train()
-                    st.last_eval_energy = summ.get("energy_J_mean", summ["return_mean"])
-                    bar.set_postfix(eval_J=f"{st.last_eval_energy:.3g}", refresh=False)
+                    for p, (rec, c) in enumerate(zip(recs, self.cfgs, strict=True)):
+                        summ = rec.evaluate(self.member_policy(p), functools.partial(make_env, c), st.eval_rows[p], step, st.wall_s)
+                        st.last_eval_energy[p] = summ.get("energy_J_mean", summ["return_mean"])
+                    bar.set_postfix(eval_J=_fmt_energies(st.last_eval_energy), refresh=False)
                 if crossed(before, step, run.checkpoint_every):
                     st.wall_s = wall_at_start + time.perf_counter() - t_start
                     self.checkpoint()
                 bar.update(step - before)
         finally:
             bar.close()
-            rec.close()
+            for rec in recs:
+                rec.close()
             for s, h in old_handlers.items():
                 signal.signal(s, h)
         st.wall_s = wall_at_start + time.perf_counter() - t_start
         self.checkpoint()
-        rec.export(learner.export())
-        return rec.summary({
-            "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
-            "steps_this_session": st.step - step_at_start, "threads": torch.get_num_threads(),
-            "device": str(self.device), "precision": getattr(self.hp, "precision", "float32"),
-            "actor_checksum": params_checksum(learner.actor), "critic_updates": learner.updates,
-        }, st.eval_rows)  # fmt: skip
+        summaries = []
+        for p, rec in enumerate(recs):
+            exported = learner.export(p)
+            rec.export(exported)
+            summaries.append(rec.summary({
+                "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
+                "steps_this_session": st.step - step_at_start, "threads": torch.get_num_threads(),
+                "device": str(self.device), "precision": getattr(self.hp, "precision", "float32"),
+                "actor_checksum": params_checksum(exported["actor"]), "critic_updates": learner.updates,
+                "population": P, "run_steps_per_s": P * (st.step - step_at_start) / max(st.wall_s - wall_at_start, 1e-9),
+            }, st.eval_rows[p]))  # fmt: skip
+        return summaries
+
+
+def _fmt_energies(values: Sequence[float]) -> str:
+    return "/".join(f"{v:.3g}" for v in values)
 
 
 def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) -> dict[str, Any]:
@@ -425,7 +514,30 @@ def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) ->
                               "checkpointed); start the run again")  # fmt: skip
         return train_sb3(cfg, Path(run_dir))
     trainer = Trainer(cfg, run_dir)
-    return trainer.run(Path(resume) if resume is not None else None)
+    return trainer.run(Path(resume) if resume is not None else None)[0]
+
+
+POPULATION_FILE = "population.json"
+
+
+def population_dir_of(run_dirs: Sequence[str | Path], root: str | Path) -> Path:
+    """Where a population of these member run directories keeps its checkpoints and ``population.json``:
+    ``root/populations/<name>``, the name a digest of the members' directories, so the same batch finds it again."""
+    names = "\n".join(str(Path(d).resolve()) for d in run_dirs)
+    return Path(root) / "populations" / f"pop-{hashlib.sha256(names.encode()).hexdigest()[:10]}"
+
+
+def train_population(cfgs: Sequence[Config], run_dirs: Sequence[str | Path], population_dir: str | Path,
+                     resume: bool = False) -> list[dict[str, Any]]:  # fmt: skip
+    """Train P same-shaped off-policy runs in one process (``Trainer``); ``population_dir`` holds the population's
+    checkpoints and ``population.json`` (its members' run directories and seeds). ``resume``: continue from its
+    latest checkpoint."""
+    pop = Path(population_dir)
+    trainer = Trainer(cfgs, run_dirs, pop / "checkpoints")
+    pop.mkdir(parents=True, exist_ok=True)
+    members = {"run_dirs": [str(d) for d in trainer.run_dirs], "seeds": trainer.seeds, "algo": trainer.cfg.run.algo}
+    _atomic_write(pop / POPULATION_FILE, json.dumps(members, indent=2) + "\n")
+    return trainer.run(pop / "checkpoints" / "latest.pt" if resume else None)
 
 
 def evaluate_reference(cfg: Config, run_dir: Path) -> dict[str, Any]:
