@@ -79,19 +79,19 @@ def test_ctde_an_agents_action_depends_on_its_own_observation_only(share):
     env, lay, learner = ma_learner(share)
     obs, _ = env.reset(seed=0)
     x = torch.as_tensor(obs, dtype=torch.float32)[None]
-    a0 = learner.act(x, deterministic=True)
+    a0 = learner.act(x[None], deterministic=True)[0]
     idx = env.parallel.core.action_index
     users = lay["groups"]["user"]
     for j in range(3):  # perturb user j's observation: only user j's action moves
         y = x.clone()
         off = users["obs_offset"] + j * users["obs_dim"]
         y[0, off : off + users["obs_dim"]] += 0.5
-        a1 = learner.act(y, deterministic=True)[0]
+        a1 = learner.act(y[None], deterministic=True)[0][0]
         changed = set(np.flatnonzero((a1 != a0[0]).numpy()).tolist())
         assert changed and changed <= set(idx["user"][j].tolist())
     y = x.clone()  # perturb the UAV's observation (and the critic's state): no user action moves
     y[0, : lay["state_dim"] + lay["groups"]["uav"]["obs_dim"]] += 0.5
-    a1 = learner.act(y, deterministic=True)[0]
+    a1 = learner.act(y[None], deterministic=True)[0][0]
     assert set(np.flatnonzero((a1 != a0[0]).numpy()).tolist()) <= set(idx["uav"][0].tolist())
     assert learner.critic.layers[0].weight.shape[1] == lay["state_dim"] + env.action_space.shape[0]
     assert lay["state_dim"] == 2 * 3 + 4 + 1 and env.action_space.shape[0] == 3 * 1 + 3 * 3
@@ -223,7 +223,7 @@ def test_group_policy_acts_on_the_cores_batched_group_observations():
     out = learner.actor.act_groups({"uav": torch.as_tensor(uavs, dtype=torch.float32),
                                     "user": torch.as_tensor(users, dtype=torch.float32)})  # fmt: skip
     assert out["uav"].shape == (1, 1, 6) and out["user"].shape == (1, 3, 2)
-    flat = learner.act(torch.as_tensor(core.observe("agents"), dtype=torch.float32), deterministic=True)
+    flat = learner.act(torch.as_tensor(core.observe("agents"), dtype=torch.float32)[None], deterministic=True)[0]
     idx = core.action_index
     assert torch.equal(flat[0, idx["uav"][0]], out["uav"][0, 0])
     for k in range(3):
@@ -232,14 +232,18 @@ def test_group_policy_acts_on_the_cores_batched_group_observations():
 
 def test_jobs_reuse_only_runs_of_the_same_settings(tmp_path):
     from marl_mec.experiments.compare import run_overrides
-    from marl_mec.experiments.jobs import Job, finished, run_jobs
+    from marl_mec.experiments.jobs import BatchConflict, Job, finished, run_jobs
 
     job = Job(str(tmp_path / "r"), tuple(run_overrides("smoke", "redq", 0)))
     run_jobs([job], workers=1)
     assert finished(job)
     other = job._replace(overrides=(*job.overrides, "run.eval_episodes=1"))
     assert not finished(other)
-    run_jobs([other], workers=1)
+    with pytest.raises(BatchConflict, match="run.eval_episodes"):  # never deleted: refused, nothing run
+        run_jobs([other], workers=1)
+    assert finished(job)
+    run_jobs([other], workers=1, supersede=True)  # moved aside on request, then run again
     assert finished(other) and not finished(job)
+    assert len(list((tmp_path / "superseded").glob("*/r/summary.json"))) == 1
     # Another learner's settings do not decide this run's numbers: a change there keeps it finished.
     assert finished(other._replace(overrides=(*other.overrides, "ppo.learning_rate=0.5", "a2c.n_steps=7")))

@@ -175,13 +175,13 @@ def test_ma_redq_with_several_uavs_shares_one_uav_actor_and_stays_decentralised(
                    actor_spec=ma_actor_spec(lay, 16, 2, True))  # fmt: skip
     uav = learner.actor.groups["uav"]
     assert uav.shared and not uav.with_index  # one actor; the index comes in the observation
-    assert uav.net.trunk[0].in_features == lay["groups"]["uav"]["obs_dim"] == 4 * 2 + 2 * 3 + 1 + 2
+    assert uav.net.trunk[0].weight.shape[1] == lay["groups"]["uav"]["obs_dim"] == 4 * 2 + 2 * 3 + 1 + 2
     x = torch.as_tensor(env.reset(seed=0)[0], dtype=torch.float32)[None]
-    a0 = learner.act(x, deterministic=True)[0]
+    a0 = learner.act(x[None], deterministic=True)[0][0]
     g = lay["groups"]["uav"]
     y = x.clone()
     y[0, g["obs_offset"] + g["obs_dim"] : g["obs_offset"] + 2 * g["obs_dim"]] += 0.3  # UAV 1's own observation
-    changed = set(np.flatnonzero((learner.act(y, deterministic=True)[0] != a0).numpy()).tolist())
+    changed = set(np.flatnonzero((learner.act(y[None], deterministic=True)[0][0] != a0).numpy()).tolist())
     assert changed and changed <= set(env.parallel.core.action_index["uav"][1].tolist())
 
 

@@ -79,8 +79,8 @@ def test_ray_backend_gives_the_local_results(tmp_path):
     local = [Job(str(tmp_path / "local" / f"s{s}"), (*overrides, f"run.seed={s}")) for s in range(2)]
     ray = [Job(str(tmp_path / "ray" / f"s{s}"), (*overrides, f"run.seed={s}")) for s in range(2)]
     bad = Job(str(tmp_path / "ray" / "bad"), ("scenario.num_users=0",))
-    assert run_jobs(local, workers=1) == []
-    assert run_jobs([*ray, bad], backend="ray") == [bad]
+    assert run_jobs(local, workers=1, population=1) == []
+    assert run_jobs([*ray, bad], backend="ray", population=1) == [bad]
     for a, b in zip(local, ray, strict=True):
         sa, sb = (json.loads((Path(j.run_dir) / "summary.json").read_text()) for j in (a, b))
         assert sa["energy_J_mean"] == sb["energy_J_mean"] and sa["actor_checksum"] == sb["actor_checksum"]

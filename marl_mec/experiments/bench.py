@@ -229,6 +229,10 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     solo, solo_buffer = learners[("redq", "float32", populations[0])]
     ref = _ReferenceEnsemble(solo.obs_dim, solo.act_dim, solo.cfg, lambda o: tuple(x[0] for x in solo.actor(o[None])), device)
     raw: dict[str, list[float]] = {}
+
+    def reference_step() -> float:
+        return ref.critic_update(_first_member(solo_buffer.sample(solo.cfg.batch_size, solo.generators)))
+
     for _ in range(repeats):
         for th in threads:
             torch.set_num_threads(th)
@@ -237,8 +241,7 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
                     step = lambda lr=learner, b=buffer: lr.critic_update(b.sample(lr.cfg.batch_size, lr.generators))  # noqa: E731
                     raw.setdefault(f"critic|{prec}|{th}|{P}", []).append(P * _rate(step, updates, device))
                 raw.setdefault(f"{kind}|{prec}|{th}|{P}", []).append(P * _rate(lambda lr=learner, b=buffer: lr.update(b), steps, device))
-            batch = lambda: _first_member(solo_buffer.sample(solo.cfg.batch_size, solo.generators))  # noqa: E731
-            raw.setdefault(f"reference|{th}", []).append(_rate(lambda: ref.critic_update(batch()), updates, device))
+            raw.setdefault(f"reference|{th}", []).append(_rate(reference_step, updates, device))
     med = {k: float(statistics.median(v)) for k, v in raw.items()}
 
     def table(kind: str) -> dict[str, dict[str, dict[str, float]]]:

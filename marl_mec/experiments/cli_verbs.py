@@ -65,7 +65,13 @@ def holds_run(run_dir: Path) -> bool:
 def _cmd_train(args: argparse.Namespace) -> int:
     from marl_mec.algos.registry import algo_spec
     from marl_mec.experiments.checkpoint import CheckpointError
-    from marl_mec.experiments.train import POPULATION_FILE, TrainingInterrupted, read_run_config, train, train_population
+    from marl_mec.experiments.train import (
+        POPULATION_FILE,
+        TrainingInterrupted,
+        read_run_config,
+        train,
+        train_population,
+    )
 
     overrides = list(args.overrides)
     for flag, key in ((args.total_steps, "run.total_steps"), (args.seed, "run.seed"), (args.device, "run.device"),
@@ -270,23 +276,28 @@ def add_verbs(verbs: Any) -> None:
     ev.add_argument("--out", default=None, help="file stem inside the run dir")
     ev.set_defaults(func=_cmd_evaluate)
 
-    from marl_mec.experiments.compare import PROFILES
+    from marl_mec.experiments.compare import COMPARISONS, PROFILES
 
-    cmp = verbs.add_parser("compare", help="compare learners side by side")
-    cmp_verbs = cmp.add_subparsers(dest="what", metavar="WHAT")
-    cmp_verbs.required = True
-    helps = {"formulations": "single-agent REDQ vs MA-REDQ vs IPPO, S seeds each, one budget",
-             "precision": "REDQ in float32 vs bfloat16 autocast, S seeds each, one budget"}  # fmt: skip
-    for what, text in helps.items():
-        cf = cmp_verbs.add_parser(what, help=text)
-        cf.add_argument("--profile", choices=list(PROFILES), default="smoke",
-                        help="smoke: CI plumbing; quick: K = 15, 8,000 steps, G = 5, 3 seeds; paper: 40,000 steps, "
-                             "G = 20, 5 seeds")  # fmt: skip
-        cf.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per variant")
-        cf.add_argument("--out", default=None, help="default runs/compare_{what}_{profile}; finished runs are reused")
-        cf.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel runs (default: cores)")
-        cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
-        cf.set_defaults(func=_cmd_compare)
+    helps = {"formulations": "single-agent REDQ vs MA-REDQ vs IPPO", "algorithms": "REDQ vs PPO vs A2C (the paper's headline)",
+             "utd": "REDQ at G = 5, 10, 20", "precision": "REDQ in float32 vs bfloat16 autocast"}  # fmt: skip
+    cf = verbs.add_parser("compare", help="compare learners side by side: " + "; ".join(f"{k}: {v}" for k, v in helps.items()))
+    cf.add_argument("what", nargs="+", choices=list(COMPARISONS), metavar="WHAT",
+                    help="one or more of " + ", ".join(COMPARISONS) + "; several are one batch (shared runs trained once)")
+    cf.add_argument("--profile", choices=list(PROFILES), default="smoke",
+                    help="smoke (default): CI plumbing; quick: K = 15, 8,000 steps, G = 5, 3 seeds; converged: 20,000 "
+                         "steps, G = 20, 5 seeds (utd: 3); paper: 40,000 steps, G = 20, 5 seeds")  # fmt: skip
+    cf.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per variant")
+    cf.add_argument("--out", default=None, help="default runs/compare_{what}_{profile}; finished runs are reused, "
+                    "interrupted ones resumed")  # fmt: skip
+    cf.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel processes (default: cores)")
+    cf.add_argument("--population", type=int_at_least("--population", 1), default=None,
+                    help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
+                         "worker busy, at most 8; 1: none)")  # fmt: skip
+    cf.add_argument("--supersede", action="store_true",
+                    help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
+                         "instead of refusing")  # fmt: skip
+    cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
+    cf.set_defaults(func=_cmd_compare)
 
     from marl_mec.experiments.jobs import BACKENDS
     from marl_mec.experiments.paper import FIGURES
@@ -308,6 +319,12 @@ def add_verbs(verbs: Any) -> None:
                     help="local: a process pool, one torch thread a run; ray: Ray Tune trials (pip install "
                          "'marl-mec[sweep]')")  # fmt: skip
     rp.add_argument("--ray-address", default=None, help="backend ray: a cluster's address (default: a local Ray)")
+    rp.add_argument("--population", type=int_at_least("--population", 1), default=None,
+                    help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
+                         "worker busy, at most 8; 1: none)")  # fmt: skip
+    rp.add_argument("--supersede", action="store_true",
+                    help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
+                         "instead of refusing")  # fmt: skip
     rp.set_defaults(func=_cmd_reproduce)
 
     pl = verbs.add_parser("plot", help="figures of a run (PNG and PDF): the evaluation curve with reference lines")
@@ -318,37 +335,51 @@ def add_verbs(verbs: Any) -> None:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from marl_mec.experiments.compare import compare
 
-    out = args.out or (f"runs/compare_{args.profile}" if args.what == "formulations" else f"runs/compare_{args.what}_{args.profile}")
-    result = compare(args.what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config)
-    print((Path(out) / "table.md").read_text())
-    print(f"figures and tables in {out} (curves.png/.pdf, table.csv, table.md)", file=sys.stderr)
-    return 0 if result["rows"] else 1
+    what = list(dict.fromkeys(args.what))
+    out = Path(args.out or f"runs/compare_{'_'.join(what)}_{args.profile}")
+    ensure_dir(out, "--out")
+    result = compare(what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config,
+                     population=args.population, supersede=args.supersede)  # fmt: skip
+    for name in what:
+        print((out if len(what) == 1 else out / name).joinpath("table.md").read_text())
+    where = "" if len(what) == 1 else " (one folder per comparison)"
+    print(f"figures and tables in {out}{where}: curves.png/.pdf, table.csv, orderings.csv, table.md", file=sys.stderr)
+    return _report_failed(result["failed"])
+
+
+def _report_failed(failed: list[str]) -> int:
+    """Exit status 1, naming the runs, when any run failed twice (their rows are marked missing); else 0."""
+    if not failed:
+        return 0
+    print(f"marl-mec: {len(failed)} run(s) failed twice and are missing from the tables:", file=sys.stderr)
+    for d in failed:
+        print(f"  {d}", file=sys.stderr)
+    return 1
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/reproduce_{args.profile}")
     if args.ray_address is not None and args.backend != "ray":
         raise ConfigError("--ray-address: only with --backend ray")
+    ensure_dir(out, "--out")
+    batch = {"seeds": args.seeds, "out": out, "workers": args.workers, "backend": args.backend,
+             "ray_address": args.ray_address, "population": args.population, "supersede": args.supersede}  # fmt: skip
     if args.what == "uavs":
         from marl_mec.experiments.reproduce import reproduce_uavs
 
-        rows = reproduce_uavs(args.profile, seeds=args.seeds, out=out, workers=args.workers, backend=args.backend,
-                              ray_address=args.ray_address)  # fmt: skip
-        for r in rows:
-            print(f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} ± {r['energy_J_ci95']:.3f} J  "
-                  f"deadline violations {100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%")
+        result = reproduce_uavs(args.profile, **batch)
+        for r in result["rows"]:
+            print(f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} J [{r['energy_J_ci_lo']:.3f}, "
+                  f"{r['energy_J_ci_hi']:.3f}], {r['seeds']} seeds  deadline violations "
+                  f"{100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%")  # fmt: skip
         print(f"uavs.csv, uavs.png, uavs.pdf in {out}", file=sys.stderr)
-        return 0
+        return _report_failed(result["failed"])
     from marl_mec.experiments.paper import reproduce_paper
 
-    result = reproduce_paper(args.what, args.profile, seeds=args.seeds, out=out, workers=args.workers,
-                             backend=args.backend, ray_address=args.ray_address)  # fmt: skip
+    result = reproduce_paper(args.what, args.profile, **batch)
     print(result["headline"])
-    if result["failed"]:
-        print(f"marl-mec: {len(result['failed'])} runs failed twice and are left out: {', '.join(result['failed'])}",
-              file=sys.stderr)  # fmt: skip
     print(f"figures (PNG, PDF), their CSVs, sweep.csv and headline.md in {out}", file=sys.stderr)
-    return 1 if result["failed"] else 0
+    return _report_failed(result["failed"])
 
 
 def add_bench_verbs(bench_verbs: Any) -> None:

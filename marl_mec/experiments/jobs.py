@@ -1,18 +1,40 @@
-"""Many training runs as one resumable batch: finished runs of the same configuration are reused, a run
-interrupted half-way (or made with other settings) is started again, and the rest go to a process pool (one torch
-thread a worker) with a progress bar."""
+"""Many training runs as one resumable batch that never deletes a run.
+
+- A finished run (``summary.json``) made with the job's settings is reused.
+- A finished or partial run made with *other* settings is never deleted: the batch refuses before any work
+  starts (``BatchConflict``, exit 2), naming the runs and the settings that differ, unless asked to move them
+  aside (``supersede``: under ``ROOT/superseded/<time>/``) and run them again.
+- An interrupted off-policy run resumes from its latest checkpoint (a population from its population's); a run
+  that cannot resume (SB3 learners, the reference, a run with no checkpoint yet) is moved aside, restarted, and
+  said so.
+- Same-shaped off-policy jobs are packed into populations (``population``; by default enough to keep every worker
+  busy, at most ``MAX_POPULATION``), trained together in one process; the packing is computed over all of a
+  batch's jobs, finished or not, so a rerun finds the same populations and their checkpoints.
+- Units (a solo run or a population) run as separate processes, at most ``workers`` at once, one torch thread
+  each, or as Ray Tune trials; a unit that fails (an exception, or its process killed) is retried once, resuming
+  from its checkpoint; the jobs that failed twice are returned, and the callers exit non-zero naming them.
+"""
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import json
-import multiprocessing
+import math
 import os
 import shutil
+import sys
+import time
+import traceback
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
+
+import numpy as np
+
+from marl_mec.config import ConfigError
+
+MAX_POPULATION = 8
 
 
 class Job(NamedTuple):
@@ -21,16 +43,20 @@ class Job(NamedTuple):
     base: str | None = None  # base config file (None: the paper's defaults)
 
 
-def _train(job: Job) -> str:
-    import torch
+class BatchConflict(ConfigError):
+    """Runs in the batch's directory were made with other settings; nothing was run or changed."""
 
-    from marl_mec.experiments.train import train
 
-    torch.set_num_threads(1)
-    if Path(job.run_dir).exists():  # a retry (here or a Ray trial's) starts from an empty directory
-        shutil.rmtree(job.run_dir)
-    train(job_config(job), job.run_dir)
-    return job.run_dir
+@dataclass(frozen=True)
+class Unit:
+    """What one worker runs: one job, or a population of same-shaped off-policy jobs (``population_dir`` set)."""
+
+    jobs: tuple[Job, ...]
+    population_dir: str | None = None
+
+    @property
+    def name(self) -> str:
+        return self.jobs[0].run_dir if self.population_dir is None else f"{self.population_dir} ({len(self.jobs)} runs)"
 
 
 def job_config(job: Job) -> Any:
@@ -39,122 +65,283 @@ def job_config(job: Job) -> Any:
     return load_config(job.base, [*job.overrides, "run.progress=false", "run.threads=1"])
 
 
-def finished(job: Job) -> bool:
-    """The run has its ``summary.json`` and was made with this job's configuration (else it is run again)."""
-    from marl_mec.config import ConfigError
-    from marl_mec.experiments.train import read_run_config, resolve_run
-
-    d = Path(job.run_dir)
-    if not (d / "summary.json").is_file():
-        return False
-    try:
-        return relevant(read_run_config(d)) == relevant(resolve_run(job_config(job)))
-    except ConfigError:
-        return False
-
-
 def relevant(cfg: Any) -> dict[str, Any]:
     """What decides a run's numbers: the scenario and the run settings with only its own learner's section (a
-    changed default of another learner must not invalidate finished runs)."""
+    changed default of another learner must not invalidate finished runs), less what a resume may change."""
     from marl_mec.algos.registry import ALGOS, algo_spec
     from marl_mec.config import config_to_dict
+    from marl_mec.experiments.train import RESUMABLE_CHANGES, _flat
 
     data = config_to_dict(cfg)
     own = algo_spec(cfg.run.algo).section
     data["run"] = {k: v for k, v in data["run"].items() if k == own or k not in {a.section for a in ALGOS.values()}}
-    return data
+    return {k: v for k, v in _flat(data).items() if k not in RESUMABLE_CHANGES}
+
+
+def settings_diff(job: Job) -> list[str] | None:
+    """The settings in which the run in ``job.run_dir`` differs from the job (``[]``: none); ``None`` when the
+    directory holds no readable run configuration."""
+    from marl_mec.experiments.train import read_run_config, resolve_run
+
+    d = Path(job.run_dir)
+    if not (d / "config.yaml").is_file():
+        return None
+    try:
+        theirs = relevant(read_run_config(d))
+    except ConfigError:
+        return ["config.yaml (unreadable)"]
+    mine = relevant(resolve_run(job_config(job)))
+    return sorted(k for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k))
+
+
+def finished(job: Job) -> bool:
+    """The run has its ``summary.json`` and was made with this job's configuration."""
+    return (Path(job.run_dir) / "summary.json").is_file() and settings_diff(job) == []
+
+
+def _has_files(d: Path) -> bool:
+    return d.is_dir() and any(d.iterdir())
+
+
+def move_aside(run_dir: str | Path, root: Path, stamp: str, why: str) -> Path:
+    """Move a run directory under ``root/superseded/<stamp>/`` (its path below ``root`` kept); nothing is deleted."""
+    from tqdm import tqdm
+
+    src = Path(run_dir)
+    try:
+        rel = src.resolve().relative_to(root.resolve())
+    except ValueError:
+        rel = Path(src.name)
+    dst = root / "superseded" / stamp / rel
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    shutil.move(str(src), str(dst))
+    tqdm.write(f"{run_dir}: {why}; moved aside to {dst}")
+    return dst
+
+
+def default_population(group: int, workers: int) -> int:
+    """Members per population for ``group`` same-shaped jobs on ``workers`` workers: every worker busy, at most
+    ``MAX_POPULATION`` (beyond it a population's step outgrows the caches for little gain, ``bench redq``)."""
+    return max(1, min(MAX_POPULATION, math.ceil(group / max(workers, 1))))
+
+
+def plan(jobs: Sequence[Job], root: Path, workers: int, population: int | None) -> list[Unit]:
+    """Units over *all* the jobs (finished or not, in job order): same-shaped off-policy jobs packed into
+    populations of ``population`` (``None``: ``default_population``), the rest one job a unit."""
+    from marl_mec.algos.registry import algo_spec
+    from marl_mec.experiments.train import population_dir_of, population_key
+
+    groups: dict[str, list[Job]] = {}
+    units: list[tuple[int, Unit]] = []  # (position of the unit's first job, unit): units run in the jobs' order
+    at = {j: i for i, j in enumerate(jobs)}
+    for j in jobs:
+        try:
+            cfg = job_config(j)
+        except ConfigError:  # a bad job runs alone, fails in its worker and is reported with the others
+            units.append((at[j], Unit((j,))))
+            continue
+        if algo_spec(cfg.run.algo).kind == "off_policy" and cfg.run.env == "marl_mec" and population != 1:
+            groups.setdefault(json.dumps(population_key(cfg), sort_keys=True, default=str), []).append(j)
+        else:
+            units.append((at[j], Unit((j,))))
+    for members in groups.values():
+        size = population or default_population(len(members), workers)
+        for i in range(0, len(members), size):
+            chunk = tuple(members[i : i + size])
+            pop = None if len(chunk) == 1 else str(population_dir_of([c.run_dir for c in chunk], root))
+            units.append((at[chunk[0]], Unit(chunk, pop)))
+    return [u for _, u in sorted(units, key=lambda x: x[0])]
+
+
+def prepare(jobs: Sequence[Job], root: Path, supersede: bool) -> tuple[list[Job], str]:
+    """Classify the jobs; refuse (``BatchConflict``) or move aside runs made with other settings; returns the jobs
+    left to run and the time stamp of this batch's ``superseded/`` folder."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    conflicts: list[tuple[Job, list[str]]] = []
+    todo = []
+    for j in jobs:
+        diff = settings_diff(j)
+        if diff:
+            conflicts.append((j, diff))
+        if not finished(j):
+            todo.append(j)
+    if conflicts and not supersede:
+        lines = [f"  {j.run_dir}: {', '.join(d[:6])}{' ...' if len(d) > 6 else ''}" for j, d in conflicts[:20]]
+        more = f"\n  ... and {len(conflicts) - 20} more" if len(conflicts) > 20 else ""
+        raise BatchConflict(f"{len(conflicts)} run(s) in {root} were made with other settings (nothing was run or "
+                            "changed):\n" + "\n".join(lines) + more +
+                            f"\nkeep them and choose another --out, or pass --supersede to move them aside to "
+                            f"{root / 'superseded' / '<time>'} and run them again")  # fmt: skip
+    for j, _ in conflicts:
+        move_aside(j.run_dir, root, stamp, "made with other settings")
+    return todo, stamp
+
+
+def _resumable(unit: Unit) -> Path | None:
+    """The checkpoint a unit resumes from, when it has one."""
+    d = Path(unit.population_dir) if unit.population_dir else Path(unit.jobs[0].run_dir)
+    latest = d / "checkpoints" / "latest.pt"
+    return latest if latest.is_file() else None
+
+
+def run_unit(unit: Unit) -> None:
+    """Train one unit: resume it from its checkpoint when it has one, else start it (a partial run without a
+    checkpoint was moved aside before). One torch thread."""
+    import torch
+
+    from marl_mec.experiments.train import train, train_population
+
+    torch.set_num_threads(1)
+    resume = _resumable(unit)
+    cfgs = [job_config(j) for j in unit.jobs]
+    if unit.population_dir is None:
+        train(cfgs[0], unit.jobs[0].run_dir, resume=resume)
+    else:
+        train_population(cfgs, [j.run_dir for j in unit.jobs], unit.population_dir, resume=resume is not None)
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGTERM this worker when the batch's process dies (even by SIGKILL), so no orphan trains on; the
+    worker then checkpoints and exits (the loop's signal handler)."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _unit_main(unit: Unit, err_file: str) -> None:
+    """A worker process: one unit; on failure its error goes to ``err_file`` and the exit status is 1."""
+    _die_with_parent()
+    try:
+        run_unit(unit)
+    except BaseException as exc:  # noqa: BLE001 - reported by the parent, which retries
+        Path(err_file).write_text(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+        sys.exit(1)
 
 
 BACKENDS = ("local", "ray")
 
 
 def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs", backend: str = "local",
-             ray_address: str | None = None) -> list[Job]:  # fmt: skip
-    """Train every job that has not finished, on ``backend``: ``local``, a process pool of ``workers`` processes
-    (default: the cores), one torch thread each; ``ray``, Ray Tune trials of one CPU each (``ray_address``: a
-    cluster, else a local Ray). A failed run is reported and retried once while the others go on; returns the
-    jobs that failed twice."""
+             ray_address: str | None = None, population: int | None = None, supersede: bool = False,
+             root: str | Path | None = None) -> list[Job]:  # fmt: skip
+    """Train every job that has not finished (see the module's description), on ``backend``: ``local``, separate
+    processes, at most ``workers`` at once (default: the cores); ``ray``, Ray Tune trials of one CPU each
+    (``ray_address``: a cluster, else a local Ray). Returns the jobs that failed twice.
+
+    :param population: members per population (1: no populations; ``None``: ``default_population``).
+    :param supersede: move runs made with other settings aside and run them again, instead of refusing.
+    :param root: the batch's directory (default: the run directories' common parent).
+    :raises BatchConflict: runs made with other settings, without ``supersede``.
+    """
     from tqdm import tqdm
 
     if backend not in BACKENDS:
         raise ValueError(f"backend: {backend!r} is not one of {', '.join(BACKENDS)}")
-    todo = [j for j in jobs if not finished(j)]
-    for j in todo:  # a partial directory (an interrupted run, or other settings): start that run again
-        if Path(j.run_dir).exists():
-            tqdm.write(f"{j.run_dir}: unfinished or made with other settings; running it again")
-            shutil.rmtree(j.run_dir)
+    if not jobs:
+        return []
+    root = Path(root) if root is not None else Path(os.path.commonpath([str(Path(j.run_dir).resolve()) for j in jobs]))
+    if len(jobs) == 1 and root == Path(jobs[0].run_dir).resolve():
+        root = root.parent
+    todo, stamp = prepare(jobs, root, supersede)
+    workers = workers or max(1, os.cpu_count() or 1)
+    pending = set(todo)
+    units = [Unit(tuple(j for j in u.jobs if j in pending), u.population_dir) for u in plan(jobs, root, workers, population)]
+    units = [u for u in units if u.jobs]
+    for u in units:  # a unit left half-way without a checkpoint cannot resume: its files are moved aside
+        if _resumable(u) is None:
+            for j in u.jobs:
+                if _has_files(Path(j.run_dir)):
+                    move_aside(j.run_dir, root, stamp, "interrupted with no checkpoint to resume from (SB3 runs and "
+                               "the reference cannot resume); starting it again")  # fmt: skip
+        elif u.population_dir is None:
+            tqdm.write(f"{u.jobs[0].run_dir}: resuming from its checkpoint")
+        else:
+            tqdm.write(f"{u.name}: resuming the population from its checkpoint")
     if backend == "ray":
-        return _run_ray(todo, ray_address, desc)
-    workers = workers or max(1, min(len(todo), os.cpu_count() or 1))
-    failed: list[Job] = []
-    tries = dict.fromkeys(todo, 0)
-    with tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="run", desc=desc) as bar:
-        def fail(job: Job, exc: BaseException) -> bool:
-            tries[job] += 1
-            again = tries[job] < 2
-            tqdm.write(f"{job.run_dir}: failed ({type(exc).__name__}: {exc}); {'retrying' if again else 'giving up'}")
-            if Path(job.run_dir).exists():
-                shutil.rmtree(job.run_dir)
-            if not again:
-                failed.append(job)
-                bar.update(1)
-            return again
+        return _run_ray(units, ray_address, desc)
+    return _run_local(units, workers, len(jobs), len(jobs) - len(todo), desc, root)
 
-        if workers == 1 or len(todo) <= 1:
-            for j in todo:
-                while True:
-                    try:
-                        _train(j)
-                        bar.update(1)
-                        break
-                    except Exception as exc:  # noqa: BLE001 - reported, retried once, the batch goes on
-                        if not fail(j, exc):
-                            break
-            return failed
-        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            pending = {pool.submit(_train, j): j for j in todo}
-            while pending:
-                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    j = pending.pop(fut)
-                    exc = fut.exception()
-                    if exc is None:
-                        bar.update(1)
-                    elif fail(j, exc):
-                        pending[pool.submit(_train, j)] = j
+
+def _run_local(units: list[Unit], workers: int, total: int, done: int, desc: str, root: Path) -> list[Job]:
+    """The units as worker processes (spawned), at most ``workers`` at once; each failure retried once."""
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    from tqdm import tqdm
+
+    ctx = multiprocessing.get_context("spawn")
+    errors = root / ".batch"
+    errors.mkdir(parents=True, exist_ok=True)
+    queue = list(units)
+    tries = dict.fromkeys(units, 0)
+    running: dict[int, tuple[Unit, Path, Any]] = {}  # a process's sentinel -> its unit, error file, process
+    failed: list[Job] = []
+    with tqdm(total=total, initial=done, unit="run", desc=desc) as bar:
+        while queue or running:
+            while queue and len(running) < workers:
+                u = queue.pop(0)
+                err = errors / f"unit-{abs(hash(u)) % 10**10}.err"
+                err.unlink(missing_ok=True)
+                proc = ctx.Process(target=_unit_main, args=(u, str(err)), daemon=False)
+                proc.start()
+                running[proc.sentinel] = (u, err, proc)
+            for s in wait(list(running)):
+                u, err, proc = running.pop(s)  # type: ignore[call-overload]
+                proc.join()
+                if proc.exitcode == 0:
+                    bar.update(len(u.jobs))
+                    continue
+                why = err.read_text().splitlines()[0] if err.is_file() else f"its process ended with status {proc.exitcode}"
+                tries[u] += 1
+                again = tries[u] < 2
+                tqdm.write(f"{u.name}: failed ({why}); {'retrying (resuming from its checkpoint)' if again else 'giving up'}")
+                if again:
+                    if _resumable(u) is None:
+                        for j in u.jobs:
+                            if _has_files(Path(j.run_dir)):
+                                move_aside(j.run_dir, root, time.strftime("%Y%m%d-%H%M%S"), "failed with no checkpoint")
+                    queue.append(u)
+                else:
+                    failed.extend(u.jobs)
+                    bar.update(len(u.jobs))
     return failed
 
 
 def _ray_trial(config: dict[str, Any]) -> None:
-    """One Ray Tune trial: one run, into its own run directory (the same layout as a local run)."""
+    """One Ray Tune trial: one unit (a run or a population), into its own run directories (a local run's layout)."""
     from ray import tune
 
-    spec = config["job"]
-    job = Job(spec["run_dir"], tuple(spec["overrides"]), spec["base"])
-    _train(job)
+    spec = config["unit"]
+    unit = Unit(tuple(Job(j["run_dir"], tuple(j["overrides"]), j["base"]) for j in spec["jobs"]), spec["population_dir"])
+    run_unit(unit)
     tune.report({"finished": 1})
 
 
-def _run_ray(todo: list[Job], address: str | None, desc: str) -> list[Job]:
-    """The runs as Ray Tune trials: ``tune.Tuner`` over a grid of the jobs, one CPU each, each failed trial
-    retried once (``FailureConfig(max_failures=1)``)."""
+def _run_ray(units: list[Unit], address: str | None, desc: str) -> list[Job]:
+    """The units as Ray Tune trials: ``tune.Tuner`` over a grid of them, one CPU each, each failed trial retried
+    once (``FailureConfig(max_failures=1)``), resuming from its checkpoint."""
     try:
         import ray
         from ray import tune
     except ImportError:
         raise ValueError("backend ray needs the extra: pip install 'marl-mec[sweep]' (ray[tune])") from None
-    if not todo:
+    if not units:
         return []
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    absolute = lambda p: None if p is None else str(Path(p).resolve())  # noqa: E731
     try:
-        space = [{"run_dir": str(Path(j.run_dir).resolve()), "overrides": list(j.overrides),
-                  "base": None if j.base is None else str(Path(j.base).resolve())} for j in todo]  # fmt: skip
-        storage = Path(todo[0].run_dir).resolve().parent / "_ray"
+        space = [{"jobs": [{"run_dir": absolute(j.run_dir), "overrides": list(j.overrides), "base": absolute(j.base)}
+                           for j in u.jobs], "population_dir": absolute(u.population_dir)} for u in units]  # fmt: skip
+        storage = Path(units[0].jobs[0].run_dir).resolve().parent / "_ray"
         tuner = tune.Tuner(
             tune.with_resources(_ray_trial, {"cpu": 1}),
-            param_space={"job": tune.grid_search(space)},
+            param_space={"unit": tune.grid_search(space)},
             run_config=tune.RunConfig(name=desc.replace(" ", "_").replace("(", "").replace(")", ""),
                                       storage_path=str(storage), verbose=1,
                                       failure_config=tune.FailureConfig(max_failures=1)),  # fmt: skip
@@ -166,9 +353,10 @@ def _run_ray(todo: list[Job], address: str | None, desc: str) -> list[Job]:
     failed = []
     for result in grid:
         if result.error is not None:
-            job = next(j for j in todo if str(Path(j.run_dir).resolve()) == result.config["job"]["run_dir"])
-            print(f"{job.run_dir}: failed twice under Ray ({result.error}); giving up", flush=True)
-            failed.append(job)
+            dirs = {j["run_dir"] for j in result.config["unit"]["jobs"]}
+            unit = next(u for u in units if {absolute(j.run_dir) for j in u.jobs} == dirs)
+            print(f"{unit.name}: failed twice under Ray ({result.error}); giving up", flush=True)
+            failed.extend(unit.jobs)
     return failed
 
 
@@ -178,30 +366,46 @@ def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
     return [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs if (Path(d) / "summary.json").is_file()]
 
 
-def over_seeds(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """One method's runs (one per training seed): final energy with its 95% interval over the seeds, the mean
-    violation rates and wall time."""
-    from marl_mec.experiments.evaluate import mean_ci95
+def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> dict[str, Any]:
+    """One method's runs (one per training seed): final energy with its mean, 95% bootstrap interval and IQM over
+    the seeds (``marl_mec.experiments.significance``), outage with its interval, the mean violation rates and wall
+    time. ``expected``: the seeds asked for; ``missing`` counts those that failed."""
+    from marl_mec.experiments.significance import point
 
-    if not runs:
-        nan = float("nan")
-        return {"seeds": 0, "energy_J_mean": nan, "energy_J_ci95": nan, "deadline_violation_rate": nan,
-                "outage_rate": nan, "outage_rate_ci95": nan, "return_mean": nan, "wall_s_mean": nan, "steps": 0}  # fmt: skip
-    e, h = mean_ci95([s["energy_J_mean"] for s in runs])
-    o, oh = mean_ci95([s["outage_rate_mean"] for s in runs])
-    mean = lambda key: float(sum(s[key] for s in runs) / len(runs))  # noqa: E731
-    return {"seeds": len(runs), "energy_J_mean": e, "energy_J_ci95": h,
-            "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": o, "outage_rate_ci95": oh,
-            "return_mean": mean("return_mean"), "wall_s_mean": mean("wall_s"), "steps": runs[0]["steps"]}  # fmt: skip
+    e = point([s["energy_J_mean"] for s in runs])
+    o = point([s["outage_rate_mean"] for s in runs])
+    mean = lambda key: float(np.mean([s[key] for s in runs])) if runs else math.nan  # noqa: E731
+    return {"seeds": e["seeds"], "missing": max(0, (expected or len(runs)) - len(runs)),
+            "energy_J_mean": e["mean"], "energy_J_ci_lo": e["ci_lo"], "energy_J_ci_hi": e["ci_hi"], "energy_J_iqm": e["iqm"],
+            "energy_J_per_seed": " ".join(f"{s['energy_J_mean']:.4f}" for s in runs),
+            "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": o["mean"],
+            "outage_rate_ci_lo": o["ci_lo"], "outage_rate_ci_hi": o["ci_hi"], "return_mean": mean("return_mean"),
+            "wall_s_mean": mean("wall_s"), "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
+            "steps": runs[0]["steps"] if runs else 0}  # fmt: skip
+
+
+def per_seed(row: dict[str, Any]) -> list[float]:
+    """The per-seed final energies a row of ``over_seeds`` was made from."""
+    return [float(v) for v in str(row.get("energy_J_per_seed", "")).split()]
 
 
 def reference_row(summary: dict[str, float]) -> dict[str, Any]:
-    """A non-learning policy's evaluation (``evaluate.summarise``) in the same columns; its interval is over the
-    evaluation episodes."""
-    return {"seeds": 1, "energy_J_mean": summary["energy_J_mean"], "energy_J_ci95": summary["energy_J_ci95"],
-            "deadline_violation_rate": summary["deadline_violation_rate_mean"],
-            "outage_rate": summary["outage_rate_mean"], "outage_rate_ci95": summary["outage_rate_ci95"],
-            "return_mean": summary["return_mean"], "wall_s_mean": 0.0, "steps": 0}  # fmt: skip
+    """A non-learning policy's evaluation (``evaluate.summarise``) in the same columns; its interval (Student-t)
+    is over the evaluation episodes, not over training seeds."""
+    e, h = summary["energy_J_mean"], summary["energy_J_ci95"]
+    o, oh = summary["outage_rate_mean"], summary["outage_rate_ci95"]
+    return {"seeds": 1, "missing": 0, "energy_J_mean": e, "energy_J_ci_lo": e - h, "energy_J_ci_hi": e + h,
+            "energy_J_iqm": math.nan, "energy_J_per_seed": f"{e:.4f}",
+            "deadline_violation_rate": summary["deadline_violation_rate_mean"], "outage_rate": o,
+            "outage_rate_ci_lo": o - oh, "outage_rate_ci_hi": o + oh, "return_mean": summary["return_mean"],
+            "wall_s_mean": 0.0, "critic_updates": 0, "steps": 0}  # fmt: skip
+
+
+def error_bars(rows: Sequence[dict[str, Any]], key: str = "energy_J") -> list[list[float]]:
+    """matplotlib's asymmetric ``yerr`` of the rows' intervals, [[below], [above]]."""
+    mean = [r[f"{key}_mean" if f"{key}_mean" in r else key] for r in rows]
+    return [[m - r[f"{key}_ci_lo"] for m, r in zip(mean, rows, strict=True)],
+            [r[f"{key}_ci_hi"] - m for m, r in zip(mean, rows, strict=True)]]  # fmt: skip
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:

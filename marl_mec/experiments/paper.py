@@ -1,5 +1,5 @@
 """``marl-mec reproduce {convergence | users | jitter | task-size | trajectory | all}``: the paper's figures
-(SPEC.md §7) as PNG and PDF, each with its CSV (mean and 95% interval over training seeds), and ``headline.md``:
+as PNG and PDF, each with its CSV (mean and 95% bootstrap interval over training seeds), and ``headline.md``:
 the paper's headline percentages beside ours, and every learner's energy as a ratio to the optimisation reference.
 
 Every figure is a set of points (a method in a scenario: K users, jitter eps0, task sizes), each trained for S
@@ -20,8 +20,17 @@ from typing import Any
 import numpy as np
 
 from marl_mec.config import load_config
-from marl_mec.experiments.evaluate import mean_ci95
-from marl_mec.experiments.jobs import Job, over_seeds, run_jobs, summaries, write_csv
+from marl_mec.experiments import significance
+from marl_mec.experiments.jobs import (
+    Job,
+    error_bars,
+    over_seeds,
+    per_seed,
+    reference_row,
+    run_jobs,
+    summaries,
+    write_csv,
+)
 
 FIGURES = ("convergence", "users", "jitter", "task-size", "trajectory")
 
@@ -68,6 +77,14 @@ PROFILES: dict[str, dict[str, Any]] = {
                    "run.log_every=500"],
         "redq": ["redq.random_steps=1000", "redq.utd_ratio=2"],
         "ppo": [], "a2c": [], "reference": [],
+    },
+    "converged": {  # every learner 20,000 steps (REDQ's curve is flat from about 16k), G = 20, 5 seeds: the paper's grids
+        "seeds": 5, "default_users": 15, "users": (9, 11, 13, 15, 17), "jitters": (0.5, 1.0, 2.0, 3.0, 4.0, 5.0),
+        "tasks": ((1.0e6, 1.25e6), (1.25e6, 1.5e6), (1.5e6, 1.75e6), (1.75e6, 2.0e6), (2.0e6, 2.25e6)),
+        "sweep_seeds": 2, "sweep_grid": SWEEP_GRID,
+        "common": ["run.total_steps=20000", "run.eval_every=2000", "run.eval_episodes=10", "run.checkpoint_every=2000",
+                   "run.log_every=500"],
+        "redq": [], "ppo": [], "a2c": [], "reference": [],
     },
     "paper": {  # the paper's budgets (40,000 steps, G = 20, 5 seeds): a cluster (--backend ray) or a GPU
         "seeds": 5, "default_users": 15, "users": (9, 11, 13, 15, 17), "jitters": (0.5, 1.0, 2.0, 3.0, 4.0, 5.0),
@@ -130,14 +147,14 @@ class Batch:
 
     def row(self, point: Point) -> dict[str, Any]:
         """The point's final evaluation over its seeds, with its ratio to the reference of its scenario."""
-        r = over_seeds(summaries([self.run_dir(point, s) for s in range(self.n_seeds(point))]))
+        r = over_seeds(summaries([self.run_dir(point, s) for s in range(self.n_seeds(point))]), self.n_seeds(point))
         ref = over_seeds(summaries([self.run_dir(point.reference(), 0)]))
         task = "default" if point.task is None else f"[{point.task[0] / 1e6:g}, {point.task[1] / 1e6:g}]"
         return {"method": point.method, "users": point.users, "jitter_m": point.jitter, "task_Mbit": task} | r | {
             "reference_energy_J": ref["energy_J_mean"], "ratio_to_reference": r["energy_J_mean"] / ref["energy_J_mean"]}
 
     def curves(self, point: Point) -> list[dict[str, Any]]:
-        """Evaluation energy against environment steps, mean and 95% interval over the seeds."""
+        """Evaluation energy against environment steps, mean and 95% bootstrap interval over the seeds."""
         from marl_mec.experiments.train import read_eval_csv
 
         runs = [read_eval_csv(self.run_dir(point, s) / "eval.csv") for s in range(self.n_seeds(point))
@@ -146,9 +163,9 @@ class Batch:
             return []
         rows = []
         for j, first in enumerate(runs[0]):
-            e, h = mean_ci95([run[j]["energy_J_mean"] for run in runs if j < len(run)])
-            rows.append({"method": point.method, "step": int(first["step"]), "energy_J_mean": e, "energy_J_ci95": h,
-                         "seeds": len(runs)})  # fmt: skip
+            st = significance.point([run[j]["energy_J_mean"] for run in runs if j < len(run)])
+            rows.append({"method": point.method, "step": int(first["step"]), "energy_J_mean": st["mean"],
+                         "energy_J_ci_lo": st["ci_lo"], "energy_J_ci_hi": st["ci_hi"], "seeds": len(runs)})  # fmt: skip
         return rows
 
 
@@ -176,7 +193,8 @@ def with_references(points: Sequence[Point]) -> list[Point]:
 
 
 # ----------------------------------------------------------------------------------------------- sweep
-def sweep(profile: str, out: Path, workers: int | None, backend: str, ray_address: str | None) -> dict[str, list[str]]:
+def sweep(profile: str, out: Path, workers: int | None, backend: str, ray_address: str | None,
+          supersede: bool = False) -> dict[str, list[str]]:  # fmt: skip
     """PPO's and A2C's learning rate x rollout length at the profile's budget and default scenario, on
     validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (highest mean return)."""
     p = PROFILES[profile]
@@ -196,11 +214,12 @@ def sweep(profile: str, out: Path, workers: int | None, backend: str, ray_addres
         for s in range(batch.seeds):
             over = [*pt.overrides(profile, SWEEP_SEED_OFFSET + s, {algo: settings}), f"run.eval_seed={SWEEP_EVAL_SEED}"]
             jobs.append(Job(str(run_dir(algo, hp, s)), tuple(over)))
-    run_jobs(jobs, workers, desc=f"sweep ({profile})", backend=backend, ray_address=ray_address)
+    run_jobs(jobs, workers, desc=f"sweep ({profile})", backend=backend, ray_address=ray_address, supersede=supersede,
+             root=out)  # fmt: skip
     rows, best = [], {}
     for algo, hp, _, settings in trials:
         dirs = [run_dir(algo, hp, s) for s in range(batch.seeds)]
-        r = {"algo": algo} | hp | over_seeds(summaries(dirs))
+        r = {"algo": algo} | hp | over_seeds(summaries(dirs), len(dirs))
         rows.append(r)
         # Ranked by the return, the penalised objective every learner maximises: energy bought with missed
         # deadlines or speed outages does not win the sweep.
@@ -245,21 +264,21 @@ def plot_convergence(batch: Batch) -> list[dict[str, Any]]:
         rows += c
         if c:
             steps = [r["step"] for r in c]
-            mean, half = np.array([r["energy_J_mean"] for r in c]), np.array([r["energy_J_ci95"] for r in c])
+            mean = np.array([r["energy_J_mean"] for r in c])
             ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=_label(m, c[0]["seeds"]))
-            ax.fill_between(steps, mean - half, mean + half, color=f"C{i}", alpha=0.2)
+            ax.fill_between(steps, [r["energy_J_ci_lo"] for r in c], [r["energy_J_ci_hi"] for r in c], color=f"C{i}", alpha=0.2)
     from marl_mec.experiments.evaluate import random_reference
 
     ref = batch.row(Point("reference", k0))
     random = random_reference(load_config(None, Point("redq", k0).overrides(batch.profile, 0, {})))
     ax.axhline(ref["energy_J_mean"], ls="--", color="k", lw=1, label=METHODS["reference"][2])
     ax.axhline(random["energy_J_mean"], ls=":", color="grey", lw=1, label="uniform random actions")
-    flat = [("reference", ref["energy_J_mean"], ref["energy_J_ci95"]),
-            ("random", random["energy_J_mean"], random["energy_J_ci95"])]
-    write_csv(batch.out / "convergence.csv", rows + [{"method": m, "step": 0, "energy_J_mean": e, "energy_J_ci95": h,
-                                                      "seeds": 1} for m, e, h in flat])  # fmt: skip
+    flat = [{"method": "reference"} | ref, {"method": "random"} | reference_row(random)]
+    write_csv(batch.out / "convergence.csv", rows + [{"method": r["method"], "step": 0, "energy_J_mean": r["energy_J_mean"],
+                                                      "energy_J_ci_lo": r["energy_J_ci_lo"], "energy_J_ci_hi": r["energy_J_ci_hi"],
+                                                      "seeds": 1} for r in flat])  # fmt: skip
     ax.set(xlabel="environment steps", ylabel="total user energy per episode (J)")
-    ax.set_title(f"convergence, K = {k0} (mean, 95% band over seeds; profile {batch.profile})", fontsize=9)
+    ax.set_title(f"convergence, K = {k0} (mean, 95% bootstrap band over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, batch.out / "convergence")
@@ -281,14 +300,14 @@ def _lines(batch: Batch, points: list[Point], x_of: Any, name: str, xlabel: str,
         pts = [(x_of(pt), r) for pt, r in zip(points, rows, strict=True) if pt.method == m]
         seeds = min(r["seeds"] for _, r in pts)
         ax.errorbar([x for x, _ in pts], [r[f"{y}_mean" if y == "energy_J" else y] for _, r in pts],
-                    yerr=[r[f"{y}_ci95"] for _, r in pts], fmt="o-", capsize=3, color=f"C{i}",
+                    yerr=error_bars([r for _, r in pts], y), fmt="o-", capsize=3, color=f"C{i}",
                     label=_label(m, seeds))  # fmt: skip
     if ref_rows:
         refs_sorted = sorted(refs, key=lambda p: x_of(p))
         ax.plot([x_of(p) for p in refs_sorted], [r[f"{y}_mean" if y == "energy_J" else y] for r in ref_rows], "k--",
                 lw=1, label=METHODS["reference"][2])  # fmt: skip
     ax.set(xlabel=xlabel, ylabel=ylabel)
-    ax.set_title(f"{title} (mean, 95% interval over seeds; profile {batch.profile})", fontsize=9)
+    ax.set_title(f"{title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, batch.out / name)
@@ -322,11 +341,11 @@ def plot_task_size(batch: Batch) -> list[dict[str, Any]]:
     for i, m in enumerate(methods):
         r = [row for pt, row in zip(points, rows, strict=True) if pt.method == m]
         ax.bar(x + (i - (len(methods) - 1) / 2) * width, [v["energy_J_mean"] for v in r], width,
-               yerr=[v["energy_J_ci95"] for v in r], capsize=2, color=f"C{i}", label=_label(m, min(v["seeds"] for v in r)))  # fmt: skip
+               yerr=error_bars(r), capsize=2, color=f"C{i}", label=_label(m, min(v["seeds"] for v in r)))  # fmt: skip
     ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2, label=METHODS["reference"][2])
     ax.set_xticks(x, [f"[{d[0] / 1e6:g}, {d[1] / 1e6:g}]" for d in tasks])
     ax.set(xlabel="task size D (Mbit)", ylabel="total user energy per episode (J)")
-    ax.set_title(f"energy vs task size (mean, 95% interval over seeds; profile {batch.profile})", fontsize=9)
+    ax.set_title(f"energy vs task size (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=7, ncol=2)
     _save(fig, batch.out / "task_size")
@@ -394,11 +413,9 @@ PLOTS = {"convergence": plot_convergence, "users": plot_users, "jitter": plot_ji
 
 
 # -------------------------------------------------------------------------------------------- headline
-def _less(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, bool]:
-    """(how much less energy a uses than b, in %; whether the 95% intervals over seeds are apart)."""
-    pct = 100.0 * (1.0 - a["energy_J_mean"] / b["energy_J_mean"])
-    apart = a["energy_J_mean"] + a["energy_J_ci95"] < b["energy_J_mean"] - b["energy_J_ci95"]
-    return pct, bool(apart)
+def _less(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    """The ordering "a uses less energy than b" over the training seeds of two rows of ``Batch.row``."""
+    return significance.ordering(per_seed(a), per_seed(b))
 
 
 def _slope(xs: Sequence[float], ys: Sequence[float]) -> float:
@@ -409,7 +426,7 @@ def _slope(xs: Sequence[float], ys: Sequence[float]) -> float:
 
 
 def _fmt(r: dict[str, Any]) -> str:
-    return f"{r['energy_J_mean']:.2f} ± {r['energy_J_ci95']:.2f} J"
+    return f"{r['energy_J_mean']:.2f} J [{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}], {r['seeds']} seeds"
 
 
 def headline(batch: Batch, figures: Sequence[str]) -> str:
@@ -421,15 +438,21 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
     cfg = load_config(None, Point("redq", k0).overrides(batch.profile, 0, {}))
     lines = [f"# Reproduction, profile `{batch.profile}`", "",
              f"{batch.seeds} training seeds per learner, {cfg.run.total_steps:,} environment steps each; every policy "
-             f"evaluated on the same {cfg.run.eval_episodes} evaluation seeds; ± is the 95% interval over training "
-             "seeds; \"apart\": the two intervals do not overlap. PPO and A2C use the sweep's choice (`sweep.csv`).",
-             "", "| claim (SPEC.md §7) | paper | ours | holds? |", "|---|---|---|---|"]  # fmt: skip
+             f"evaluated on the same {cfg.run.eval_episodes} evaluation seeds; [lo, hi] is the 95% percentile bootstrap "
+             "interval over training seeds. An ordering A < B gives the saving, the difference of means with its "
+             "bootstrap interval and the probability of improvement P(A < B); it is \"significant\" only where the "
+             "interval of the difference excludes 0. Other claims hold or not by the mean. PPO and A2C use the sweep's "
+             "choice (`sweep.csv`).", "", "| claim | paper | ours | holds? |", "|---|---|---|---|"]  # fmt: skip
 
     def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
         if "nan" in ours:  # a run failed twice: its point is missing
             holds = None
         verdict = "n/a" if holds is None else ("yes" if holds else "**no**")
         lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
+
+    def ordered(text: str, paper: str, a: dict[str, Any], b: dict[str, Any]) -> None:
+        o = _less(a, b)
+        lines.append(f"| {text} | {paper} | {significance.describe(o)} ({_fmt(a)} vs {_fmt(b)}) | {significance.verdict(o)} |")
 
     if "users" in figures:
         # The paper's K = 15 and 17; a profile without them compares at its default and its largest K.
@@ -438,9 +461,7 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
             redq, ppo, a2c = (row(Point(m, k)) for m in ("redq", "ppo", "a2c"))
             where = f"K = {k}" + ("" if k == paper_k else f" (paper: K = {paper_k})")
             for other, name, ref_pct in ((ppo, "PPO", paper_pct[0]), (a2c, "A2C", paper_pct[1])):
-                pct, apart = _less(redq, other)
-                claim(f"REDQ uses less energy than {name}, {where}", f"{ref_pct}% less",
-                      f"{pct:.1f}% less ({_fmt(redq)} vs {_fmt(other)}){', apart' if apart else ''}", pct > 0)
+                ordered(f"REDQ uses less energy than {name}, {where}", f"{ref_pct}% less", redq, other)
         order, worst, gaps = [], [], []
         for k in p["users"]:
             r = {m: row(Point(m, k)) for m in ("redq", "ppo", "a2c", "random_move", "no_compression")}
@@ -459,9 +480,8 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
         if mid in p["tasks"]:
             r = {m: row(Point(m, k0, DEFAULT_JITTER, mid)) for m in ("redq", "ppo", "a2c", "random_move")}
             for m, ref_pct in (("ppo", 21.5), ("a2c", 33.9), ("random_move", 49.8)):
-                pct, apart = _less(r["redq"], r[m])
-                claim(f"REDQ uses less than {METHODS[m][2]}, D in [1.5, 1.75] Mbit, K = {k0}", f"{ref_pct}% less",
-                      f"{pct:.1f}% less ({_fmt(r['redq'])} vs {_fmt(r[m])}){', apart' if apart else ''}", pct > 0)
+                ordered(f"REDQ uses less than {METHODS[m][2]}, D in [1.5, 1.75] Mbit, K = {k0}", f"{ref_pct}% less",
+                        r["redq"], r[m])
         below = []
         for d in p["tasks"]:
             conv, prop = row(Point("conventional", k0, DEFAULT_JITTER, d)), row(Point("redq", k0, DEFAULT_JITTER, d))
@@ -485,7 +505,7 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
     random = random_reference(cfg)
     ref0 = row(Point("reference", k0))
     ref_runs = summaries([batch.run_dir(Point("reference", k0), 0)])
-    ref_ci = ref_runs[0]["energy_J_ci95"] if ref_runs else float("nan")
+    ref_ci = ref_runs[0]["energy_J_ci95"] if ref_runs else float("nan")  # Student-t over evaluation episodes
     learners = [m for m in ("redq", "ppo", "a2c") if any(pt.method == m for f in figures for pt in figure_points(f, batch.profile))]
     beat = {m: row(Point(m, k0)) for m in learners}
     claim(f"every learner beats uniform random actions, K = {k0}", "(not stated)",
@@ -514,8 +534,8 @@ def headline(batch: Batch, figures: Sequence[str]) -> str:
 
 # ------------------------------------------------------------------------------------------------ entry
 def reproduce_paper(figure: str, profile: str = "smoke", seeds: int | None = None, out: str | Path = "runs/reproduce",
-                    workers: int | None = None, backend: str = "local",
-                    ray_address: str | None = None) -> dict[str, Any]:  # fmt: skip
+                    workers: int | None = None, backend: str = "local", ray_address: str | None = None,
+                    population: int | None = None, supersede: bool = False) -> dict[str, Any]:  # fmt: skip
     """Sweep the SB3 baselines, train (or reuse) every run of ``figure`` (or ``all``), then write the figures,
     their CSVs and ``headline.md`` into ``out``."""
     if profile not in PROFILES:
@@ -526,10 +546,11 @@ def reproduce_paper(figure: str, profile: str = "smoke", seeds: int | None = Non
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     points = [pt for f in figures for pt in figure_points(f, profile)]
-    tuned = sweep(profile, out, workers, backend, ray_address) if any(pt.method in SB3 for pt in points) else {}
+    tuned = sweep(profile, out, workers, backend, ray_address, supersede) if any(pt.method in SB3 for pt in points) else {}
     batch = Batch(profile, seeds, out, tuned)
     jobs = batch.jobs(with_references(points))
-    failed = run_jobs(jobs, workers, desc=f"reproduce {figure} ({profile})", backend=backend, ray_address=ray_address)
+    failed = run_jobs(jobs, workers, desc=f"reproduce {figure} ({profile})", backend=backend, ray_address=ray_address,
+                      population=population, supersede=supersede, root=out)  # fmt: skip
     results = {f: PLOTS[f](batch) for f in figures}
     text = headline(batch, figures)
     (out / "tuned.json").write_text(json.dumps(tuned, indent=2) + "\n")

@@ -36,7 +36,14 @@ from marl_mec.algos.policy import ActorPolicy, BoxScaling
 from marl_mec.algos.precision import resolve_precision
 from marl_mec.algos.registry import algo_spec, hyperparameters
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
-from marl_mec.experiments.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint, to_arrays, to_tensors
+from marl_mec.experiments.checkpoint import (
+    FORMAT,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+    to_arrays,
+    to_tensors,
+)
 from marl_mec.experiments.collect import CoreCollector, GymCollector, restore_collector
 from marl_mec.experiments.evaluate import eval_seeds, evaluate_policy, summarise
 from marl_mec.rng import generator_from_state

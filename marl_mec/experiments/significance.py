@@ -1,0 +1,123 @@
+"""Statistics over training seeds that a reviewer accepts (after Agarwal et al. 2021, "Deep RL at the edge of
+the statistical precipice", as rliable computes them), built on scipy rather than by hand:
+
+- per point: the mean, a 95% percentile-bootstrap interval of the mean over training seeds
+  (``scipy.stats.bootstrap``), and the interquartile mean (``scipy.stats.trim_mean`` at 25%) where there are at
+  least ``IQM_MIN_SEEDS`` seeds;
+- per claimed ordering "A uses less energy than B": the difference of means with its bootstrap interval
+  (the seeds of A and of B resampled independently), and the probability of improvement P(A < B), the
+  Mann-Whitney U statistic over all pairs of seeds (ties count one half; ``scipy.stats.mannwhitneyu``), with
+  its bootstrap interval. The ordering is "significant" only where the interval of the difference excludes 0
+  (and each side has at least ``SIGNIFICANCE_MIN_SEEDS`` seeds).
+
+Every evaluation uses the same seeds (common random numbers), so the spread is over training seeds alone.
+With 3 to 5 seeds a percentile bootstrap is narrow (it cannot see beyond the values drawn); the tables print
+the number of seeds beside every figure so that the reader can weigh that.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+CONFIDENCE = 0.95
+RESAMPLES = 10_000
+IQM_MIN_SEEDS = 5
+SIGNIFICANCE_MIN_SEEDS = 3  # with 2 seeds a side the bootstrap interval is only the range of the possible means
+SEED = 0  # the bootstrap's own generator: tables are reproducible
+
+
+def _clean(values: Sequence[float]) -> np.ndarray:
+    x = np.asarray(values, dtype=float)
+    return x[np.isfinite(x)]
+
+
+def bootstrap_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The percentile-bootstrap interval of the mean; ``(x, x)`` for one value, NaNs for none."""
+    x = _clean(values)
+    if x.size == 0:
+        return math.nan, math.nan
+    if x.size == 1 or np.all(x == x[0]):
+        return float(x[0]), float(x[0])
+    res = stats.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=RESAMPLES, method="percentile",
+                          random_state=np.random.default_rng(SEED), vectorized=True)  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def iqm(values: Sequence[float]) -> float:
+    """The interquartile mean: the mean of the middle 50% (25% trimmed from each end), NaN below
+    ``IQM_MIN_SEEDS`` values."""
+    x = _clean(values)
+    return float(stats.trim_mean(x, 0.25)) if x.size >= IQM_MIN_SEEDS else math.nan
+
+
+def point(values: Sequence[float]) -> dict[str, float | int]:
+    """Mean, bootstrap interval, IQM and the number of seeds of one method at one point."""
+    x = _clean(values)
+    lo, hi = bootstrap_ci(x)
+    return {"seeds": int(x.size), "mean": float(x.mean()) if x.size else math.nan, "ci_lo": lo, "ci_hi": hi,
+            "iqm": iqm(x)}  # fmt: skip
+
+
+def probability_of_improvement(a: Sequence[float], b: Sequence[float]) -> float:
+    """P(A < B): the chance that a seed of A uses less energy than a seed of B, over all pairs (ties count 1/2)."""
+    x, y = _clean(a), _clean(b)
+    if x.size == 0 or y.size == 0:
+        return math.nan
+    # U of (b, a) counts the pairs with b_j > a_i, plus one half per tie.
+    return float(stats.mannwhitneyu(y, x, alternative="two-sided").statistic / (x.size * y.size))
+
+
+def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: float) -> tuple[float, float]:
+    if a.size < 2 and b.size < 2:
+        v = float(statistic(a, b))
+        return v, v
+    if np.ptp(a) == 0 and np.ptp(b) == 0:  # no spread to resample
+        v = float(statistic(a, b))
+        return v, v
+    res = stats.bootstrap((a, b), statistic, confidence_level=confidence, n_resamples=RESAMPLES, method="percentile",
+                          random_state=np.random.default_rng(SEED), vectorized=False, paired=False)  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def ordering(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE) -> dict[str, Any]:
+    """The claim "A < B" (less energy) over training seeds: the difference of means mean(A) - mean(B) with its
+    bootstrap interval, the relative saving 1 - mean(A)/mean(B) in %, P(A < B) with its interval, whether it
+    holds by the mean, and whether it is significant: the interval of the difference lies below 0, with at least
+    ``SIGNIFICANCE_MIN_SEEDS`` seeds a side."""
+    x, y = _clean(a), _clean(b)
+    if x.size == 0 or y.size == 0:
+        nan = math.nan
+        return {"diff": nan, "diff_lo": nan, "diff_hi": nan, "saving_pct": nan, "poi": nan, "poi_lo": nan,
+                "poi_hi": nan, "holds": None, "significant": False, "seeds_a": int(x.size), "seeds_b": int(y.size)}  # fmt: skip
+    diff = float(x.mean() - y.mean())
+    lo, hi = _two_sample_ci(x, y, lambda u, v: np.mean(u) - np.mean(v), confidence)
+    poi = probability_of_improvement(x, y)
+    p_lo, p_hi = _two_sample_ci(x, y, probability_of_improvement, confidence)
+    return {"diff": diff, "diff_lo": lo, "diff_hi": hi, "saving_pct": 100.0 * (1.0 - x.mean() / y.mean()),
+            "poi": poi, "poi_lo": p_lo, "poi_hi": p_hi, "holds": bool(diff < 0),
+            "significant": bool(hi < 0 and min(x.size, y.size) >= SIGNIFICANCE_MIN_SEEDS),
+            "seeds_a": int(x.size), "seeds_b": int(y.size)}  # fmt: skip
+
+
+def verdict(o: dict[str, Any]) -> str:
+    """The "holds?" cell of a claimed ordering: n/a (a side has no runs), **no**, yes (by the mean only), or yes,
+    significant."""
+    if o["holds"] is None:
+        return "n/a"
+    if not o["holds"]:
+        return "**no**"
+    return "yes, significant" if o["significant"] else "yes (not significant)"
+
+
+def describe(o: dict[str, Any]) -> str:
+    """A claimed ordering in words: saving, difference with its interval, P(A < B), seeds."""
+    if o["holds"] is None:
+        return f"n/a (seeds: {o['seeds_a']} vs {o['seeds_b']})"
+    saving = f"{o['saving_pct']:.1f}% less" if o["saving_pct"] >= 0 else f"{-o['saving_pct']:.1f}% more"
+    return (f"{saving}; difference {o['diff']:+.2f} J [{o['diff_lo']:+.2f}, {o['diff_hi']:+.2f}]; "
+            f"P(A<B) = {o['poi']:.2f} [{o['poi_lo']:.2f}, {o['poi_hi']:.2f}]; {o['seeds_a']} vs {o['seeds_b']} seeds")
