@@ -58,38 +58,42 @@ def test_compare_precision_smoke(tmp_path):
     assert (out / "curves.png").stat().st_size > 3000
 
 
-def _filled(device: str, obs_dim: int = 6, act_dim: int = 3, n: int = 300) -> ReplayBuffer:
+def _filled(device: str, obs_dim: int = 6, act_dim: int = 3, n: int = 300, population: int = 1) -> ReplayBuffer:
     rng = np.random.default_rng(0)
-    buf = ReplayBuffer(obs_dim, act_dim, 1000, device)
-    buf.add_batch(rng.random((n, obs_dim)), rng.uniform(-1, 1, (n, act_dim)), -rng.random(n), rng.random((n, obs_dim)),
-                  rng.random(n) < 0.1)  # fmt: skip
+    P = population
+    buf = ReplayBuffer(obs_dim, act_dim, 1000, device, population=P)
+    buf.add_batch(rng.random((P, n, obs_dim)), rng.uniform(-1, 1, (P, n, act_dim)), -rng.random((P, n)),
+                  rng.random((P, n, obs_dim)), rng.random((P, n)) < 0.1)  # fmt: skip
     return buf
 
 
 @cuda
-def test_cuda_update_matches_the_cpu_within_float_tolerance():
+@pytest.mark.parametrize("population", [1, 3])
+def test_cuda_update_matches_the_cpu_within_float_tolerance(population):
     cfg = RedqConfig(num_critics=4, num_target_min=4, hidden_sizes=32, batch_size=64, utd_ratio=2, precision="float32")
-    cpu, gpu = REDQ(6, 3, cfg, "cpu", seed=0), REDQ(6, 3, cfg, "cuda", seed=0)
+    seeds = list(range(population))
+    cpu, gpu = REDQ(6, 3, cfg, "cpu", seed=seeds), REDQ(6, 3, cfg, "cuda", seed=seeds)
     for name in ("actor", "critic", "critic_target"):
         getattr(gpu, name).load_state_dict(getattr(cpu, name).state_dict())
-    batch = _filled("cpu").sample(64, torch.Generator().manual_seed(1))
+    batch = _filled("cpu", population=population).sample(64, [torch.Generator().manual_seed(s) for s in seeds])
     on_gpu = type(batch)(*(t.cuda() for t in batch))
     with torch.no_grad():  # the next actions drawn once on the CPU (the two devices' noise streams differ)
-        next_a, next_logp = cpu.actor(batch.next_obs)
+        next_a, next_logp = cpu.actor(batch.next_obs, generators=cpu.generators)
     # Y = X: the min is over every target member, so the random subset cannot differ between the devices.
     loss_cpu = cpu.critic_update(batch, (next_a, next_logp))
     loss_gpu = gpu.critic_update(on_gpu, (next_a.cuda(), next_logp.cuda()))
     assert torch.allclose(loss_cpu, loss_gpu.cpu(), rtol=1e-4, atol=1e-5)
     for a, b in zip(cpu.critic.parameters(), gpu.critic.parameters(), strict=True):
         assert torch.allclose(a, b.cpu(), rtol=1e-4, atol=1e-5)
-    obs = batch.obs[:8]
+    obs = batch.obs[:, :8]
     assert torch.allclose(cpu.act(obs, deterministic=True), gpu.act(obs.cuda(), deterministic=True).cpu(), atol=1e-5)
 
 
 @cuda
-def test_cuda_update_never_synchronises_with_the_host():
+@pytest.mark.parametrize("population", [1, 3])
+def test_cuda_update_never_synchronises_with_the_host(population):
     cfg = RedqConfig(num_critics=4, num_target_min=2, hidden_sizes=32, batch_size=64, utd_ratio=4)
-    learner, buf = REDQ(6, 3, cfg, "cuda", seed=0), _filled("cuda")
+    learner, buf = REDQ(6, 3, cfg, "cuda", seed=list(range(population))), _filled("cuda", population=population)
     assert buf.obs.device.type == "cuda"
     learner.update(buf)  # warm-up: lazy initialisation may synchronise once
     torch.cuda.synchronize()

@@ -36,6 +36,10 @@ def test_reproduce_all_smoke_writes_every_figure_and_resumes(tmp_path, capsys):
     assert {r["method"] for r in users} == {"redq", "ppo", "a2c", "random_move", "no_compression", "reference"}
     assert all(float(r["ratio_to_reference"]) > 0 for r in users)
     assert all(int(r["seeds"]) == 2 for r in users if r["method"] != "reference")
+    for r in users:  # the statistics columns: bootstrap interval over seeds around the mean, per-seed values
+        lo, mean, hi = float(r["energy_J_ci_lo"]), float(r["energy_J_mean"]), float(r["energy_J_ci_hi"])
+        assert lo <= mean <= hi and len(r["energy_J_per_seed"].split()) == int(r["seeds"])
+    assert "P(A<B)" in head and "bootstrap" in head
     sweep = list(csv.DictReader((out / "sweep.csv").open()))
     assert {r["algo"] for r in sweep} == {"ppo", "a2c"} and sum(r["chosen"] == "True" for r in sweep) == 2
     tuned = json.loads((out / "tuned.json").read_text())

@@ -148,7 +148,8 @@ def plan(jobs: Sequence[Job], root: Path, workers: int, population: int | None) 
         size = population or default_population(len(members), workers)
         for i in range(0, len(members), size):
             chunk = tuple(members[i : i + size])
-            pop = None if len(chunk) == 1 else str(population_dir_of([c.run_dir for c in chunk], root))
+            settings = json.dumps([relevant(job_config(c)) for c in chunk], sort_keys=True, default=str)
+            pop = None if len(chunk) == 1 else str(population_dir_of([c.run_dir for c in chunk], root, settings))
             units.append((at[chunk[0]], Unit(chunk, pop)))
     return [u for _, u in sorted(units, key=lambda x: x[0])]
 
@@ -185,19 +186,32 @@ def _resumable(unit: Unit) -> Path | None:
 
 
 def run_unit(unit: Unit) -> None:
-    """Train one unit: resume it from its checkpoint when it has one, else start it (a partial run without a
-    checkpoint was moved aside before). One torch thread."""
+    """Train one unit: resume it from its checkpoint when it has one (from the one before, ``previous.pt``, when the
+    latest is corrupt: a crash while writing), else start it (a partial run without a checkpoint was moved aside
+    before). One torch thread."""
     import torch
 
+    from marl_mec.experiments.checkpoint import PREVIOUS, CheckpointError
     from marl_mec.experiments.train import train, train_population
 
     torch.set_num_threads(1)
     resume = _resumable(unit)
     cfgs = [job_config(j) for j in unit.jobs]
-    if unit.population_dir is None:
-        train(cfgs[0], unit.jobs[0].run_dir, resume=resume)
-    else:
-        train_population(cfgs, [j.run_dir for j in unit.jobs], unit.population_dir, resume=resume is not None)
+
+    def go(path: Path | None) -> None:
+        if unit.population_dir is None:
+            train(cfgs[0], unit.jobs[0].run_dir, resume=path)
+        else:
+            train_population(cfgs, [j.run_dir for j in unit.jobs], unit.population_dir, resume=path)
+
+    try:
+        go(resume)
+    except CheckpointError as exc:
+        previous = None if resume is None else resume.with_name(PREVIOUS)
+        if previous is None or "corrupt" not in str(exc) or not previous.is_file():
+            raise
+        print(f"{unit.name}: {exc}; resuming from {previous}", file=sys.stderr, flush=True)
+        go(previous)
 
 
 def _die_with_parent() -> None:

@@ -527,24 +527,27 @@ def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) ->
 POPULATION_FILE = "population.json"
 
 
-def population_dir_of(run_dirs: Sequence[str | Path], root: str | Path) -> Path:
+def population_dir_of(run_dirs: Sequence[str | Path], root: str | Path, settings: str = "") -> Path:
     """Where a population of these member run directories keeps its checkpoints and ``population.json``:
-    ``root/populations/<name>``, the name a digest of the members' directories, so the same batch finds it again."""
-    names = "\n".join(str(Path(d).resolve()) for d in run_dirs)
+    ``root/populations/<name>``, the name a digest of the members' directories and ``settings`` (what decides their
+    numbers), so the same batch finds it again and a batch of other settings never resumes it."""
+    names = "\n".join(str(Path(d).resolve()) for d in run_dirs) + "\n" + settings
     return Path(root) / "populations" / f"pop-{hashlib.sha256(names.encode()).hexdigest()[:10]}"
 
 
 def train_population(cfgs: Sequence[Config], run_dirs: Sequence[str | Path], population_dir: str | Path,
-                     resume: bool = False) -> list[dict[str, Any]]:  # fmt: skip
+                     resume: bool | str | Path = False) -> list[dict[str, Any]]:  # fmt: skip
     """Train P same-shaped off-policy runs in one process (``Trainer``); ``population_dir`` holds the population's
     checkpoints and ``population.json`` (its members' run directories and seeds). ``resume``: continue from its
-    latest checkpoint."""
+    latest checkpoint (``True``) or from the checkpoint file given."""
     pop = Path(population_dir)
     trainer = Trainer(cfgs, run_dirs, pop / "checkpoints")
     pop.mkdir(parents=True, exist_ok=True)
     members = {"run_dirs": [str(d) for d in trainer.run_dirs], "seeds": trainer.seeds, "algo": trainer.cfg.run.algo}
     _atomic_write(pop / POPULATION_FILE, json.dumps(members, indent=2) + "\n")
-    return trainer.run(pop / "checkpoints" / "latest.pt" if resume else None)
+    if resume is True:
+        resume = pop / "checkpoints" / "latest.pt"
+    return trainer.run(Path(resume) if resume else None)
 
 
 def evaluate_reference(cfg: Config, run_dir: Path) -> dict[str, Any]:

@@ -1,0 +1,191 @@
+"""Batches that resume and never delete: kill -9 the batch, or one worker, and the rerun equals the uninterrupted
+batch bit for bit; a changed setting leaves every byte of the old runs (refused, or moved aside on request);
+runs that cannot resume restart and say so; failures are named and exit non-zero."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from marl_mec.experiments.jobs import BatchConflict, Job, finished, run_jobs
+from marl_mec.experiments.train import read_eval_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ("scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=2000", "run.eval_every=500",
+        "run.eval_episodes=2", "run.checkpoint_every=200", "run.log_every=100", "redq.random_steps=100",
+        "redq.utd_ratio=1", "redq.batch_size=32", "redq.hidden_sizes=32", "redq.num_critics=3", "redq.buffer_size=1000",
+        "redq.precision=float32")  # fmt: skip
+
+
+def jobs_in(root: Path, seeds=(0, 1, 2), extra: tuple[str, ...] = ()) -> list[Job]:
+    return [Job(str(root / f"r{s}"), (*TINY, *extra, f"run.seed={s}")) for s in seeds]
+
+
+def batch_script(root: Path) -> list[str]:
+    """The batch as its own process (what a user's `marl-mec compare` is): 3 REDQ jobs on 2 workers, so one
+    population of 2 and one solo run."""
+    code = (f"import sys\nfrom marl_mec.experiments.jobs import Job, run_jobs\n"
+            f"jobs = [Job(*j) for j in {[tuple(j) for j in jobs_in(root)]!r}]\n"
+            "sys.exit(len(run_jobs(jobs, workers=2)))\n")  # fmt: skip
+    return [sys.executable, "-c", code]
+
+
+def env() -> dict[str, str]:
+    return dict(os.environ, PYTHONPATH=str(ROOT))
+
+
+def results(root: Path) -> list[tuple[str, list[dict[str, float]]]]:
+    out = []
+    for s in (0, 1, 2):
+        summary = json.loads((root / f"r{s}" / "summary.json").read_text())
+        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(root / f"r{s}" / "eval.csv")]
+        out.append((summary["actor_checksum"], rows))
+    return out
+
+
+def checkpoint_steps(root: Path) -> list[int]:
+    from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint
+
+    steps = []
+    for path in [*root.glob("populations/*/checkpoints/latest.pt"), *root.glob("r*/checkpoints/latest.pt")]:
+        try:
+            steps.append(load_checkpoint(path)["loop"]["step"])
+        except (CheckpointError, KeyError, OSError):
+            pass
+    return steps
+
+
+def wait_until(cond, proc: subprocess.Popen | None = None, timeout: float = 180.0) -> None:
+    """Poll ``cond`` (an event on disk, never a fixed sleep) until it holds; fail if ``proc`` ends first."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the batch ended (status {proc.returncode}) before the condition held")
+        time.sleep(0.05)
+    raise AssertionError("timed out")
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> list:
+    root = tmp_path_factory.mktemp("full")
+    subprocess.run(batch_script(root), check=True, env=env(), capture_output=True)
+    assert (next(root.glob("populations/*/population.json"))).is_file()  # the batch made a population
+    return results(root)
+
+
+def test_a_batch_killed_with_sigkill_resumes_and_equals_the_uninterrupted_one(tmp_path, uninterrupted):
+    proc = subprocess.Popen(batch_script(tmp_path), env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_until(lambda: len(steps := checkpoint_steps(tmp_path)) == 2 and min(steps) >= 600, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    # Its workers were told (SIGTERM on the parent's death): they checkpoint and stop, no orphan trains on.
+    wait_until(lambda: len(list((tmp_path / ".batch").glob("*.err"))) == 2)
+    assert not any(finished(j) for j in jobs_in(tmp_path))
+    done = subprocess.run(batch_script(tmp_path), env=env(), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "resuming" in done.stdout + done.stderr
+    assert results(tmp_path) == uninterrupted
+    assert not (tmp_path / "superseded").exists()  # nothing had to be moved aside
+
+
+def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, uninterrupted):
+    proc = subprocess.Popen(batch_script(tmp_path), env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    wait_until(lambda: len(steps := checkpoint_steps(tmp_path)) == 2 and min(steps) >= 600, proc)
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    workers = [int(c) for c in children if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    assert len(workers) == 2
+    os.kill(workers[0], signal.SIGKILL)
+    err, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert "status -9" in err and "retrying (resuming from its checkpoint)" in err
+    assert results(tmp_path) == uninterrupted
+
+
+def tree_bytes(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_a_changed_setting_leaves_every_byte_of_the_old_runs(tmp_path):
+    short = ("run.total_steps=300", "run.eval_every=300")
+    assert run_jobs(jobs_in(tmp_path, (0, 1), short), workers=1) == []
+    before = tree_bytes(tmp_path)
+    changed = jobs_in(tmp_path, (0, 1), (*short, "redq.batch_size=16"))
+    with pytest.raises(BatchConflict, match=r"r0: .*redq.batch_size") as exc:
+        run_jobs(changed, workers=1)
+    assert "--supersede" in str(exc.value) and "r1" in str(exc.value)
+    assert tree_bytes(tmp_path) == before  # refused before any work: every byte as it was
+    assert run_jobs(changed, workers=1, supersede=True) == []
+    assert all(finished(j) for j in changed)
+    (aside,) = (tmp_path / "superseded").iterdir()
+    for name, digest in before.items():  # the old runs, moved aside whole
+        if name.startswith("r"):
+            assert tree_bytes(aside)[name] == digest
+
+
+def test_the_cli_refuses_a_conflict_with_exit_2_and_names_the_runs(tmp_path, capsys):
+    from marl_mec.cli import main
+
+    out = tmp_path / "cmp"
+    assert main(["compare", "precision", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
+    before = tree_bytes(out)
+    capsys.readouterr()
+    base = tmp_path / "tighter.yaml"
+    base.write_text("scenario:\n  deadline_s: 1.2\n")
+    assert main(["compare", "precision", "--profile", "smoke", "--out", str(out), "--workers", "1", "--config", str(base)]) == 2
+    err = capsys.readouterr().err
+    assert "made with other settings" in err and "float32_seed0: scenario.deadline_s" in err and "--supersede" in err
+    assert tree_bytes(out) == before
+
+
+def test_a_run_that_cannot_resume_restarts_and_says_so(tmp_path, capsys):
+    job = Job(str(tmp_path / "ref"), ("scenario.num_users=2", "scenario.num_slots=4", "run.algo=reference",
+                                      "run.eval_episodes=1"))  # fmt: skip
+    assert run_jobs([job], workers=1) == []
+    (Path(job.run_dir) / "summary.json").unlink()  # as if interrupted before its end
+    capsys.readouterr()
+    assert run_jobs([job], workers=1) == [] and finished(job)
+    captured = capsys.readouterr()
+    assert "cannot resume" in captured.out + captured.err
+    assert len(list((tmp_path / "superseded").glob("*/ref/config.yaml"))) == 1  # the partial run kept, aside
+
+
+def test_train_refuses_a_directory_holding_a_run_of_any_learner(tmp_path, capsys):
+    from marl_mec.cli import main
+
+    args = ["train", "--algo", "reference", "--set", "scenario.num_users=2", "--set", "scenario.num_slots=4",
+            "--set", "run.eval_episodes=1", "--run-dir", str(tmp_path / "run"), "--no-baselines"]  # fmt: skip
+    assert main(args) == 0
+    before = tree_bytes(tmp_path)
+    assert main(args) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert tree_bytes(tmp_path) == before
+
+
+def test_failed_runs_are_named_marked_missing_and_exit_non_zero(tmp_path, monkeypatch, capsys):
+    from marl_mec.cli import main
+    from marl_mec.experiments import compare as cmp
+
+    real = cmp.run_jobs
+
+    def ippo_fails(jobs, *args, **kwargs):  # the batch runs, then reports its IPPO runs as failed twice
+        done = real([j for j in jobs if "ippo" not in j.run_dir], *args, **kwargs)
+        return done + [j for j in jobs if "ippo" in j.run_dir]
+
+    monkeypatch.setattr(cmp, "run_jobs", ippo_fails)
+    out = tmp_path / "cmp"
+    assert main(["compare", "formulations", "--profile", "smoke", "--out", str(out), "--workers", "2"]) == 1
+    captured = capsys.readouterr()
+    assert "2 run(s) failed twice" in captured.err and "ippo_seed0" in captured.err
+    assert "IPPO (shared PPO) | 0 (**2 missing**)" in (out / "table.md").read_text()
+    assert "n/a" in (out / "table.md").read_text()
+    assert (out / "curves.png").is_file()
