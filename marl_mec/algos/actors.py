@@ -39,15 +39,13 @@ class ActorGroup(nn.Module):
         self.with_index = shared and n_agents > 1 and not indexed
         width = obs_dim + (n_agents if self.with_index else 0)
         self.net = EnsembleSquashedGaussianActor(population * (1 if shared else n_agents), width, act_dim, hidden, layers)
-        self.register_buffer("index", torch.eye(n_agents), persistent=False)
 
     def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
                 generators: Sequence[torch.Generator] | None = None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
         """``obs`` [P, batch, n, obs_dim] -> (actions [P, batch, n, act_dim] in [-1, 1], group log-prob [P, batch])."""
         P, B, n = obs.shape[0], obs.shape[1], self.n
-        if self.shared:
-            x = torch.cat([obs, self.index.expand(P, B, n, n)], dim=-1) if self.with_index else obs
-            a, logp = self.net(x.reshape(P, B * n, -1), deterministic, with_log_prob, generators)
+        if self.shared:  # the one-hot agent index enters the first layer as its weight rows (no concatenation)
+            a, logp = self.net(obs.reshape(P, B * n, -1), deterministic, with_log_prob, generators, n if self.with_index else 0)
             return a.reshape(P, B, n, self.act_dim), None if logp is None else logp.reshape(P, B, n).sum(-1)
         x = obs.transpose(1, 2).reshape(P * n, B, self.obs_dim)  # member p's agents are rows p*n ... p*n + n - 1
         a, logp = self.net(x, deterministic, with_log_prob, generators)

@@ -166,13 +166,50 @@ class EnsembleSquashedGaussianActor(nn.Module):
         self.log_std = EnsembleLinear(members, trunk_out, act_dim)
 
     def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
-                generators: Sequence[torch.Generator] | None = None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+                generators: Sequence[torch.Generator] | None = None, agents: int = 0) -> tuple[Tensor, Tensor | None]:  # fmt: skip
         """``obs`` [members, batch, obs_dim] -> (actions [members, batch, act_dim], log-probs [members, batch]);
-        ``generators``: one per population member, each drawing the noise of its ``members / P`` actors."""
+        ``generators``: one per population member, each drawing the noise of its ``members / P`` actors.
+
+        ``agents`` = n > 0: the input's last n features are a one-hot agent index, left out of ``obs``
+        ([members, batch * n, obs_dim - n], agent index fastest): the first layer adds the index's weight rows
+        instead of multiplying the one-hots, the same function at a fraction of the cost (no concatenated copy of
+        the batch, n fewer input columns).
+        """
         h = obs
-        for layer in self.trunk:
-            h = F.relu(layer(h))
+        layers = [*self.trunk]
+        first = layers[0] if layers else None
+        for i, layer in enumerate(layers):
+            if i == 0 and agents:
+                h = _indexed_linear(layer, h, agents)
+            else:
+                h = layer(h)
+            h = F.relu_(h)  # in place: the product is not needed for the backward, the ReLU's output is
+        if first is None and agents:  # no hidden layer: the heads read the index
+            mu, h_std = _indexed_linear(self.mu, h, agents), h
+            head = _IndexedHead(self.log_std, agents)
+            return squash(mu, head, h_std, deterministic, with_log_prob, generators)
         return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob, generators)
+
+
+def _indexed_linear(layer: EnsembleLinear, x: Tensor, agents: int) -> Tensor:
+    """``layer`` on ``[x, one_hot(agent)]`` without building it: x [members, batch * n, in - n] (agent fastest)."""
+    width = x.shape[-1]
+    out = torch.baddbmm(layer.bias, x, layer.weight[:, :width])
+    m, rows, o = out.shape
+    # in place (the product is not needed for the backward), in the product's precision (bf16 under autocast)
+    out.view(m, rows // agents, agents, o).add_(layer.weight[:, width:].unsqueeze(1).to(out.dtype))
+    return out
+
+
+class _IndexedHead(nn.Module):
+    """A head read through ``_indexed_linear`` (the log-std head of a one-layer actor with an agent index)."""
+
+    def __init__(self, layer: EnsembleLinear, agents: int) -> None:
+        super().__init__()
+        self.layer, self.agents = layer, agents
+
+    def forward(self, x: Tensor) -> Tensor:
+        return _indexed_linear(self.layer, x, self.agents)
 
 
 def stack_states(states: Sequence[dict[str, Tensor]]) -> dict[str, Tensor]:

@@ -1,0 +1,84 @@
+"""Statistics over training seeds against cases computed by hand: bootstrap intervals, IQM, probability of
+improvement, differences and their verdicts; the per-point rows of a batch; the headline's helpers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from marl_mec.experiments import significance as sig
+from marl_mec.experiments.jobs import error_bars, over_seeds, per_seed
+
+
+def test_bootstrap_interval_of_two_values_is_the_range_of_the_possible_means():
+    # Resamples of [0, 1] have means 0, 1/2, 1 with probabilities 1/4, 1/2, 1/4: the 2.5% and 97.5% points are 0, 1.
+    assert sig.bootstrap_ci([0.0, 1.0]) == (0.0, 1.0)
+    assert sig.bootstrap_ci([5.0, 5.0, 5.0]) == (5.0, 5.0)
+    assert sig.bootstrap_ci([3.0]) == (3.0, 3.0)
+    assert all(math.isnan(v) for v in sig.bootstrap_ci([]))
+
+
+def test_bootstrap_interval_of_many_values_is_near_the_normal_one():
+    x = np.random.default_rng(0).normal(10.0, 2.0, 400)
+    lo, hi = sig.bootstrap_ci(x)
+    half = 1.96 * x.std(ddof=1) / math.sqrt(x.size)
+    assert lo == pytest.approx(x.mean() - half, abs=0.05) and hi == pytest.approx(x.mean() + half, abs=0.05)
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    assert sig.iqm([1, 2, 3, 4, 5, 6, 7, 8]) == pytest.approx(4.5)  # (3 + 4 + 5 + 6) / 4
+    assert sig.iqm([1, 2, 3, 4, 100]) == pytest.approx(3.0)  # trimmed: 1 from each end of 5 -> (2 + 3 + 4) / 3
+    assert math.isnan(sig.iqm([1, 2, 3, 4]))  # fewer than 5 seeds: not reported
+
+
+def test_probability_of_improvement_counts_pairs_and_half_ties():
+    # pairs (a < b): (1, 1.5) yes, (1, 3) yes, (2, 1.5) no, (2, 3) yes -> 3 of 4
+    assert sig.probability_of_improvement([1.0, 2.0], [1.5, 3.0]) == pytest.approx(0.75)
+    assert sig.probability_of_improvement([1.0], [1.0]) == pytest.approx(0.5)
+    assert sig.probability_of_improvement([1.0, 1.0], [2.0, 2.0]) == 1.0
+    assert sig.probability_of_improvement([3.0, 4.0], [1.0, 2.0]) == 0.0
+
+
+def test_ordering_difference_interval_and_significance():
+    o = sig.ordering([1.0, 1.0, 1.0], [2.0, 2.0, 2.0])
+    assert (o["diff"], o["diff_lo"], o["diff_hi"]) == (-1.0, -1.0, -1.0)
+    assert o["saving_pct"] == pytest.approx(50.0) and o["poi"] == 1.0 and o["significant"]
+    assert sig.verdict(o) == "yes, significant"
+    # Overlapping seeds: the resampled differences run from -2.5 to +1.5, so the interval holds 0.
+    o = sig.ordering([1.0, 2.0, 3.0], [1.5, 2.5, 3.5])
+    assert o["diff"] == pytest.approx(-0.5) and o["diff_lo"] < -0.5 < 0 < o["diff_hi"]
+    assert o["holds"] and not o["significant"] and sig.verdict(o) == "yes (not significant)"
+    o = sig.ordering([2.0, 2.0, 2.0], [1.0, 1.0, 1.0])
+    assert not o["holds"] and sig.verdict(o) == "**no**" and "100.0% more" in sig.describe(o)
+    assert sig.verdict(sig.ordering([], [1.0])) == "n/a"
+
+
+def test_two_seeds_a_side_are_never_significant():
+    o = sig.ordering([1.0, 1.1], [2.0, 2.1])
+    assert o["diff_hi"] < 0 and not o["significant"]
+
+
+def test_over_seeds_rows_carry_the_statistics_and_the_missing_seeds():
+    runs = [{"energy_J_mean": e, "outage_rate_mean": 0.01, "deadline_violation_rate_mean": 0.0, "return_mean": -e,
+             "wall_s": 10.0, "steps": 100, "critic_updates": 50} for e in (1.0, 2.0, 3.0, 4.0, 5.0)]  # fmt: skip
+    row = over_seeds(runs, expected=6)
+    assert row["seeds"] == 5 and row["missing"] == 1 and row["energy_J_mean"] == 3.0
+    assert row["energy_J_ci_lo"] < 3.0 < row["energy_J_ci_hi"] and row["energy_J_iqm"] == pytest.approx(3.0)
+    assert per_seed(row) == [1.0, 2.0, 3.0, 4.0, 5.0]
+    (below,), (above,) = error_bars([row])
+    assert below == pytest.approx(3.0 - row["energy_J_ci_lo"]) and above == pytest.approx(row["energy_J_ci_hi"] - 3.0)
+    empty = over_seeds([], expected=3)
+    assert empty["seeds"] == 0 and empty["missing"] == 3 and math.isnan(empty["energy_J_mean"])
+
+
+def test_headline_helpers():
+    from marl_mec.experiments.paper import _less, _slope
+
+    assert _slope([1, 2, 3], [2, 4, 6]) == pytest.approx(2.0)
+    assert _slope([1, 2, 3, 4], [2, float("nan"), 6, 8]) == pytest.approx(2.0)  # a missing point is left out
+    assert math.isnan(_slope([1, 2], [1, float("nan")]))
+    a = {"energy_J_per_seed": "1.0 1.0 1.0"}
+    b = {"energy_J_per_seed": "2.0 2.0 2.0"}
+    assert sig.verdict(_less(a, b)) == "yes, significant" and sig.verdict(_less(b, a)) == "**no**"
