@@ -12,3 +12,6 @@ run:
   redq:
     random_steps: 1000
     utd_ratio: 5
+  ma_redq:  # the same settings, so that --algo ma-redq on this file learns on the same schedule
+    random_steps: 1000
+    utd_ratio: 5

@@ -16,3 +16,8 @@ run:
     random_steps: 150
     batch_size: 64
     buffer_size: 2000
+  ma_redq:  # the same settings, so that --algo ma-redq on this file learns within its 400 steps
+    utd_ratio: 2
+    random_steps: 150
+    batch_size: 64
+    buffer_size: 2000

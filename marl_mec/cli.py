@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from marl_mec import __version__
 from marl_mec.config import ConfigError, describe_fields, load_config
@@ -45,10 +47,15 @@ def _cmd_scenario_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_env(args: argparse.Namespace) -> int:
-    from marl_mec.experiments.bench import bench_env
+    from marl_mec.experiments.bench import bench_env, machine
+    from marl_mec.experiments.cli_verbs import ensure_dir
 
+    out = Path(args.out) if args.out else Path("reports") / "bench" / f"env_{time.strftime('%Y%m%d-%H%M%S')}.json"
+    ensure_dir(out.parent, "--out")
     result = bench_env(num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps,
                        num_uavs=args.num_uavs)  # fmt: skip
+    out.write_text(json.dumps(result | {"machine": machine()}, indent=2) + "\n")
+    print(f"written to {out}", file=sys.stderr)
     if args.json:
         print(json.dumps(result))
     else:
@@ -84,6 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--repeats", type=int_at_least("--repeats", 1), default=5)
     be.add_argument("--steps", type=int_at_least("--steps", 1), default=5000, help="single-env steps per repeat")
     be.add_argument("--json", action="store_true")
+    be.add_argument("--out", help="the JSON file (default: reports/bench/env_<time>.json)")
     be.set_defaults(func=_cmd_bench_env)
     add_bench_verbs(bench_verbs)
     add_verbs(verbs)

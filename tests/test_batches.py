@@ -189,3 +189,15 @@ def test_failed_runs_are_named_marked_missing_and_exit_non_zero(tmp_path, monkey
     assert "IPPO (shared PPO) | 0 (**2 missing**)" in (out / "table.md").read_text()
     assert "n/a" in (out / "table.md").read_text()
     assert (out / "curves.png").is_file()
+
+
+def test_an_out_that_cannot_be_created_is_a_one_line_error(tmp_path, capsys):
+    from marl_mec.cli import main
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    for argv in (["compare", "formulations", "--out", str(blocker / "out")], ["reproduce", "users", "--out", str(blocker / "o")],
+                 ["train", "--run-dir", str(blocker / "run")]):  # fmt: skip
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("marl-mec: error: --") and "cannot create" in err and len(err.splitlines()) == 1

@@ -429,13 +429,16 @@ def test_pettingzoo_registry():
     assert aec.agent_selection == "uav_0"
 
 
-def test_bench_env_cli_json(capsys):
+def test_bench_env_cli_json(capsys, tmp_path):
     import json
 
     from marl_mec.cli import main
 
-    assert main(["bench", "env", "--num-users", "3", "--batch", "8", "--repeats", "1", "--steps", "60", "--json"]) == 0
+    saved = tmp_path / "env.json"
+    assert main(["bench", "env", "--num-users", "3", "--batch", "8", "--repeats", "1", "--steps", "60", "--json",
+                 "--out", str(saved)]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
+    assert json.loads(saved.read_text())["machine"]["cores"] >= 1
     assert {"single_steps_per_s", "parallel_steps_per_s", "vector_env_steps_per_s"} <= out.keys()
     assert all(out[k] > 0 for k in ("single_steps_per_s", "parallel_steps_per_s", "vector_env_steps_per_s"))
     with pytest.raises(SystemExit) as exc:

@@ -226,12 +226,13 @@ def bench_redq_table(result: dict[str, Any]) -> str:
     lines = [f"{result['machine']['cpu']} ({', '.join(result['machine']['flags'])}), {result['machine']['cores']} cores, "
              f"torch {result['machine']['torch']}; G = {result['sizes']['utd']}, X = {result['sizes']['critics']}, "
              f"batch {result['sizes']['batch']}",
-             f"{'precision':<10} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21}"]  # fmt: skip
+             f"{'precision':<10} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21}",
+             "(MA cost: MA-REDQ's time per step over REDQ's, same P, precision and threads)"]  # fmt: skip
     for prec, rows in result["redq_run_steps_per_s"].items():
         for th, row in rows.items():
             for P, v in row.items():
                 lines.append(f"{prec:<10} {'1x' + th:<6} {P:>3} {v:17.2f} {result['ma_redq_run_steps_per_s'][prec][th][P]:8.2f} "
-                             f"{1 / result['ma_redq_cost_ratio'][prec][th][P]:7.2f}x {result['critic_run_updates_per_s'][prec][th][P]:21.1f}")  # fmt: skip
+                             f"{result['ma_redq_cost_ratio'][prec][th][P]:7.2f}x {result['critic_run_updates_per_s'][prec][th][P]:21.1f}")  # fmt: skip
     for split, precs in result.get("splits", {}).items():
         for prec, row in precs.items():
             for P, v in row.items():
@@ -296,6 +297,8 @@ def add_verbs(verbs: Any) -> None:
     cf.add_argument("--supersede", action="store_true",
                     help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
                          "instead of refusing")  # fmt: skip
+    cf.add_argument("--no-train", dest="train", action="store_false",
+                    help="train nothing: the tables and figures of the runs finished so far (the others marked missing)")
     cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
     cf.set_defaults(func=_cmd_compare)
 
@@ -339,7 +342,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/compare_{'_'.join(what)}_{args.profile}")
     ensure_dir(out, "--out")
     result = compare(what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config,
-                     population=args.population, supersede=args.supersede)  # fmt: skip
+                     population=args.population, supersede=args.supersede, train=args.train)  # fmt: skip
     for name in what:
         print((out if len(what) == 1 else out / name).joinpath("table.md").read_text())
     where = "" if len(what) == 1 else " (one folder per comparison)"

@@ -107,9 +107,10 @@ def n_seeds_of(profile: str, comparison: str, seeds: int | None) -> int:
 
 def compare(comparison: str | Sequence[str] = "formulations", profile: str = "smoke", seeds: int | None = None,
             out: str | Path = "runs/compare", workers: int | None = None, base: str | Path | None = None,
-            population: int | None = None, supersede: bool = False) -> dict[str, Any]:  # fmt: skip
+            population: int | None = None, supersede: bool = False, train: bool = True) -> dict[str, Any]:  # fmt: skip
     """Train every variant of every comparison for every seed in one batch (reusing finished runs, resuming
-    interrupted ones), then write ``curves.png``/``.pdf``, ``table.csv`` and ``table.md`` per comparison: into
+    interrupted ones; ``train`` False: only the tables of the runs finished so far), then write ``curves.png``/``.pdf``,
+    ``table.csv`` and ``table.md`` per comparison: into
     ``out`` for one comparison, into ``out/<comparison>/`` for several. Returns the table rows and the jobs that
     failed twice (their rows are marked missing)."""
     names = [comparison] if isinstance(comparison, str) else list(comparison)
@@ -131,8 +132,10 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str = "sm
                 run_dir = by_settings.setdefault(key, job.run_dir)
                 jobs.setdefault(run_dir, job._replace(run_dir=run_dir))
                 dirs[(m, s)] = Path(run_dir)
-    failed = run_jobs(list(jobs.values()), workers, desc=f"compare {' '.join(names)} ({profile})", population=population,
-                      supersede=supersede, root=out)  # fmt: skip
+    failed: list[Job] = []
+    if train:
+        failed = run_jobs(list(jobs.values()), workers, desc=f"compare {' '.join(names)} ({profile})",
+                          population=population, supersede=supersede, root=out)  # fmt: skip
     rows = {}
     for name in names:
         where = out if len(names) == 1 else out / name
@@ -152,15 +155,23 @@ CLAIMS: dict[str, list[tuple[str, str, str]]] = {
 }
 
 
+_FLOORS: dict[str, list[dict[str, Any]]] = {}
+
+
 def _floors(profile: str, comparison: str, base: str | Path | None) -> list[dict[str, Any]]:
-    """Uniform random actions and the optimisation reference on the comparison's scenario and evaluation seeds."""
+    """Uniform random actions and the optimisation reference on the comparison's scenario and evaluation seeds
+    (computed once per scenario and seeds: comparisons of one batch share them)."""
+    from marl_mec.config import config_to_dict
     from marl_mec.experiments.evaluate import optimisation_reference
 
     cfg = run_config(profile, next(iter(COMPARISONS[comparison])), 0, base, comparison)
-    rows = [{"method": "random"} | reference_row(random_reference(cfg))]
-    if cfg.scenario.num_uavs == 1 and not cfg.scenario.randomize_layout:
-        rows.append({"method": "reference"} | reference_row(optimisation_reference(cfg)))
-    return rows
+    key = json.dumps([config_to_dict(cfg.scenario), cfg.run.eval_seed, cfg.run.eval_episodes, config_to_dict(cfg.run.reference)])
+    if key not in _FLOORS:
+        rows = [{"method": "random"} | reference_row(random_reference(cfg))]
+        if cfg.scenario.num_uavs == 1 and not cfg.scenario.randomize_layout:
+            rows.append({"method": "reference"} | reference_row(optimisation_reference(cfg)))
+        _FLOORS[key] = rows
+    return [dict(r) for r in _FLOORS[key]]
 
 
 def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str, base: str | Path | None = None,
