@@ -511,6 +511,17 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 _SECTIONS = {"scenario": ScenarioConfig, "run": RunConfig}
 
 
+def flat_keys(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested config dict as dotted keys (``run.redq.utd_ratio``): what diffs and comparisons of configs use."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out |= flat_keys(v, f"{prefix}{k}.")
+        else:
+            out[prefix + k] = v
+    return out
+
+
 def _resolve_key(key: str) -> list[str]:
     """Dotted path; a bare scenario or run field name is accepted as a shorthand."""
     parts = key.split(".")

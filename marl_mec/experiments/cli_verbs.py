@@ -245,6 +245,16 @@ def bench_redq_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def add_batch_args(p: argparse.ArgumentParser) -> None:
+    """The options of every batch of runs (``compare``, ``reproduce``): populations and superseding."""
+    p.add_argument("--population", type=int_at_least("--population", 1), default=None,
+                   help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
+                        "worker busy, at most 8; 1: none)")  # fmt: skip
+    p.add_argument("--supersede", action="store_true",
+                   help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
+                        "instead of refusing")  # fmt: skip
+
+
 def add_verbs(verbs: Any) -> None:
     tr = verbs.add_parser("train", help="train a learner; writes a run directory (TensorBoard, CSV, checkpoints)")
     add_config_args(tr)
@@ -291,12 +301,7 @@ def add_verbs(verbs: Any) -> None:
     cf.add_argument("--out", default=None, help="default runs/compare_{what}_{profile}; finished runs are reused, "
                     "interrupted ones resumed")  # fmt: skip
     cf.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel processes (default: cores)")
-    cf.add_argument("--population", type=int_at_least("--population", 1), default=None,
-                    help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
-                         "worker busy, at most 8; 1: none)")  # fmt: skip
-    cf.add_argument("--supersede", action="store_true",
-                    help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
-                         "instead of refusing")  # fmt: skip
+    add_batch_args(cf)
     cf.add_argument("--no-train", dest="train", action="store_false",
                     help="train nothing: the tables and figures of the runs finished so far (the others marked missing)")
     cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
@@ -309,11 +314,12 @@ def add_verbs(verbs: Any) -> None:
     rp = verbs.add_parser("reproduce", help="the paper's figures with their numbers (PNG, PDF, CSV, headline.md), "
                                             "resumable, on a local pool or Ray")  # fmt: skip
     rp.add_argument("what", choices=[*FIGURES, "all", "uavs"],
-                    help="a figure of the paper (SPEC.md §7), all of them, or uavs: energy against the number of "
+                    help="a figure of the paper (its Section IV), all of them, or uavs: energy against the number of "
                          "UAVs (M = 1, 2, 3, K = 30; the extension, not part of all)")  # fmt: skip
     rp.add_argument("--profile", choices=list(PAPER_PROFILES), default="smoke",
-                    help="smoke: CI plumbing in minutes; quick: the paper's grids, 4,000 steps, REDQ G = 2, 3 seeds "
-                         "(all in about an hour on 2 cores); paper: 40,000 steps, G = 20, 5 seeds (a cluster or GPU)")  # fmt: skip
+                    help="smoke (default): CI plumbing in minutes; quick: the paper's grids, 4,000 steps, REDQ G = 2, 3 "
+                         "seeds (all in about an hour on 2 cores); converged: 20,000 steps, G = 20, 5 seeds; paper: "
+                         "40,000 steps, G = 20, 5 seeds (a cluster or GPU)")  # fmt: skip
     rp.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per point")
     rp.add_argument("--out", default=None, help="default runs/reproduce_{profile}; finished runs in it are reused")
     rp.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
@@ -322,12 +328,7 @@ def add_verbs(verbs: Any) -> None:
                     help="local: a process pool, one torch thread a run; ray: Ray Tune trials (pip install "
                          "'marl-mec[sweep]')")  # fmt: skip
     rp.add_argument("--ray-address", default=None, help="backend ray: a cluster's address (default: a local Ray)")
-    rp.add_argument("--population", type=int_at_least("--population", 1), default=None,
-                    help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
-                         "worker busy, at most 8; 1: none)")  # fmt: skip
-    rp.add_argument("--supersede", action="store_true",
-                    help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
-                         "instead of refusing")  # fmt: skip
+    add_batch_args(rp)
     rp.set_defaults(func=_cmd_reproduce)
 
     pl = verbs.add_parser("plot", help="figures of a run (PNG and PDF): the evaluation curve with reference lines")

@@ -69,13 +69,13 @@ def relevant(cfg: Any) -> dict[str, Any]:
     """What decides a run's numbers: the scenario and the run settings with only its own learner's section (a
     changed default of another learner must not invalidate finished runs), less what a resume may change."""
     from marl_mec.algos.registry import ALGOS, algo_spec
-    from marl_mec.config import config_to_dict
-    from marl_mec.experiments.train import RESUMABLE_CHANGES, _flat
+    from marl_mec.config import config_to_dict, flat_keys
+    from marl_mec.experiments.train import RESUMABLE_CHANGES
 
     data = config_to_dict(cfg)
     own = algo_spec(cfg.run.algo).section
     data["run"] = {k: v for k, v in data["run"].items() if k == own or k not in {a.section for a in ALGOS.values()}}
-    return {k: v for k, v in _flat(data).items() if k not in RESUMABLE_CHANGES}
+    return {k: v for k, v in flat_keys(data).items() if k not in RESUMABLE_CHANGES}
 
 
 def settings_diff(job: Job) -> list[str] | None:

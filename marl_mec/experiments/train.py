@@ -1,9 +1,11 @@
-"""The training loop shared by the off-policy learners: collection from the batched core (``run.num_envs``
-scenarios a step), random warm-up, UTD, evaluation, logging, checkpoints, signals and resume. It asks the
-registry (``marl_mec.algos.registry``) for the learner and never names one.
+"""The training loop shared by the off-policy learners, for a solo run or a population of P same-shaped runs in
+one process: collection from the batched core (``run.num_envs`` scenarios a step per member), random warm-up,
+UTD, evaluation, logging, checkpoints, signals and resume. It asks the registry (``marl_mec.algos.registry``) for
+the learner and never names one.
 
 A run directory holds ``config.yaml`` (resolved config, package version, git revision), TensorBoard events,
-``eval.csv``, ``checkpoints/{latest,previous}.pt``, ``actor.pt`` and, when finished, ``summary.json``.
+``eval.csv``, ``checkpoints/{latest,previous}.pt`` (a population's: in its own directory, with
+``population.json``), ``actor.pt`` and, when finished, ``summary.json``.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy, BoxScaling
 from marl_mec.algos.precision import resolve_precision
 from marl_mec.algos.registry import algo_spec, hyperparameters
-from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
+from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config, flat_keys
 from marl_mec.experiments.checkpoint import (
     FORMAT,
     CheckpointError,
@@ -95,7 +97,7 @@ def population_key(cfg: Config) -> dict[str, Any]:
     (``MecCore``'s ``ROW_FIELDS``: scheme, jitter, task ranges, layout)."""
     from marl_mec.envs.core import ROW_FIELDS
 
-    flat = _flat(config_to_dict(cfg))
+    flat = flat_keys(config_to_dict(cfg))
     return {k: v for k, v in flat.items() if k != "run.seed" and k.removeprefix("scenario.") not in ROW_FIELDS}
 
 
@@ -352,8 +354,8 @@ class Trainer:
                     and theirs.run.num_envs == mine.run.num_envs and theirs.run.seed == mine.run.seed
                     and getattr(theirs.run, section) == getattr(mine.run, section))  # fmt: skip
             if not same:
-                mine_flat = _flat(config_to_dict(mine))
-                diff = [k for k, v in _flat(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
+                mine_flat = flat_keys(config_to_dict(mine))
+                diff = [k for k, v in flat_keys(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
                 diff = [k for k in diff if k not in RESUMABLE_CHANGES]
                 who = "" if self.P == 1 else f" (member {p})"
                 raise CheckpointError(f"checkpoint {path} belongs to another configuration{who} (differs in {', '.join(diff)})")
@@ -568,16 +570,6 @@ def evaluate_reference(cfg: Config, run_dir: Path) -> dict[str, Any]:
     rec.export(reference_policy_file(cfg.scenario, cfg.run.reference))
     return rec.summary({"steps": 0, "train_episodes": 0, "wall_s": time.perf_counter() - t0,
                         "threads": torch.get_num_threads(), "device": "cpu"}, rows)  # fmt: skip
-
-
-def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out |= _flat(v, f"{prefix}{k}.")
-        else:
-            out[prefix + k] = v
-    return out
 
 
 def _fmt(x: Any) -> str:
