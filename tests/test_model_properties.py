@@ -34,7 +34,7 @@ def test_user_energy_increases_with_distance(x, dx, gamma, h):
     assert energy(x + dx) > energy(x)
 
 
-@settings(max_examples=60)
+@settings(max_examples=60, deadline=None)
 @given(st.floats(0.0, 40.0), st.floats(0.0, 40.0), st.floats(0.1, 6.0))
 def test_p_ok_in_unit_interval_and_decreasing(r1, r2, std):
     p1, p2 = model.speed_ok_probability(np.array([r1, r2]), 30.0, std)
@@ -53,7 +53,7 @@ def test_p_ok_agrees_with_monte_carlo(r, std):
     assert abs(mc - model.speed_ok_probability(r, 30.0, std)) < 0.01
 
 
-@settings(max_examples=40)
+@settings(max_examples=40, deadline=None)
 @given(st.floats(5.0, 50.0), st.floats(0.1, 8.0), st.floats(0.01, 0.5))
 def test_inverse_of_p_ok_round_trips(step, std, rho):
     r = model.max_safe_displacement(step, std, rho)

@@ -136,12 +136,11 @@ def test_sigkill_then_resume_finishes(tmp_path):
 def test_sigterm_writes_checkpoint_and_exits_clearly(tmp_path):
     run = tmp_path / "term"
     args = [sys.executable, "-m", "marl_mec.cli", "train", str(SMOKE), "--run-dir", str(run), "--no-progress",
-            "--total-steps", "100000", "--set", "run.checkpoint_every=100000", "--set", "run.eval_every=100000"]
+            "--total-steps", "100000", "--set", "run.checkpoint_every=200", "--set", "run.eval_every=100000"]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline and not list(run.glob("events.out.tfevents.*")):
-        time.sleep(0.2)
-    time.sleep(2.0)
+    deadline = time.time() + 120  # an event, not a fixed sleep: the first checkpoint (training is under way)
+    while time.time() < deadline and not (run / "checkpoints" / "latest.pt").exists() and p.poll() is None:
+        time.sleep(0.05)
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 128 + signal.SIGTERM
