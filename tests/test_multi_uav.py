@@ -149,12 +149,24 @@ def test_flattening_equivalence_for_several_uavs(M):
     par.reset(seed=1)
     s_obs, _ = single.reset(seed=1)
     rng = np.random.default_rng(1)
-    idx = par.core.action_index
+    K = 4
+
+    def flat_position(agent: str, j: int) -> int:
+        """The flat joint action written out by hand: [3M trajectories | M x K CPU weights | K alpha | K gamma];
+        uav_m acts (3 trajectory, its K weights), user_k acts (gamma, alpha)."""
+        kind, i = agent.split("_")
+        i = int(i)
+        if kind == "uav":
+            return 3 * i + j if j < 3 else 3 * M + i * K + (j - 3)
+        return 3 * M + M * K + K + i if j == 0 else 3 * M + M * K + i
+
     for _ in range(10):
         actions = {a: rng.random(par.action_space(a).shape) for a in par.agents}
-        flat = np.empty(single.action_space.shape)
+        flat = np.full(single.action_space.shape, np.nan)
         for a, v in actions.items():
-            flat[idx["uav" if a.startswith("uav") else "user"][int(a.split("_")[1])]] = v
+            for j, x in enumerate(v):
+                flat[flat_position(a, j)] = x
+        assert not np.isnan(flat).any()  # every position written once
         _, rew, _, _, infos = par.step(actions)
         s_obs, s_rew, _, _, s_info = single.step(flat)
         assert rew["uav_0"] == s_rew
