@@ -1,9 +1,9 @@
-# The paper's scenario (SPEC.md §2) and the default run settings; every value spelled out.
+# The paper's scenario (docs/model.md) and the default run settings; every value spelled out.
 # Units are SI. Override any of them with `--set section.key=value`.
 
 scenario:
   num_users: 15  # K, ground users [paper]
-  num_uavs: 1  # M, UAVs (M > 1: the multi-UAV extension, SPEC.md §8) [paper]
+  num_uavs: 1  # M, UAVs (M > 1: the multi-UAV extension, docs/formulations.md#several-uavs) [paper]
   num_slots: 50  # N, slots per episode [paper]
   slot_s: 1.5  # delta, slot length (s) [paper]
   region_x_m: [0.0, 500.0]  # x range of the region (m) [paper]
@@ -47,7 +47,7 @@ scenario:
   rotor_disc_area_m2: 0.503  # G, rotor disc area (m^2) [Zeng, Xu, Zhang 2019]
   climb_power_w_per_mps: 11.46  # P2, vertical power (W/(m/s)) [after Lin et al. 2023 [decision]]
   jitter_std_m: 2.0  # eps0, jitter std per axis (m) [[decision]]
-  scheme: robust  # comparison scheme (SPEC.md §3)
+  scheme: robust  # comparison scheme (docs/model.md#schemes)
   layout_seed: 0  # seed of the fixed user layout
   randomize_layout: false  # redraw the user layout at every reset (observed)
   reward_scale: 10.0  # reward = -E_sum * penalties * scale (1/J) [[decision]]

@@ -1,4 +1,4 @@
-# The paper scenario trained with REDQ at the paper's hyperparameters (SPEC.md §6) for 40,000 steps, G = 20.
+# The paper scenario trained with REDQ at the paper's hyperparameters (docs/learners.md) for 40,000 steps, G = 20.
 # precision: auto runs bfloat16 autocast where the CPU has AVX512-BF16 or AMX (about 40 min on 2 such cores).
 scenario: {}
 run:

@@ -1,4 +1,4 @@
-"""Typed, frozen, validated configuration: the scenario (SPEC.md §2) and the run settings.
+"""Typed, frozen, validated configuration: the scenario (docs/model.md) and the run settings.
 
 One YAML file holds both, under the top-level keys ``scenario`` and ``run``. Every field carries its unit, its
 allowed range and a one-line description in its metadata, so that validation, ``marl-mec scenario show`` and the
@@ -209,10 +209,10 @@ _DEFAULT_START = ((0.0, 0.0, 150.0),)
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """The system model's parameters (SPEC.md §2), SI units, the paper's values as defaults."""
+    """The system model's parameters (docs/model.md), SI units, the paper's values as defaults."""
 
     num_users: int = param(15, unit="", lo=1, hi=1000, doc="K, ground users", source="paper")
-    num_uavs: int = param(1, unit="", lo=1, hi=8, doc="M, UAVs (M > 1: the multi-UAV extension, SPEC.md §8)", source="paper")
+    num_uavs: int = param(1, unit="", lo=1, hi=8, doc="M, UAVs (M > 1: the multi-UAV extension, docs/formulations.md#several-uavs)", source="paper")
     num_slots: int = param(50, unit="", lo=1, hi=100000, doc="N, slots per episode", source="paper")
     slot_s: float = param(1.5, unit="s", lo=0, lo_open=True, doc="delta, slot length", source="paper")
     region_x_m: tuple[float, float] = param((0.0, 500.0), unit="m", doc="x range of the region", source="paper")
@@ -270,7 +270,7 @@ class ScenarioConfig:
     rotor_disc_area_m2: float = param(0.503, unit="m^2", lo=0, doc="G, rotor disc area", source="Zeng, Xu, Zhang 2019")
     climb_power_w_per_mps: float = param(11.46, unit="W/(m/s)", lo=0, doc="P2, vertical power", source="after Lin et al. 2023 [decision]")
     jitter_std_m: float = param(2.0, unit="m", lo=0, hi=100, doc="eps0, jitter std per axis", source="[decision]")
-    scheme: str = param("robust", choices=SCHEMES, doc="comparison scheme (SPEC.md §3)")
+    scheme: str = param("robust", choices=SCHEMES, doc="comparison scheme (docs/model.md#schemes)")
     layout_seed: int = param(0, lo=0, hi=2**63 - 1, doc="seed of the fixed user layout")
     randomize_layout: bool = param(False, doc="redraw the user layout at every reset (observed)")
     reward_scale: float = param(10.0, unit="1/J", lo=0, lo_open=True, doc="reward = -E_sum * penalties * scale", source="[decision]")
@@ -339,7 +339,7 @@ class ScenarioConfig:
 # ---------------------------------------------------------------------------------------------------- run
 @dataclass(frozen=True)
 class RedqConfig:
-    """REDQ hyperparameters (SPEC.md §6): the paper's values, REDQ's defaults where the paper is silent."""
+    """REDQ hyperparameters (docs/learners.md): the paper's values, REDQ's defaults where the paper is silent."""
 
     num_critics: int = param(10, lo=2, hi=100, doc="X, ensemble size", source="paper")
     num_target_min: int = param(2, lo=1, hi=100, doc="Y, target critics in the min", source="paper")
@@ -366,7 +366,7 @@ class RedqConfig:
 
 @dataclass(frozen=True)
 class MaRedqConfig(RedqConfig):
-    """Multi-agent REDQ (SPEC.md §6): REDQ's hyperparameters with decentralised actors and one centralised critic
+    """Multi-agent REDQ (docs/learners.md): REDQ's hyperparameters with decentralised actors and one centralised critic
     ensemble on the state and the joint action."""
 
     share_user_actor: bool = param(True, doc="one user actor shared by all users, with a one-hot user index "

@@ -1,11 +1,11 @@
-"""The non-learning optimisation reference (SPEC.md §6 "Beyond the paper"): every slot, direct optimisation of the
+"""The non-learning optimisation reference (docs/learners.md): every slot, direct optimisation of the
 users' compression, the relay shares and the UAV's CPU split at the current position, and a one-step greedy flight
 within the robust speed radius. Every learner's energy is stated as a ratio to it.
 
 Per slot, with the rates fixed by the UAV's planned position (the jitter is zero-mean and unknown when acting):
 - for a CPU share F of user k and a compression ratio gamma, the relay share that finishes first balances the UAV
   and the BS branches, ``alpha* = a / (a + b)`` with ``a = C D / F`` and ``b = gamma D / r_relay + C D / F_BS``;
-  ``alpha`` and ``F`` change the user's delay only, never its energy (SPEC.md §2);
+  ``alpha`` and ``F`` change the user's delay only, never its energy (docs/model.md);
 - user energy ``e_k(gamma)`` is convex in gamma; over a grid of gamma the cheapest one meeting the deadline gives
   ``V_k(F)`` (when none meets it, the one of least delay, ranked after every feasible choice);
 - the CPU, in ``cpu_units`` equal units, goes to the users by an exact dynamic programme on ``sum_k V_k``.

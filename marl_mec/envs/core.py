@@ -6,7 +6,7 @@ own generator at reset, in a fixed order, onto per-episode "tapes"; a step only 
 batched scenarios give exactly the trajectories of B single environments seeded alike, and the schemes see
 common random numbers (a jitter level scales the same standard-normal draws).
 
-Slot order (SPEC.md §1): observe q^[n]; decide; communicate and compute at q[n] = q^[n] + dq[n]; fly
+Slot order (docs/model.md): observe q^[n]; decide; communicate and compute at q[n] = q^[n] + dq[n]; fly
 q^[n+1] = clip(q^[n] + d^[n]); draw dq[n+1] and the next tasks.
 """
 
@@ -35,7 +35,7 @@ class Decisions(NamedTuple):
 
 
 class SlotResult(NamedTuple):
-    """One simulated slot, batch first; the fields are SPEC.md §5's ``info["slot"]`` keys (plus the reward)."""
+    """One simulated slot, batch first; the fields are docs/info.md's ``info["slot"]`` keys (plus the reward)."""
 
     n: NDArray[np.int64]
     uav_planned: Array
@@ -376,7 +376,7 @@ class MecCore:
 
     # ------------------------------------------------------------------------------------------ step
     def map_decisions(self, d: Decisions, served: NDArray[np.bool_] | None = None) -> tuple[Array, Array, Array, Array]:
-        """Raw [0, 1] actions -> (planned displacement (B, M, 3), CPU Hz (B, K), alpha, gamma) (SPEC.md §3, §8).
+        """Raw [0, 1] actions -> (planned displacement (B, M, 3), CPU Hz (B, K), alpha, gamma) (docs/formulations.md).
 
         :param served: (B, K, M), user k served by UAV m (needed when M > 1): each UAV splits its own CPU over the
             users it serves by its own weights, equally when they are all zero.
@@ -440,7 +440,7 @@ class MecCore:
             served = None
             rate_up = rates[:, :K, 0]
             rate_relay = rates[:, K] * self._ones_k  # (B, K): every user relays over the one UAV-BS link
-        else:  # every user is served by the UAV with its best uplink at the actual positions (SPEC.md §8)
+        else:  # every user is served by the UAV with its best uplink at the actual positions (docs/formulations.md#several-uavs)
             assoc = np.argmax(rates[:, :K], axis=-1)
             served = assoc[..., None] == np.arange(M)  # (B, K, M)
             rate_up = np.take_along_axis(rates[:, :K], assoc[..., None], axis=-1)[..., 0]
@@ -524,7 +524,7 @@ class MecCore:
 
     # --------------------------------------------------------------------------------------- helpers
     def split_flat_actions(self, flat: Array) -> Decisions:
-        """(B, 3M + MK + 2K) in SPEC.md §3/§8's order (trajectories, each UAV's K weights, alpha, gamma) ->
+        """(B, 3M + MK + 2K) in the flat order of docs/formulations.md (trajectories, each UAV's K weights, alpha, gamma) ->
         Decisions."""
         B, K, M = flat.shape[0], self.K, self.M
         t, w = 3 * M, 3 * M + M * K
@@ -541,7 +541,7 @@ class MecCore:
         return 3 * self.M + self.M * self.K + 2 * self.K
 
     def group_action_index(self) -> dict[str, NDArray[np.int64]]:
-        """Where each agent's action components go in the flat joint action (SPEC.md §3's order).
+        """Where each agent's action components go in the flat joint action (the flat order of docs/formulations.md).
 
         ``uav``: (M, 3 + K), UAV m's (3 trajectory, its K CPU weights); ``user``: (K, 2), user k's (gamma, alpha).
         The flat order stores alpha before gamma while a user acts (gamma, alpha): this map is the one place

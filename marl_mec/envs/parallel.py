@@ -1,4 +1,4 @@
-"""PettingZoo parallel view of the simulator (SPEC.md §4): every user and every UAV is an agent."""
+"""PettingZoo parallel view of the simulator (docs/formulations.md): every user and every UAV is an agent."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ Array = NDArray[np.float64]
 
 
 def slot_info(result: SlotResult, b: int) -> dict[str, np.ndarray]:
-    """SPEC.md §5's ``info["slot"]`` for batch element ``b`` (the reward is the step's own return value)."""
+    """docs/info.md's ``info["slot"]`` for batch element ``b`` (the reward is the step's own return value)."""
     return {k: v[b] for k, v in zip(SLOT_KEYS, result, strict=False)}
 
 
@@ -104,7 +104,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         return self._observations(), {a: {} for a in self.agents}
 
     def joint_action(self, actions: dict[str, Any]) -> tuple[Array, int]:
-        """Check every agent's action and flatten them in SPEC.md §3's order; (flat action, components clipped)."""
+        """Check every agent's action and flatten them in the flat order of docs/formulations.md; (flat action, components clipped)."""
         if not self.agents:
             raise RuntimeError("the episode is over (or reset() was never called); call reset() first")
         if actions.keys() != set(self.agents):

@@ -1,4 +1,4 @@
-"""The paper's single-agent MDP (SPEC.md §3): the parallel environment with its joint action flattened."""
+"""The paper's single-agent MDP (docs/formulations.md): the parallel environment with its joint action flattened."""
 
 from __future__ import annotations
 

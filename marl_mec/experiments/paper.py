@@ -34,7 +34,7 @@ from marl_mec.experiments.jobs import (
 
 FIGURES = ("convergence", "users", "jitter", "task-size", "trajectory")
 
-# Each method is a learner trained on a scheme (SPEC.md §3): the paper's comparisons are schemes, not code.
+# Each method is a learner trained on a scheme (docs/model.md#schemes): the paper's comparisons are schemes, not code.
 METHODS: dict[str, tuple[str, str, str]] = {  # name: (algo, scheme, label)
     "redq": ("redq", "robust", "REDQ (proposed)"),
     "ppo": ("ppo", "robust", "PPO"),

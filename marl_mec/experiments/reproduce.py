@@ -1,7 +1,7 @@
 """``marl-mec reproduce``: experiments as figures with their numbers (PNG, PDF and CSV), each a resumable batch
 of runs (``marl_mec.experiments.jobs``).
 
-``uavs``: total user energy against the number of UAVs, M in {1, 2, 3} at K = 30 (SPEC.md §8), for multi-agent
+``uavs``: total user energy against the number of UAVs, M in {1, 2, 3} at K = 30 (docs/formulations.md#several-uavs), for multi-agent
 REDQ and single-agent REDQ, mean and 95% bootstrap interval over training seeds, with uniform random actions on the same
 evaluation seeds for scale.
 """

@@ -1,4 +1,4 @@
-"""The cost model of SPEC.md §1: pure, vectorised numpy functions, one place for each equation."""
+"""The cost model of docs/model.md: pure, vectorised numpy functions, one place for each equation."""
 
 from marl_mec.model.channel import elevation_sine, link_rate, logistic_fading, rician_k_factor, rician_power
 from marl_mec.model.computing import (

@@ -1,4 +1,4 @@
-"""Compression, offloading, relaying and computing: the per-user delay and energy terms of SPEC.md §1.
+"""Compression, offloading, relaying and computing: the per-user delay and energy terms of docs/model.md.
 
 Every function broadcasts over leading batch dimensions, e.g. (B, K). A zero UAV CPU share with work left to do
 gives an infinite time (never NaN); no work at all takes zero time whatever the share. Rates, the user CPU and
@@ -106,7 +106,7 @@ def task_costs(
     user_tx_power_w: float,
     uav_tx_power_w: float,
 ) -> TaskCosts:
-    """All of SPEC.md §1's per-user delay and energy terms, composed from the functions above."""
+    """All of the model's (docs/model.md) per-user delay and energy terms, composed from the functions above."""
     j = compression_density(gamma, eps)
     t_lr, e_lr = local_compression(task_bits, j, user_cpu_hz, kappa_user)
     t_off, e_off = offload(gamma, task_bits, rate_up, user_tx_power_w)

@@ -1,4 +1,4 @@
-"""The constraint penalty and the paper's reward (SPEC.md §3)."""
+"""The constraint penalty and the paper's reward (docs/formulations.md)."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def jitter_penalty(speed_ok_probability: ArrayLike, rho: float) -> Array:
 
 
 def separation_penalty(min_separation_m: ArrayLike, d_min_m: float) -> Array:
-    """P_sep = P(d_min - min_{m != m'} ||q_m - q_m'||, 0, d_min) (SPEC.md §8): 1 at d_min or more apart, rising to
+    """P_sep = P(d_min - min_{m != m'} ||q_m - q_m'||, 0, d_min) (docs/formulations.md#several-uavs): 1 at d_min or more apart, rising to
     2 - 1/e when two UAVs meet; 1 for a single UAV (its separation is infinite)."""
     return penalty(np.subtract(d_min_m, min_separation_m), 0.0, d_min_m)
 

@@ -1,0 +1,68 @@
+"""MkDocs hooks: the configuration reference is generated from the config schema (``describe_fields``: every field
+with its default, unit, allowed range and source) and the command-line reference from the parser itself, so
+neither can drift from the code."""
+
+from __future__ import annotations
+
+import argparse
+import io
+from contextlib import redirect_stdout
+from typing import Any
+
+
+def _config_reference() -> str:
+    from marl_mec.config import Config, describe_fields
+
+    cfg = Config()
+    out = []
+    for section, obj in (("scenario", cfg.scenario), ("run", cfg.run)):
+        out += [f"## `{section}`", "", "| field | default | unit | allowed | meaning [source] |", "|---|---|---|---|---|"]
+        for name, value, unit, allowed, doc in describe_fields(obj, f"{section}."):
+            cell = str(value).replace("|", "\\|")
+            out.append(f"| `{name}` | `{cell}` | {unit} | {allowed.replace('|', '/')} | {doc.replace('|', '/')} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def _learner_sections() -> str:
+    from marl_mec.algos.registry import ALGOS
+    from marl_mec.config import RunConfig, describe_fields
+
+    run = RunConfig()
+    out = []
+    for spec in ALGOS.values():
+        out += [f"### `run.{spec.section}` ({spec.name})", "", "| field | default | allowed | meaning [source] |", "|---|---|---|---|"]
+        for name, value, _unit, allowed, doc in describe_fields(getattr(run, spec.section), f"run.{spec.section}."):
+            out.append(f"| `{name}` | `{value}` | {allowed.replace('|', '/')} | {doc.replace('|', '/')} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def _cli_reference() -> str:
+    from marl_mec.cli import build_parser
+
+    parser = build_parser()
+    out: list[str] = []
+
+    def walk(p: argparse.ArgumentParser, words: list[str]) -> None:
+        buf = io.StringIO()
+        with redirect_stdout(buf):
+            p.print_help()
+        out.extend([f"## `{' '.join(words)}`", "", "```text", buf.getvalue().rstrip(), "```", ""])
+        for action in p._actions:  # argparse keeps its sub-parsers here
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, [*words, name])
+
+    walk(parser, ["marl-mec"])
+    return "\n".join(out)
+
+
+def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
+    if "<!-- config-reference -->" in markdown:
+        markdown = markdown.replace("<!-- config-reference -->", _config_reference())
+    if "<!-- learner-sections -->" in markdown:
+        markdown = markdown.replace("<!-- learner-sections -->", _learner_sections())
+    if "<!-- cli-reference -->" in markdown:
+        markdown = markdown.replace("<!-- cli-reference -->", _cli_reference())
+    return markdown

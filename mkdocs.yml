@@ -1,0 +1,42 @@
+site_name: marl-mec
+site_description: UAV-assisted mobile edge computing with data compression and UAV jitter, as single- and multi-agent RL environments and learners
+repo_name: marl-mec
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features: [navigation.sections, content.code.copy, search.highlight]
+nav:
+  - Home: index.md
+  - The model: model.md
+  - The two formulations: formulations.md
+  - Step information: info.md
+  - Learners: learners.md
+  - Populations, batches, statistics: populations.md
+  - Results: results.md
+  - Extending: extending.md
+  - Reference:
+      - Configuration: configuration.md
+      - Command line: cli.md
+      - API: api.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            show_source: false
+            docstring_style: sphinx
+            members_order: source
+            show_root_heading: true
+hooks:
+  - docs/hooks.py
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+exclude_docs: |
+  hooks.py
