@@ -55,6 +55,12 @@ def test_ordering_difference_interval_and_significance():
     assert sig.verdict(sig.ordering([], [1.0])) == "n/a"
 
 
+def test_a_side_with_one_seed_is_held_fixed():
+    o = sig.ordering([1.0], [0.0, 1.0])  # B's resampled means are 0, 0.5, 1: the difference runs from 0 to 1
+    assert o["diff"] == pytest.approx(0.5) and (o["diff_lo"], o["diff_hi"]) == (0.0, 1.0) and not o["significant"]
+    assert sig.ordering([0.0, 1.0], [1.0])["diff_lo"] == -1.0
+
+
 def test_two_seeds_a_side_are_never_significant():
     o = sig.ordering([1.0, 1.1], [2.0, 2.1])
     assert o["diff_hi"] < 0 and not o["significant"]

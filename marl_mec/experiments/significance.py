@@ -73,14 +73,21 @@ def probability_of_improvement(a: Sequence[float], b: Sequence[float]) -> float:
 
 
 def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: float) -> tuple[float, float]:
-    if a.size < 2 and b.size < 2:
+    """The percentile-bootstrap interval of ``statistic(a, b)``, the two samples resampled independently; a sample
+    of one value (or of no spread) is held fixed, since there is nothing to resample in it."""
+    fixed_a, fixed_b = a.size < 2 or np.ptp(a) == 0, b.size < 2 or np.ptp(b) == 0
+    if fixed_a and fixed_b:
         v = float(statistic(a, b))
         return v, v
-    if np.ptp(a) == 0 and np.ptp(b) == 0:  # no spread to resample
-        v = float(statistic(a, b))
-        return v, v
-    res = stats.bootstrap((a, b), statistic, confidence_level=confidence, n_resamples=RESAMPLES, method="percentile",
-                          random_state=np.random.default_rng(SEED), vectorized=False, paired=False)  # fmt: skip
+    rng = np.random.default_rng(SEED)
+    kw = {"confidence_level": confidence, "n_resamples": RESAMPLES, "method": "percentile", "random_state": rng,
+          "vectorized": False}  # fmt: skip
+    if fixed_a:
+        res = stats.bootstrap((b,), lambda v: statistic(a, v), **kw)
+    elif fixed_b:
+        res = stats.bootstrap((a,), lambda u: statistic(u, b), **kw)
+    else:
+        res = stats.bootstrap((a, b), statistic, paired=False, **kw)
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
