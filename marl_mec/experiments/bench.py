@@ -155,6 +155,8 @@ def _learner(kind: str, population: int, precision: str, num_users: int, device:
 
     core = MecCore(ScenarioConfig(num_users=num_users))
     act_dim, seeds, dev = core.action_dim, list(range(population)), torch.device(device)
+    if dev.type == "cpu":
+        torch.set_flush_denormal(True)  # as the training loop runs
     if kind == "redq":
         cfg: Any = RedqConfig(precision=precision)
         obs_dim = core.state_dim

@@ -289,6 +289,11 @@ class Trainer:
         if run.threads:
             torch.set_num_threads(run.threads)
         self.device = resolve_device(run.device)
+        if self.device.type == "cpu":
+            # Flush denormals to zero: early in training Adam's second moments and some gradients fall into the
+            # denormal range, where x86 arithmetic is many times slower (fused Adam took 2.7 ms a step instead
+            # of 0.5 here; the whole update 1.3x longer). Values below 1e-38 change nothing a learner can see.
+            torch.set_flush_denormal(True)
         self.collector = make_collector(cfg, self.cfgs)
         self.B = run.num_envs
         obs_space, act_space = self.collector.observation_space, self.collector.action_space
