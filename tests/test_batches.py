@@ -91,9 +91,12 @@ def test_a_batch_killed_with_sigkill_resumes_and_equals_the_uninterrupted_one(tm
     # Its workers were told (SIGTERM on the parent's death): they checkpoint and stop, no orphan trains on.
     wait_until(lambda: len(list((tmp_path / ".batch").glob("*.err"))) == 2)
     assert not any(finished(j) for j in jobs_in(tmp_path))
+    # A population's checkpoints under another name (another version's naming) are found by their members.
+    (pop,) = tmp_path.glob("populations/*")
+    pop.rename(pop.with_name("pop-from-an-older-version"))
     done = subprocess.run(batch_script(tmp_path), env=env(), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    assert "resuming" in done.stdout + done.stderr
+    assert "resuming" in done.stdout + done.stderr and "moved to" in done.stdout + done.stderr
     assert results(tmp_path) == uninterrupted
     assert not (tmp_path / "superseded").exists()  # nothing had to be moved aside
 

@@ -185,6 +185,31 @@ def _resumable(unit: Unit) -> Path | None:
     return latest if latest.is_file() else None
 
 
+def adopt_population(unit: Unit, root: Path) -> None:
+    """A population whose checkpoints sit under another name (``root/populations/*``, e.g. written by a version
+    that named them otherwise) but hold exactly this unit's members is moved to the unit's own directory, so that
+    it resumes instead of restarting; its checkpoint's configuration is still checked when it loads."""
+    from tqdm import tqdm
+
+    from marl_mec.experiments.train import POPULATION_FILE
+
+    if unit.population_dir is None or _resumable(unit) is not None:
+        return
+    mine = [str(Path(j.run_dir).resolve()) for j in unit.jobs]
+    for other in sorted((root / "populations").glob(f"*/{POPULATION_FILE}")):
+        try:
+            theirs = [str(Path(d).resolve()) for d in json.loads(other.read_text())["run_dirs"]]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if theirs == mine and (other.parent / "checkpoints" / "latest.pt").is_file():
+            target = Path(unit.population_dir)
+            if target.exists():
+                move_aside(target, root, time.strftime("%Y%m%d-%H%M%S"), "an empty population directory")
+            os.replace(other.parent, target)
+            tqdm.write(f"{unit.name}: its checkpoints were in {other.parent}; moved to {target} to resume")
+            return
+
+
 def run_unit(unit: Unit) -> None:
     """Train one unit: resume it from its checkpoint when it has one (from the one before, ``previous.pt``, when the
     latest is corrupt: a crash while writing), else start it (a partial run without a checkpoint was moved aside
@@ -265,6 +290,8 @@ def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs"
     pending = set(todo)
     units = [Unit(tuple(j for j in u.jobs if j in pending), u.population_dir) for u in plan(jobs, root, workers, population)]
     units = [u for u in units if u.jobs]
+    for u in units:
+        adopt_population(u, root)
     for u in units:  # a unit left half-way without a checkpoint cannot resume: its files are moved aside
         if _resumable(u) is None:
             for j in u.jobs:
