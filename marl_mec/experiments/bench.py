@@ -155,8 +155,6 @@ def _learner(kind: str, population: int, precision: str, num_users: int, device:
 
     core = MecCore(ScenarioConfig(num_users=num_users))
     act_dim, seeds, dev = core.action_dim, list(range(population)), torch.device(device)
-    if dev.type == "cpu":
-        torch.set_flush_denormal(True)  # as the training loop runs
     if kind == "redq":
         cfg: Any = RedqConfig(precision=precision)
         obs_dim = core.state_dim
@@ -196,6 +194,7 @@ def _split_worker(args: tuple[int, str, int, int, int, int, Any]) -> list[float]
 
     population, precision, threads, steps, repeats, num_users, barrier = args
     torch.set_num_threads(threads)
+    torch.set_flush_denormal(True)  # its own process: as the training loop runs
     learner, buffer = _learner("redq", population, precision, num_users, "cpu")
     learner.update(buffer)
     rates = []
@@ -225,6 +224,7 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
 
     G = 20
     steps = max(1, updates // G)
+    flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
     precisions = ("float32", "bfloat16")
     learners = {(kind, prec, P): _learner(kind, P, prec, num_users, device)
                 for kind in ("redq", "ma-redq") for prec in precisions for P in populations}  # fmt: skip
@@ -280,6 +280,8 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
                     total = float(sum(statistics.median(r) for r in rates))
                     out["splits"].setdefault(name, {}).setdefault(prec, {})[str(P)] = total
                     candidates.append((total, name, prec, str(P)))
+    if flush:
+        torch.set_flush_denormal(False)
     best = max(candidates)
     out["best"] = {"run_steps_per_s": best[0], "processes_x_threads": best[1], "precision": best[2], "population": int(best[3])}
     return out

@@ -201,13 +201,26 @@ def adopt_population(unit: Unit, root: Path) -> None:
             theirs = [str(Path(d).resolve()) for d in json.loads(other.read_text())["run_dirs"]]
         except (OSError, ValueError, KeyError, TypeError):
             continue
-        if theirs == mine and (other.parent / "checkpoints" / "latest.pt").is_file():
+        if theirs == mine and (other.parent / "checkpoints" / "latest.pt").is_file() and _same_settings(unit, other.parent):
             target = Path(unit.population_dir)
             if target.exists():
                 move_aside(target, root, time.strftime("%Y%m%d-%H%M%S"), "an empty population directory")
             os.replace(other.parent, target)
             tqdm.write(f"{unit.name}: its checkpoints were in {other.parent}; moved to {target} to resume")
             return
+
+
+def _same_settings(unit: Unit, population_dir: Path) -> bool:
+    """Whether a population's latest checkpoint was made with exactly the unit's settings, member for member."""
+    from marl_mec.config import config_from_dict
+    from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint
+    from marl_mec.experiments.train import resolve_run
+
+    try:
+        saved = [relevant(config_from_dict(c)) for c in load_checkpoint(population_dir / "checkpoints" / "latest.pt")["configs"]]
+    except (CheckpointError, ConfigError, KeyError, TypeError):
+        return False
+    return saved == [relevant(resolve_run(job_config(j))) for j in unit.jobs]
 
 
 def run_unit(unit: Unit) -> None:

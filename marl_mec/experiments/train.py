@@ -289,11 +289,6 @@ class Trainer:
         if run.threads:
             torch.set_num_threads(run.threads)
         self.device = resolve_device(run.device)
-        if self.device.type == "cpu":
-            # Flush denormals to zero: early in training Adam's second moments and some gradients fall into the
-            # denormal range, where x86 arithmetic is many times slower (fused Adam took 2.7 ms a step instead
-            # of 0.5 here; the whole update 1.3x longer). Values below 1e-38 change nothing a learner can see.
-            torch.set_flush_denormal(True)
         self.collector = make_collector(cfg, self.cfgs)
         self.B = run.num_envs
         obs_space, act_space = self.collector.observation_space, self.collector.action_space
@@ -427,6 +422,11 @@ class Trainer:
         collector, learner, buffer = self.collector, self.learner, self.buffer
         # Interrupts checkpoint and stop cleanly; Python delivers signals to the main thread only, so a run in a
         # worker thread (a Ray Tune trial) leaves them to its host.
+        # Flush denormals to zero while training on a CPU: early in training Adam's second moments and some
+        # gradients fall into the denormal range, where x86 arithmetic is many times slower (fused Adam took
+        # 2.7 ms a step instead of 0.5 here; the whole update 1.3x longer). Values below 1e-38 change nothing a
+        # learner can see. The processor flag is per thread and global to it, so it is cleared again at the end.
+        flush = self.device.type == "cpu" and torch.set_flush_denormal(True)
         in_main = threading.current_thread() is threading.main_thread()
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
         desc = None if P == 1 else f"population of {P}"
@@ -486,6 +486,8 @@ class Trainer:
                     self.checkpoint()
                 bar.update(step - before)
         finally:
+            if flush:
+                torch.set_flush_denormal(False)
             bar.close()
             for rec in recs:
                 rec.close()
