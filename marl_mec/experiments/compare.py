@@ -210,10 +210,9 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str, base: s
         lines.append(f"| {labels[a]} < {labels[b]} | {paper or '—'} | {describe(o)} | {verdict(o)} |")
     if claims:
         write_csv(where / "orderings.csv", claims)
-    steps = rows[0]["steps"]
     cfg = run_config(profile, next(iter(variants)), 0, base, comparison)
     (where / "table.md").write_text(
-        f"Profile `{profile}`: {steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
+        f"Profile `{profile}`: {cfg.run.total_steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
         f"evaluated on the same {cfg.run.eval_episodes} seeds ({cfg.run.eval_seed} + i). Intervals are 95% percentile "
         "bootstrap intervals over training seeds (the floors': Student-t over evaluation episodes); IQM where seeds "
         ">= 5; \"significant\": the interval of the difference excludes 0.\n\n" + "\n".join(lines) + "\n")  # fmt: skip
