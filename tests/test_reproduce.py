@@ -85,6 +85,14 @@ def test_ray_backend_gives_the_local_results(tmp_path):
     bad = Job(str(tmp_path / "ray" / "bad"), ("scenario.num_users=0",))
     assert run_jobs(local, workers=1, population=1) == []
     assert run_jobs([*ray, bad], backend="ray", population=1) == [bad]
+    # A population is one Ray trial, with the numbers of the same population run locally.
+    pop_local = [j._replace(run_dir=j.run_dir.replace("local", "pop_local")) for j in local]
+    pop_ray = [j._replace(run_dir=j.run_dir.replace("local", "pop_ray")) for j in local]
+    assert run_jobs(pop_local, workers=1, population=2) == [] and run_jobs(pop_ray, backend="ray", population=2) == []
+    assert (tmp_path / "pop_ray" / "populations").is_dir()
+    for a, b in zip(pop_local, pop_ray, strict=True):
+        sa, sb = (json.loads((Path(j.run_dir) / "summary.json").read_text()) for j in (a, b))
+        assert sa["population"] == 2 and sa["actor_checksum"] == sb["actor_checksum"]
     for a, b in zip(local, ray, strict=True):
         sa, sb = (json.loads((Path(j.run_dir) / "summary.json").read_text()) for j in (a, b))
         assert sa["energy_J_mean"] == sb["energy_J_mean"] and sa["actor_checksum"] == sb["actor_checksum"]
