@@ -193,6 +193,9 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str, base: s
              "deadline violations | outage | wall time / run | critic updates |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
         floor_row = r["method"] in ("random", "reference")
+        if not floor_row and r["seeds"] == 0:
+            lines.append(f"| {labels[r['method']]} | 0 (**{r['missing']} missing**) | — | — | — | — | — | — | — | — |")
+            continue
         seeds = "—" if floor_row else f"{r['seeds']}" + (f" (**{r['missing']} missing**)" if r["missing"] else "")
         ci = f"[{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}]" + (" (over episodes)" if floor_row else "")
         iqm = "—" if r["energy_J_iqm"] != r["energy_J_iqm"] else f"{r['energy_J_iqm']:.2f}"
