@@ -149,7 +149,7 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str = "sm
 # Each comparison's claimed orderings "A uses less energy than B" (with the paper's figure where it gives one).
 CLAIMS: dict[str, list[tuple[str, str, str]]] = {
     "formulations": [("ma-redq", "redq", "(the mission's question)"), ("ma-redq", "ippo", ""), ("redq", "ippo", "")],
-    "algorithms": [("redq", "ppo", "21.9% less"), ("redq", "a2c", "35.4% less"), ("ppo", "a2c", "17.3% less")],
+    "algorithms": [("redq", "ppo", "21.9% less"), ("redq", "a2c", "35.4% less"), ("ppo", "a2c", "17.3% less (implied)")],
     "utd": [("redq_g20", "redq_g10", ""), ("redq_g20", "redq_g5", ""), ("redq_g10", "redq_g5", "")],
     "precision": [("bfloat16", "float32", "")],
 }
