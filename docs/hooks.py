@@ -39,7 +39,7 @@ def _learner_sections() -> str:
 
 
 def _cli_reference() -> str:
-    from marl_mec.cli import build_parser
+    from marl_mec.cli.main import build_parser
 
     parser = build_parser()
     out: list[str] = []

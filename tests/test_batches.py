@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from marl_mec.experiments.jobs import BatchConflict, Job, finished, run_jobs
-from marl_mec.experiments.train import read_eval_csv
+from marl_mec.studies.jobs import BatchConflict, Job, finished, run_jobs
+from marl_mec.training.recorder import read_eval_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ("scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=2000", "run.eval_every=500",
@@ -32,7 +32,7 @@ def jobs_in(root: Path, seeds=(0, 1, 2), extra: tuple[str, ...] = ()) -> list[Jo
 def batch_script(root: Path) -> list[str]:
     """The batch as its own process (what a user's `marl-mec compare` is): 3 REDQ jobs on 2 workers, so one
     population of 2 and one solo run."""
-    code = (f"import sys\nfrom marl_mec.experiments.jobs import Job, run_jobs\n"
+    code = (f"import sys\nfrom marl_mec.studies.jobs import Job, run_jobs\n"
             f"jobs = [Job(*j) for j in {[tuple(j) for j in jobs_in(root)]!r}]\n"
             "sys.exit(len(run_jobs(jobs, workers=2)))\n")  # fmt: skip
     return [sys.executable, "-c", code]
@@ -52,7 +52,7 @@ def results(root: Path) -> list[tuple[str, list[dict[str, float]]]]:
 
 
 def checkpoint_steps(root: Path) -> list[int]:
-    from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint
+    from marl_mec.training.checkpoint import CheckpointError, load_checkpoint
 
     steps = []
     for path in [*root.glob("populations/*/checkpoints/latest.pt"), *root.glob("r*/checkpoints/latest.pt")]:
@@ -176,7 +176,7 @@ def test_train_refuses_a_directory_holding_a_run_of_any_learner(tmp_path, capsys
 
 def test_failed_runs_are_named_marked_missing_and_exit_non_zero(tmp_path, monkeypatch, capsys):
     from marl_mec.cli import main
-    from marl_mec.experiments import compare as cmp
+    from marl_mec.studies import compare as cmp
 
     real = cmp.run_jobs
 

@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import supersuit as ss
+import torch
 from gymnasium.wrappers import RecordEpisodeStatistics
 from gymnasium.wrappers.vector import RecordEpisodeStatistics as VectorRecordEpisodeStatistics
 from stable_baselines3 import PPO
@@ -105,3 +106,53 @@ def test_supersuit_shared_policy_ppo_on_the_parallel_env(monitor):
         assert len(model.ep_info_buffer) >= 8 * 3 and all(set(e) >= {"r", "l", "t"} for e in model.ep_info_buffer)
     else:
         assert len(model.ep_info_buffer) == 0  # nothing wrote "episode": ours never pretends to be the wrapper's
+
+
+def test_spaces_are_float32_and_the_action_box_symmetric():
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(ID)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning of either checker fails the test
+        check_env(env)
+        gym_check_env(gym.make(ID).unwrapped)
+    assert env.action_space.dtype == np.float32 and env.observation_space.dtype == np.float32
+    assert (env.action_space.low == -1).all() and (env.action_space.high == 1).all()
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    par = parallel_env(**SMALL)
+    obs, _ = par.reset(seed=0)
+    for agent in par.agents:
+        space = par.action_space(agent)
+        assert space.dtype == np.float32 and (space.low == -1).all() and (space.high == 1).all()
+        assert obs[agent].dtype == np.float32 and par.observation_space(agent).contains(obs[agent])
+    assert par.state().dtype == np.float32 and par.state_space.contains(par.state())
+
+
+def test_unknown_keyword_is_a_type_error_naming_it():
+    from marl_mec.envs import MecEnv
+
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'num_user'.*did you mean 'num_users'"):
+        MecEnv(num_user=3)
+    with pytest.raises(ValueError, match=r"scenario.num_users: 0 is out of range"):  # a bad value stays a ConfigError
+        MecEnv(num_users=0)
+
+
+def test_torchrl_gym_and_pettingzoo_wrappers():
+    """TorchRL's ``GymEnv`` on the id (it probes the constructor with ``frameskip=``, expecting a ``TypeError``)
+    and its ``PettingZooWrapper`` on the parallel env, which groups the agents by name (``uav``, ``user``)."""
+    torchrl_envs = pytest.importorskip("torchrl.envs")
+    env = torchrl_envs.GymEnv(ID, **SMALL)
+    torchrl_envs.check_env_specs(env)
+    assert env.action_spec.dtype == torch.float32 and float(env.action_spec.space.low.min()) == -1.0
+    td = env.rollout(12, break_when_any_done=False)  # through the truncation after 10 slots
+    assert td["next", "truncated"][9].all() and (td["next", "reward"] < 0).all()
+    par = torchrl_envs.PettingZooWrapper(parallel_env(**SMALL), use_mask=True)
+    torchrl_envs.check_env_specs(par)
+    td = par.rollout(10)
+    assert td["uav", "action"].shape == (10, 1, 6) and td["user", "action"].shape == (10, 3, 2)
+    assert td["next", "user", "reward"].shape == (10, 3, 1)
+

@@ -53,7 +53,7 @@ def test_gymnasium_and_sb3_check_env():
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("error")  # the checkers are silent: float32 spaces, a symmetric action box
         check_env(MecEnv(**SMALL), skip_render_check=True)
         sb3_check_env(MecEnv(**SMALL))
     e = gym.make("marl_mec/UavMec-v0", num_users=9)
@@ -174,15 +174,15 @@ def test_episode_info_at_truncation():
 def test_slot_order_and_trajectory():
     e = MecEnv(**SMALL)
     e.reset(seed=0)
-    a = np.full(e.action_space.shape, 0.5)
-    a[:3] = [1.0, 1.0, 0.5]  # full speed towards +x +y: clipped onto the ball of radius 30 m
+    a = np.zeros(e.action_space.shape)  # actions in [-1, 1]: decisions 0.5
+    a[:3] = [1.0, 1.0, 0.0]  # full speed towards +x +y: clipped onto the ball of radius 30 m
     _, _, _, _, info = e.step(a)
     s = info["slot"]
     np.testing.assert_allclose(s["uav_planned"][0], [0, 0, 150])
     np.testing.assert_allclose(s["uav_next_planned"][0], [30 / np.sqrt(2), 30 / np.sqrt(2), 150])
     assert np.linalg.norm(s["uav_actual"][0] - s["uav_planned"][0]) > 0  # jitter applied
-    back = np.zeros(e.action_space.shape)
-    back[2] = 0.5
+    back = np.full(e.action_space.shape, -1.0)
+    back[2] = 0.0
     _, _, _, _, info2 = e.step(back)  # towards -x -y: 30 m along the diagonal brings it home exactly
     np.testing.assert_allclose(info2["slot"]["uav_next_planned"][0], [0, 0, 150], atol=1e-9)
     _, _, _, _, info3 = e.step(back)  # further out is clipped by the box: the commanded displacement is zero
@@ -246,7 +246,7 @@ def test_parallel_clipping_is_counted():
     par = parallel_env(**SMALL)
     par.reset(seed=0)
     actions = {a: np.full(par.action_space(a).shape, 0.5) for a in par.agents}
-    actions["user_0"] = np.array([1.5, -0.5])
+    actions["user_0"] = np.array([1.5, -1.5])  # (gamma, alpha) outside [-1, 1]: onto decisions 1 and 0
     actions["user_1"] = np.array([1e308, -1e308])  # finite, out of the box
     actions["uav_0"][0] = 2.0
     _, _, _, _, infos = par.step(actions)
@@ -275,12 +275,12 @@ def test_single_env_bad_actions_and_clipping():
     with pytest.raises(ValueError, match=r"shape \(3,\), expected \(15,\)"):
         e.step(np.zeros(3))
     a = np.full(15, 0.5)
-    a[0], a[5] = 1.7, -0.2
+    a[0], a[5], a[6] = 1.7, -1.2, -0.2  # -0.2 is inside the [-1, 1] box
     _, _, _, _, info = e.step(a)
     assert info["clipped_actions"] == 2
     b = MecEnv(**SMALL)
     b.reset(seed=0)
-    _, _, _, _, info_b = b.step(np.clip(a, 0, 1))
+    _, _, _, _, info_b = b.step(np.clip(a, -1, 1))
     assert_tree_equal(info["slot"], info_b["slot"])
 
 

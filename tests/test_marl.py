@@ -11,7 +11,9 @@ from marl_mec.algos.registry import ALGOS, ma_actor_spec
 from marl_mec.config import ALGOS as CONFIG_ALGOS
 from marl_mec.config import ConfigError, load_config
 from marl_mec.envs import MecCore, MecEnv, parallel_env
-from marl_mec.experiments.train import read_eval_csv, train
+from marl_mec.envs.actions import to_decisions
+from marl_mec.training.recorder import read_eval_csv
+from marl_mec.training.run import train
 
 SMALL = dict(num_users=3, num_slots=10)
 
@@ -50,16 +52,16 @@ def test_batched_group_observations_equal_the_parallel_envs():
     core.reset([np.random.Generator(np.random.PCG64(5 + i)) for i in range(3)])  # what reset(seed=5 + i) draws from
     rng = np.random.default_rng(1)
     for _ in range(4):
-        uavs, users = core.observe_groups()
-        joint = core.observe("agents")
+        uavs, users = core.observe_groups()  # the envs observe the core's float64 values as float32
+        uavs, users, joint = uavs.astype(np.float32), users.astype(np.float32), core.observe("agents").astype(np.float32)
         for i, p in enumerate(pars):
             np.testing.assert_array_equal(uavs[i, 0], obs[i]["uav_0"])
             for k in range(3):
                 np.testing.assert_array_equal(users[i, k], obs[i][f"user_{k}"])
             lay = core.agent_layout()
             np.testing.assert_array_equal(joint[i, : lay["state_dim"]], p.state())
-        acts = rng.random((3, core.action_dim))
-        core.step(core.split_flat_actions(acts))
+        acts = rng.random((3, core.action_dim))  # in [0, 1]: valid actions of the envs and decisions of the core
+        core.step(core.split_flat_actions(to_decisions(acts)))
         for i, p in enumerate(pars):
             obs[i] = p.step({a: acts[i][core.action_index["uav" if a.startswith("uav") else "user"][int(a.split("_")[1])]]
                              for a in p.agents})[0]
@@ -154,7 +156,7 @@ LEARN = ["run.algo=ma-redq", "scenario.num_users=3", "run.progress=false", "run.
 def test_ma_redq_learns_and_a_frozen_critic_does_not(tmp_path):
     """K = 3: a CI-sized MA-REDQ run beats uniform random actions on the evaluation seeds by a clear margin;
     the same run with a critic learning rate of 1e-12 does not reach that threshold."""
-    from marl_mec.experiments.evaluate import random_reference
+    from marl_mec.evaluation.evaluate import random_reference
 
     cfg = load_config(None, LEARN)
     random_j = random_reference(cfg)["energy_J_mean"]
@@ -172,7 +174,7 @@ IPPO = ["run.algo=ippo", "scenario.num_users=3", "scenario.num_slots=10", "run.t
 
 def test_shared_agent_policy_sees_what_supersuit_builds():
     """The evaluator's IPPO policy pads and tags each agent's observation exactly as SuperSuit's wrappers do."""
-    from marl_mec.experiments.sb3 import SharedAgentPolicy, ippo_vec_env
+    from marl_mec.algos.sb3 import SharedAgentPolicy, ippo_vec_env
 
     cfg = load_config(None, IPPO)
     vec, concat = ippo_vec_env(cfg, copies=1)
@@ -231,8 +233,8 @@ def test_group_policy_acts_on_the_cores_batched_group_observations():
 
 
 def test_jobs_reuse_only_runs_of_the_same_settings(tmp_path):
-    from marl_mec.experiments.compare import run_overrides
-    from marl_mec.experiments.jobs import BatchConflict, Job, finished, run_jobs
+    from marl_mec.studies.compare import run_overrides
+    from marl_mec.studies.jobs import BatchConflict, Job, finished, run_jobs
 
     job = Job(str(tmp_path / "r"), tuple(run_overrides("smoke", "redq", 0)))
     run_jobs([job], workers=1)

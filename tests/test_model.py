@@ -1,4 +1,4 @@
-"""Each equation of SPEC.md §1 against a value computed by hand here, and SPEC.md's sanity figures."""
+"""Each equation of the model (docs/model.md) against a value computed by hand here, and its sanity figures."""
 
 import math
 
@@ -49,7 +49,7 @@ def test_link_rate_by_hand():
 
 @pytest.mark.parametrize("horizontal,expected", [(0.0, 17.8e6), (300.0, 8.6e6), (700.0, 2.2e6)])
 def test_sanity_uplink_rates(horizontal, expected):
-    # SPEC.md §2 states the figures to two or three digits; 2.2 is 2.15 rounded, hence 2.5% there.
+    # docs/model.md states the figures to two or three digits; 2.2 is 2.15 rounded, hence 2.5% there.
     tol = 0.025 if horizontal == 700.0 else 0.01
     assert uplink(horizontal) == pytest.approx(expected, rel=tol)
 

@@ -1,4 +1,4 @@
-"""Several UAVs (SPEC.md §8): association, per-UAV CPU split and relays, separation, agents and flattening; and
+"""Several UAVs (docs/formulations.md): association, per-UAV CPU split and relays, separation, agents and flattening; and
 M = 1 exactly the single-UAV model."""
 
 import hashlib
@@ -10,25 +10,33 @@ from pettingzoo.test import parallel_api_test
 from marl_mec import model
 from marl_mec.config import ConfigError, load_config
 from marl_mec.envs import Decisions, MecCore, MecEnv, parallel_env
+from marl_mec.envs.parallel import episode_info, slot_info
 
 
 def digest(**cfg):
-    """SHA-256 over 50 slots of observations, rewards and every slot quantity of SPEC.md §5, and the episode."""
+    """SHA-256 over 50 slots of observations, rewards and every slot quantity (docs/info.md), and the episode: the
+    model's own quantities (float64 observations, decisions in [0, 1]), as the envs produced them before they
+    moved to float32 spaces and [-1, 1] actions."""
     h = hashlib.sha256()
-    env = MecEnv(**cfg)
-    obs, _ = env.reset(seed=0)
+    par = parallel_env(**cfg)
+    par.reset(seed=0)
+    core = par.core
     rng = np.random.default_rng(0)
     for _ in range(cfg.get("num_slots", 50)):
-        obs, r, term, trunc, info = env.step(rng.random(env.action_space.shape))
-        h.update(obs.tobytes())
-        h.update(np.float64(r).tobytes())
-        for k in sorted(info["slot"]):
+        result = core.step(core.split_flat_actions(rng.random((1, core.action_dim))))
+        h.update(core.observe("state")[0].tobytes())
+        h.update(np.float64(result.reward[0]).tobytes())
+        slot = slot_info(result, 0)
+        for k in sorted(slot):
             if k not in ("penalty_separation", "min_separation_m"):  # the two keys the extension added
-                h.update(np.ascontiguousarray(info["slot"][k]).tobytes())
-    for k in sorted(info["episode_totals"]):
-        h.update(repr(info["episode_totals"][k]).encode())
-    par = parallel_env(**cfg)
-    o, _ = par.reset(seed=0)
+                h.update(np.ascontiguousarray(slot[k]).tobytes())
+    totals = episode_info(core.episode_stats(), 0) | {"clipped_actions": 0}
+    for k in sorted(totals):
+        h.update(repr(totals[k]).encode())
+    fresh = parallel_env(**cfg)
+    fresh.reset(seed=0)
+    uavs, users = fresh.core.observe_groups()
+    o = dict(zip(fresh.uav_agents, uavs[0], strict=True)) | dict(zip(fresh.user_agents, users[0], strict=True))
     for a in sorted(o):
         h.update(o[a].tobytes())
     return h.hexdigest()[:16]
@@ -71,7 +79,7 @@ def decisions(core, weights, alpha=0.5, gamma=1.0):
 
 
 def test_association_is_the_best_uplink_and_each_uav_relays_its_own_users():
-    # users 0 and 2 near UAV 0 (x = 0), user 1 near UAV 1 (x = 400); rates recomputed here from SPEC.md §1
+    # users 0 and 2 near UAV 0 (x = 0), user 1 near UAV 1 (x = 400); rates recomputed here from docs/model.md
     core = core_with([[10, 0], [390, 0], [20, 10]], [[0, 0, 150], [400, 0, 150]])
     res = core.step(decisions(core, np.ones((2, 3))))
     np.testing.assert_array_equal(res.association[0], [0, 1, 0])
@@ -198,7 +206,7 @@ def test_ma_redq_with_several_uavs_shares_one_uav_actor_and_stays_decentralised(
 
 
 def test_shared_agent_policy_matches_supersuit_with_several_uavs():
-    from marl_mec.experiments.sb3 import SharedAgentPolicy, ippo_vec_env
+    from marl_mec.algos.sb3 import SharedAgentPolicy, ippo_vec_env
 
     cfg = load_config(None, ["scenario.num_users=3", "scenario.num_uavs=2"])
     vec, concat = ippo_vec_env(cfg, copies=1)

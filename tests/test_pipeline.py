@@ -12,8 +12,9 @@ import pytest
 
 from marl_mec.cli import main
 from marl_mec.config import load_config
-from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint
-from marl_mec.experiments.train import read_eval_csv, train
+from marl_mec.training.checkpoint import CheckpointError, load_checkpoint
+from marl_mec.training.recorder import read_eval_csv
+from marl_mec.training.run import train
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.yaml"

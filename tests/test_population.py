@@ -21,7 +21,9 @@ from marl_mec.algos import REDQ, ReplayBuffer
 from marl_mec.algos.buffer import Batch
 from marl_mec.config import ConfigError, RedqConfig, ScenarioConfig, load_config
 from marl_mec.envs import MecCore
-from marl_mec.experiments.train import Trainer, read_eval_csv, train, train_population
+from marl_mec.training.loop import Trainer
+from marl_mec.training.recorder import read_eval_csv
+from marl_mec.training.run import train, train_population
 
 TINY = ["scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=300", "run.eval_every=150", "run.eval_episodes=2",
         "run.checkpoint_every=100000", "run.log_every=50", "run.progress=false", "redq.random_steps=100",
@@ -170,7 +172,7 @@ def test_train_seeds_writes_a_solo_run_directory_per_member(tmp_path):
 
 
 def _wait_for(path: Path, step: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
-    from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint
+    from marl_mec.training.checkpoint import CheckpointError, load_checkpoint
 
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -207,7 +209,7 @@ def test_a_population_killed_with_sigkill_resumes_bit_for_bit(tmp_path):
 
 
 def test_population_resume_refuses_another_configuration(tmp_path):
-    from marl_mec.experiments.checkpoint import CheckpointError
+    from marl_mec.training.checkpoint import CheckpointError
 
     cfgs = [tiny("run.seed=0"), tiny("run.seed=1")]
     train_population(cfgs, [tmp_path / "a", tmp_path / "b"], tmp_path / "pop")

@@ -34,7 +34,7 @@ def test_auto_precision_follows_the_cpu_flags(monkeypatch):
 def test_the_run_records_the_resolved_precision(tmp_path, monkeypatch):
     from test_redq import bandit_config
 
-    from marl_mec.experiments.train import train
+    from marl_mec.training.run import train
 
     for flags, expect in ((frozenset({"amx_bf16"}), "bfloat16"), (frozenset(), "float32")):
         monkeypatch.setattr(prec, "cpu_flags", lambda flags=flags: flags)
@@ -109,7 +109,7 @@ def test_cuda_update_never_synchronises_with_the_host(population):
 def test_a_tiny_cuda_run_trains_and_records_its_device(tmp_path):
     from test_redq import bandit_config
 
-    from marl_mec.experiments.train import train
+    from marl_mec.training.run import train
 
     summary = train(bandit_config(steps=300, **{"run.device": "cuda"}), tmp_path / "run")
     assert summary["device"].startswith("cuda") and np.isfinite(summary["return_mean"])

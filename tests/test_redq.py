@@ -168,7 +168,7 @@ def bandit_config(steps=1500, **extra):
 
 @pytest.mark.parametrize("precision", ["float32", "bfloat16"])
 def test_redq_learns_a_known_optimum(tmp_path, precision):
-    from marl_mec.experiments.train import train
+    from marl_mec.training.run import train
 
     summary = train(bandit_config(**{"redq.precision": precision}), tmp_path / "run")
     # uniform random actions score about -0.2; the optimum is 0
@@ -177,7 +177,7 @@ def test_redq_learns_a_known_optimum(tmp_path, precision):
 
 def test_broken_learning_is_caught(tmp_path):
     """The same check with the critic's learning rate at ~zero must fail the threshold above."""
-    from marl_mec.experiments.train import train
+    from marl_mec.training.run import train
 
     summary = train(bandit_config(**{"redq.critic_lr": 1e-12}), tmp_path / "run")
     assert summary["return_mean"] < -0.03

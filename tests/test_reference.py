@@ -100,10 +100,11 @@ def test_the_env_applies_what_the_reference_planned():
         obs, _, _, _, info = env.step(policy.act(obs))
         slot = info["slot"]
         assert np.allclose(slot["uav_planned"][0], position)
-        assert np.allclose(slot["user_energy"], plan["energy"], rtol=1e-9)
-        assert np.allclose(slot["delay"], plan["delay"], rtol=1e-9)
+        # the plan decodes the float32 observation; the env steps the exact tasks: float32's relative precision
+        assert np.allclose(slot["user_energy"], plan["energy"], rtol=1e-6)
+        assert np.allclose(slot["delay"], plan["delay"], rtol=1e-6)
         assert np.allclose(slot["gamma"], plan["gamma"]) and np.allclose(slot["alpha"], plan["alpha"])
-        assert np.allclose(slot["uav_next_planned"][0] - position, move, atol=1e-9)
+        assert np.allclose(slot["uav_next_planned"][0] - position, move, atol=1e-4)  # m: position from float32
         assert np.linalg.norm(move) <= policy.radius * (1 + 1e-9)
 
 

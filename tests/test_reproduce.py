@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from marl_mec.cli import main
-from marl_mec.experiments.jobs import Job, finished, run_jobs
+from marl_mec.studies.jobs import Job, finished, run_jobs
 
 FILES = ["convergence", "users", "energy_vs_jitter", "outage_vs_jitter", "task_size", "trajectory"]
 
@@ -67,9 +67,8 @@ def test_a_failing_run_is_reported_retried_once_and_the_others_go_on(tmp_path, c
 
 
 def test_bad_figure_and_address_without_ray_are_usage_errors(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["reproduce", "fig9", "--out", str(tmp_path)])
-    assert exc.value.code == 2
+    assert main(["reproduce", "fig9", "--out", str(tmp_path / "out")]) == 2
+    assert "'fig9' is not one of convergence" in capsys.readouterr().err and not (tmp_path / "out").exists()
     assert main(["reproduce", "users", "--ray-address", "auto", "--out", str(tmp_path)]) == 2
     assert "--ray-address" in capsys.readouterr().err
 
@@ -98,3 +97,41 @@ def test_ray_backend_gives_the_local_results(tmp_path):
         assert sa["energy_J_mean"] == sb["energy_J_mean"] and sa["actor_checksum"] == sb["actor_checksum"]
         assert sorted(p.name for p in Path(a.run_dir).iterdir() if not p.name.startswith("events")) == \
             sorted(p.name for p in Path(b.run_dir).iterdir() if not p.name.startswith("events"))
+
+
+def test_a_new_figure_is_a_yaml_file(tmp_path, capsys):
+    """A figure written as a file in a temporary directory, reproduced at smoke size from the CLI."""
+    fig = tmp_path / "outage-vs-users.yaml"
+    fig.write_text("description: outage against K\nplot: lines\nx: users\nmethods: [redq, untreated]\n"
+                   "xlabel: number of users K\npanels:\n  - {name: outage_users, title: outage vs users, y: outage_rate,"
+                   " ylabel: outage probability, reference: false}\n")
+    out = tmp_path / "rep"
+    assert main(["reproduce", str(fig), "--profile", "smoke", "--out", str(out), "--workers", "2"]) == 0
+    for suffix in (".png", ".pdf"):
+        assert (out / f"outage_users{suffix}").stat().st_size > 3000
+    rows = list(csv.DictReader((out / "outage_users.csv").open()))
+    assert {(r["method"], r["users"]) for r in rows} == {(m, k) for m in ("redq", "untreated") for k in ("3", "4")}
+    assert all(0.0 <= float(r["outage_rate"]) <= 1.0 for r in rows)
+    assert "| outage-vs-users | REDQ (proposed) | 2 |" in (out / "headline.md").read_text()
+    assert not (out / "sweep.csv").exists()  # no swept learner among its methods: no sweep
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("plot: lines\nx: users\nmethods: [redq]\npanels: [{name: a}]\ncolour: red\n", "colour: unknown key"),
+    ("plot: lines\nx: users\nmethods: [redq]\npanels: [{name: a, y: energy}]\n", "y: 'energy' is not allowed"),
+    ("plot: lines\nx: none\nmethods: [redq]\npanels: [{name: a}]\n", "x: 'none' for plot 'lines'"),
+    ("plot: lines\nx: users\nmethods: [redq, sac]\npanels: [{name: a}]\n", "method 'sac' is not one of"),
+])  # fmt: skip
+def test_a_bad_figure_file_is_a_named_error(tmp_path, capsys, text, message):
+    fig = tmp_path / "bad.yaml"
+    fig.write_text(text)
+    assert main(["reproduce", str(fig), "--out", str(tmp_path / "out")]) == 2
+    assert message in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
+def test_a_profile_file_out_of_range_is_a_named_error(tmp_path, capsys):
+    prof = tmp_path / "tiny.yaml"
+    prof.write_text("compare:\n  seeds: 0\n")
+    assert main(["compare", "formulations", "--profile", str(prof), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "compare.seeds: 0 is out of range; allowed [1, 100]" in err and not (tmp_path / "out").exists()

@@ -15,9 +15,9 @@ import torch
 from marl_mec.cli import main
 from marl_mec.config import load_config
 from marl_mec.envs import MecEnv, MecVectorEnv
-from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint, load_policy_file, to_arrays, to_tensors
-from marl_mec.experiments.env_state import EpisodeLog, env_state, restore_env
-from marl_mec.experiments.train import train
+from marl_mec.training.checkpoint import CheckpointError, load_checkpoint, load_policy_file, to_arrays, to_tensors
+from marl_mec.training.env_state import EpisodeLog, env_state, restore_env
+from marl_mec.training.run import train
 
 TINY = ["scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=1", "run.progress=false",
         "redq.random_steps=30", "redq.utd_ratio=1", "redq.batch_size=16", "redq.hidden_sizes=16",

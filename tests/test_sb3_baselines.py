@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
+from marl_mec.algos.sb3 import CoreVecEnv
 from marl_mec.config import ConfigError, load_config
 from marl_mec.envs import MecEnv
-from marl_mec.experiments.sb3 import CoreVecEnv
-from marl_mec.experiments.train import train
+from marl_mec.training.run import train
 
 SMALL = ["scenario.num_users=3", "scenario.num_slots=10", "run.threads=1", "run.progress=false"]
 
@@ -30,9 +30,9 @@ def test_core_vec_env_equals_single_envs_with_sb3_autoreset():
     assert np.allclose(obs, ref, atol=1e-6)
     rng = np.random.default_rng(0)
     for t in range(cfg.scenario.num_slots):
-        u = rng.random((B, vec.action_space.shape[0]))
-        obs, rew, done, infos = vec.step(2 * u - 1)  # SB3 acts in [-1, 1]
-        steps = [e.step(u[b]) for b, e in enumerate(singles)]
+        a = 2 * rng.random((B, vec.action_space.shape[0])) - 1  # both act in [-1, 1]
+        obs, rew, done, infos = vec.step(a)
+        steps = [e.step(a[b]) for b, e in enumerate(singles)]
         assert np.allclose(rew, [s[1] for s in steps], rtol=1e-5)
         if t < cfg.scenario.num_slots - 1:
             assert not done.any() and np.allclose(obs, [s[0] for s in steps], atol=1e-6)
@@ -49,7 +49,7 @@ def test_core_vec_env_equals_single_envs_with_sb3_autoreset():
 
 @pytest.mark.parametrize("algo", ["ppo", "a2c"])
 def test_sb3_learner_beats_random_and_its_control_does_not(tmp_path, algo):
-    from marl_mec.experiments.evaluate import random_reference
+    from marl_mec.evaluation.evaluate import random_reference
 
     base = [*SMALL, "run.total_steps=6000", "run.eval_every=3000", "run.eval_episodes=10", f"run.algo={algo}"]
     random = random_reference(load_config(None, base))["energy_J_mean"]
@@ -62,7 +62,7 @@ def test_sb3_learner_beats_random_and_its_control_does_not(tmp_path, algo):
 
 def test_sb3_run_directory_and_weights_only_policy(tmp_path, capsys):
     from marl_mec.cli import main
-    from marl_mec.experiments.checkpoint import load_weights_only
+    from marl_mec.training.checkpoint import load_weights_only
 
     run = tmp_path / "ppo"
     assert main(["train", "--algo", "ppo", "--total-steps", "400", "--no-progress", "--no-baselines", "--run-dir",

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from marl_mec.experiments import significance as sig
-from marl_mec.experiments.jobs import error_bars, over_seeds, per_seed
+from marl_mec.evaluation import significance as sig
+from marl_mec.studies.tables import error_bars, over_seeds, per_seed
 
 
 def test_bootstrap_interval_of_two_values_is_the_range_of_the_possible_means():
@@ -80,7 +80,7 @@ def test_over_seeds_rows_carry_the_statistics_and_the_missing_seeds():
 
 
 def test_headline_helpers():
-    from marl_mec.experiments.paper import _less, _slope
+    from marl_mec.studies.headline import _less, _slope
 
     assert _slope([1, 2, 3], [2, 4, 6]) == pytest.approx(2.0)
     assert _slope([1, 2, 3, 4], [2, float("nan"), 6, 8]) == pytest.approx(2.0)  # a missing point is left out

@@ -1,10 +1,14 @@
-"""What the training loop asks of a learner; the aliases the learners and the loop share."""
+"""What the training loop asks of a learner, what a learner with its own loop reports into, and the aliases the
+learners and the loop share."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import hashlib
+from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
+import gymnasium as gym
+import torch
 from torch import Tensor, nn
 
 from marl_mec.algos.buffer import ReplayBuffer
@@ -15,7 +19,7 @@ Stats = Mapping[str, Tensor]
 
 
 class Learner(Protocol):
-    """An off-policy learner on the shared loop (``marl_mec.experiments.train``): the loop collects, stores,
+    """An off-policy learner on the shared loop (``marl_mec.training.loop``): the loop collects, stores,
     evaluates, logs and checkpoints; the learner only updates.
 
     A learner holds ``population`` members (P; a solo run is 1): ``act`` maps observations [P, batch, obs_dim] to
@@ -36,3 +40,31 @@ class Learner(Protocol):
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
 
     def export(self, member: int = 0) -> dict[str, Any]: ...
+
+
+class Reporter(Protocol):
+    """The run directory a learner with its own loop (SB3's, the reference's) reports into: the training layer's
+    ``Recorder`` (``marl_mec.training.recorder``); the registry entry's ``run`` is handed a function that opens
+    it, to call once its settings are checked (a refused run leaves no files), and closes it."""
+
+    def stats(self, stats: Mapping[str, Any], step: int) -> None: ...
+
+    def episodes(self, returns: list[float], totals: list[dict[str, float]], step: int) -> None: ...
+
+    def evaluate(self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int,
+                 wall_s: float) -> dict[str, float]: ...  # fmt: skip
+
+    def export(self, policy_file: dict[str, Any]) -> None: ...
+
+    def summary(self, fields: dict[str, Any], rows: list[dict[str, float]]) -> dict[str, Any]: ...
+
+    def close(self) -> None: ...
+
+
+def params_checksum(module: nn.Module | dict[str, torch.Tensor]) -> str:
+    """SHA-256 of a module's parameters (or of a state dict): equal runs give equal checksums."""
+    h = hashlib.sha256()
+    state = module.state_dict() if isinstance(module, nn.Module) else module
+    for p in state.values():
+        h.update(p.detach().cpu().numpy().tobytes())
+    return h.hexdigest()[:16]

@@ -15,17 +15,19 @@ class Policy(Protocol):
 
 
 class BoxScaling:
-    """The affine map between the actors' [-1, 1] and a ``Box`` space's [low, high]."""
+    """The affine map between the actors' [-1, 1] and a ``Box`` space's [low, high]: the identity, exactly, on a
+    [-1, 1] box (this package's envs), so that actions pass unchanged to the env's own map onto its decisions."""
 
     def __init__(self, action_space: spaces.Box) -> None:
         self.low = action_space.low.astype(np.float64)
         self.scale = (action_space.high - action_space.low).astype(np.float64) / 2.0
+        self.identity = bool(np.all(action_space.low == -1.0) and np.all(action_space.high == 1.0))
 
     def to_env(self, a: np.ndarray) -> np.ndarray:
-        return self.low + (a + 1.0) * self.scale
+        return a if self.identity else self.low + (a + 1.0) * self.scale
 
     def from_env(self, a: np.ndarray) -> np.ndarray:
-        return (a - self.low) / self.scale - 1.0
+        return a if self.identity else (a - self.low) / self.scale - 1.0
 
 
 class ActorPolicy(BoxScaling):

@@ -46,3 +46,14 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     if precision != "auto":
         return precision
     return "bfloat16" if native_bf16(device) else "float32"
+
+
+def resolve_device(name: str) -> torch.device:
+    """``run.device`` as a torch device (``auto``: CUDA where torch sees one)."""
+    from marl_mec.config import ConfigError
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("run.device: 'cuda' was asked for but torch sees no CUDA device; use cpu or auto")
+    return torch.device(name)

@@ -3,7 +3,7 @@ subset of Y target critics, G critic updates per environment step, and automatic
 multi-agent form: the same learner with decentralised actor groups injected.
 
 The learner owns only its update (``update``); collection, evaluation, checkpoints and logging live in
-``marl_mec.experiments``. The actor (a ``JointActor`` of agent groups, one entropy weight per group) is built
+``marl_mec.training.loop``. The actor (a ``JointActor`` of agent groups, one entropy weight per group) is built
 from a plain-data spec; the single-agent learner is one group that sees the state and acts the whole action.
 The critic ensemble sees the first ``critic_obs_dim`` observation values (the state) and the flat joint action.
 """

@@ -21,13 +21,16 @@ the scenario's fixed one); it plans for one UAV.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from marl_mec import model
+from marl_mec.algos.base import Reporter
 from marl_mec.config import ConfigError, ReferenceConfig, ScenarioConfig
+from marl_mec.envs.actions import to_actions
 from marl_mec.envs.core import MecCore
 
 Array = NDArray[np.float64]
@@ -153,13 +156,13 @@ class ReferencePolicy:
         position, bits, density = self.decode(x)
         plan = self.plan_slot(position, bits, density)
         move = self.plan_move(position)
-        action = np.empty(3 * K + 3)
-        action[:3] = (move / c.max_step_m + 1.0) / 2.0  # d^ = (2a - 1) v_max delta, inside the ball already
-        action[3 : 3 + K] = plan["units"] / self.cfg.cpu_units
-        action[3 + K : 3 + 2 * K] = plan["alpha"]
+        u = np.empty(3 * K + 3)  # the model's decisions in [0, 1]
+        u[:3] = (move / c.max_step_m + 1.0) / 2.0  # d^ = (2u - 1) v_max delta, inside the ball already
+        u[3 : 3 + K] = plan["units"] / self.cfg.cpu_units
+        u[3 + K : 3 + 2 * K] = plan["alpha"]
         span = 1.0 - c.gamma_min
-        action[3 + 2 * K :] = (plan["gamma"] - c.gamma_min) / span if span > 0 else 1.0
-        return np.clip(action, 0.0, 1.0)
+        u[3 + 2 * K :] = (plan["gamma"] - c.gamma_min) / span if span > 0 else 1.0
+        return to_actions(np.clip(u, 0.0, 1.0))  # the envs' [-1, 1] actions
 
 
 def allocate(value: Array, units: int) -> NDArray[np.int64]:
@@ -189,3 +192,30 @@ def reference_policy_file(scenario: ScenarioConfig, cfg: ReferenceConfig) -> dic
 
     return {"kind": "reference", "reference": asdict(cfg), "obs_dim": MecCore(scenario).state_dim,
             "act_dim": 3 * scenario.num_users + 3}  # fmt: skip
+
+
+def run_reference(cfg: Any, open_reporter: Callable[[], Reporter], make_env: Callable[[], Any]) -> dict[str, Any]:
+    """The reference's run directory: its evaluation on the shared seeds (at step 0, nothing is trained),
+    ``summary.json`` and ``actor.pt`` (its grid sizes only)."""
+    import time
+
+    import torch
+
+    if cfg.run.env != "marl_mec":
+        raise ConfigError(f"run.env: {cfg.run.env!r}; the reference plans on the marl_mec model only (allowed: marl_mec)")
+    policy = ReferencePolicy(cfg.scenario, cfg.run.reference)
+    rows: list[dict[str, float]] = []
+    t0 = time.perf_counter()
+    rec = open_reporter()
+    try:
+        rec.evaluate(policy, make_env, rows, 0, 0.0)
+    finally:
+        rec.close()
+    rec.export(reference_policy_file(cfg.scenario, cfg.run.reference))
+    return rec.summary({"steps": 0, "train_episodes": 0, "wall_s": time.perf_counter() - t0,
+                        "threads": torch.get_num_threads(), "device": "cpu"}, rows)  # fmt: skip
+
+
+def reference_from_export(saved: dict[str, Any], env: Any) -> ReferencePolicy:
+    """The reference policy of a reference run's ``actor.pt`` (its grid sizes) for ``env``'s scenario."""
+    return ReferencePolicy(env.unwrapped.scenario, ReferenceConfig(**saved["reference"]))

@@ -1,7 +1,9 @@
-"""The learners by ``--algo`` name: their config section, the env view they learn from, and how to build them.
+"""The learners by ``--algo`` name: their config section, the env view they learn from, how each trains (built
+for the shared off-policy loop, or running its own loop into the run directory), and how its exported policy
+(``actor.pt``) is rebuilt.
 
-``run.algo``'s choices, each learner's config section (``run.<section>``) and the resume checks all come from
-here; the loops never name a learner.
+``run.algo``'s choices, each learner's config section (``run.<section>``), the resume checks, the policy files
+``evaluate`` reads and how they are rebuilt all come from here; no other module names a learner.
 """
 
 from __future__ import annotations
@@ -10,9 +12,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import gymnasium as gym
 import torch
 
-from marl_mec.algos.base import Learner
+from marl_mec.algos.base import Learner, Reporter
+from marl_mec.algos.policy import ActorPolicy, Policy
 from marl_mec.algos.redq import REDQ
 from marl_mec.config import ConfigError
 
@@ -25,12 +29,15 @@ class AlgoSpec:
     :param section: its hyperparameters live in ``run.<section>``.
     :param observation: the env view it learns from: ``"state"`` (the paper's MDP) or ``"agents"`` (the joint
         observation of every agent, for decentralised actors with a centralised critic).
-    :param kind: ``"off_policy"``: built by ``build`` and run on the shared loop; ``"sb3"``: an SB3 algorithm with
-        its own rollout loop, joined to the shared recorder and evaluator (``marl_mec.experiments.sb3``);
-        ``"planner"``: a non-learning policy, evaluated into the same run directory (``marl_mec.algos.reference``).
+    :param kind: ``"off_policy"``: built by ``build`` and run on the shared loop (resumable, populations);
+        ``"sb3"``: an SB3 algorithm with its own rollout loop (``marl_mec.algos.sb3``); ``"planner"``: a
+        non-learning policy, evaluated into the same run directory (``marl_mec.algos.reference``).
     :param build: ``(obs_dim, act_dim, hyperparameters, device, seeds, layout) -> Learner`` for off-policy learners,
         one member per seed (a population; a solo run is one seed); ``layout`` is the env's ``agent_layout()``
         (or ``None``).
+    :param run: ``(config, open_reporter, make_env) -> summary`` for a learner with its own loop: it checks its
+        settings, opens the run directory (``open_reporter() -> Reporter``), trains (or plans) and reports into
+        it, evaluating on ``make_env()``, and closes it.
     :param doc: one line for ``--help``.
     """
 
@@ -39,6 +46,7 @@ class AlgoSpec:
     observation: str
     kind: str
     build: Callable[[int, int, Any, torch.device, list[int], dict[str, Any] | None], Learner] | None
+    run: Callable[[Any, Callable[[], Reporter], Callable[[], gym.Env]], dict[str, Any]] | None
     doc: str
 
 
@@ -62,19 +70,89 @@ def _build_ma_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, s
     return REDQ(obs_dim, act_dim, cfg, device, seed=seeds, actor_spec=spec, critic_obs_dim=layout["state_dim"])
 
 
+def _run_sb3(cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env]) -> dict[str, Any]:
+    from marl_mec.algos.sb3 import train_sb3  # SB3 is imported only by the runs that use it
+
+    return train_sb3(cfg, rec, make_env)
+
+
+def _run_reference(cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env]) -> dict[str, Any]:
+    from marl_mec.algos.reference import run_reference
+
+    return run_reference(cfg, rec, make_env)
+
+
 ALGOS: dict[str, AlgoSpec] = {
     a.name: a
     for a in (
-        AlgoSpec("redq", "redq", "state", "off_policy", _build_redq, "REDQ on the paper's single-agent MDP"),
-        AlgoSpec("ma-redq", "ma_redq", "agents", "off_policy", _build_ma_redq,
+        AlgoSpec("redq", "redq", "state", "off_policy", _build_redq, None, "REDQ on the paper's single-agent MDP"),
+        AlgoSpec("ma-redq", "ma_redq", "agents", "off_policy", _build_ma_redq, None,
                  "multi-agent REDQ: UAV and user actors, one centralised critic ensemble on (state, joint action)"),
-        AlgoSpec("ippo", "ippo", "agents", "sb3", None, "SB3 PPO, one policy shared by every agent (SuperSuit)"),
-        AlgoSpec("ppo", "ppo", "state", "sb3", None, "SB3 PPO on the paper's single-agent MDP (batched-core VecEnv)"),
-        AlgoSpec("a2c", "a2c", "state", "sb3", None, "SB3 A2C on the paper's single-agent MDP (batched-core VecEnv)"),
-        AlgoSpec("reference", "reference", "state", "planner", None,
+        AlgoSpec("ippo", "ippo", "agents", "sb3", None, _run_sb3, "SB3 PPO, one policy shared by every agent (SuperSuit)"),
+        AlgoSpec("ppo", "ppo", "state", "sb3", None, _run_sb3, "SB3 PPO on the paper's single-agent MDP (batched-core VecEnv)"),
+        AlgoSpec("a2c", "a2c", "state", "sb3", None, _run_sb3, "SB3 A2C on the paper's single-agent MDP (batched-core VecEnv)"),
+        AlgoSpec("reference", "reference", "state", "planner", None, _run_reference,
                  "no learning: per-slot optimisation of compression, relay and CPU split, greedy robust flight"),
     )
 }  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------ policy files
+@dataclass(frozen=True)
+class PolicyFile:
+    """One kind of ``actor.pt`` (its ``kind`` key; ``None``: an off-policy learner's stacked actor).
+
+    :param sizes: its keys that must be positive ints.
+    :param holds: ``"actor"`` (a state dict of tensors) or ``"reference"`` (a dict of ints: grid sizes).
+    :param rebuild: ``(saved, env) -> Policy``, the acting policy for ``env`` (``ValueError`` when it does not fit).
+    """
+
+    sizes: tuple[str, ...]
+    holds: str
+    rebuild: Callable[[dict[str, Any], gym.Env], Policy]
+
+
+def _rebuild_actor(saved: dict[str, Any], env: gym.Env) -> Policy:
+    from marl_mec.algos.actors import actor_from_export
+
+    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
+        raise ValueError(f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the actor was "
+                         f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)")  # fmt: skip
+    return ActorPolicy(actor_from_export(saved), env.action_space)
+
+
+def _rebuild_sb3(saved: dict[str, Any], env: gym.Env) -> Policy:
+    from marl_mec.algos.sb3 import sb3_policy_from_export
+
+    return sb3_policy_from_export(saved, env)
+
+
+def _rebuild_shared(saved: dict[str, Any], env: gym.Env) -> Policy:
+    from marl_mec.algos.sb3 import ippo_policy_from_export
+
+    return ippo_policy_from_export(saved, env.unwrapped.agent_layout())
+
+
+def _rebuild_reference(saved: dict[str, Any], env: gym.Env) -> Policy:
+    from marl_mec.algos.reference import reference_from_export
+
+    return reference_from_export(saved, env)
+
+
+POLICY_FILES: dict[str | None, PolicyFile] = {
+    None: PolicyFile(("obs_dim", "act_dim"), "actor", _rebuild_actor),
+    "sb3_single_agent": PolicyFile(("obs_dim", "act_dim", "hidden", "layers"), "actor", _rebuild_sb3),
+    "sb3_shared_agents": PolicyFile(("obs_width", "act_width", "hidden", "layers"), "actor", _rebuild_shared),
+    "reference": PolicyFile(("obs_dim", "act_dim"), "reference", _rebuild_reference),
+}
+
+
+def policy_from_file(saved: dict[str, Any], env: gym.Env) -> Policy:
+    """The acting policy of an exported ``actor.pt`` (already loaded weights-only, its shape checked) for ``env``.
+
+    :raises ValueError: when the file's sizes do not fit the env's spaces.
+    """
+    return POLICY_FILES[saved.get("kind")].rebuild(saved, env)
 
 
 def algo_spec(name: str) -> AlgoSpec:

@@ -8,6 +8,10 @@ common random numbers (a jitter level scales the same standard-normal draws).
 
 Slot order (docs/model.md): observe q^[n]; decide; communicate and compute at q[n] = q^[n] + dq[n]; fly
 q^[n+1] = clip(q^[n] + d^[n]); draw dq[n+1] and the next tasks.
+
+Why one file of about 560 lines: the core is one state machine (its arrays, their reset, the slot's step, its
+observations and its saved state), and its invariants (the tape order, the lockstep, the slot order) must be read
+together; the equations themselves live in ``marl_mec.model``.
 """
 
 from __future__ import annotations

@@ -13,11 +13,12 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from marl_mec.config import Config, ScenarioConfig, scenario_from
-from marl_mec.envs.actions import checked_action
+from marl_mec.envs.actions import action_box, checked_action, clip_to_box, observation_box, to_decisions
 from marl_mec.envs.core import SLOT_KEYS, EpisodeStats, MecCore, SlotResult
 from marl_mec.rng import generator_from_state
 
-Array = NDArray[np.float64]
+Array = NDArray[np.float32]
+Positions = NDArray[np.float64]
 
 
 def slot_info(result: SlotResult, b: int) -> dict[str, np.ndarray]:
@@ -32,6 +33,8 @@ def episode_info(stats: EpisodeStats, b: int) -> dict[str, float]:
 
 class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
     """Users ``user_k`` act (gamma_k, alpha_k); UAVs ``uav_m`` act (3 trajectory, K CPU weights); shared reward.
+
+    Every action is in [-1, 1] and every observation in [0, 1], float32 (``envs.actions``).
 
     :param config: scenario config object, a full ``Config``, a YAML path, or ``None`` for the paper defaults.
     :param render_mode: ``"rgb_array"``, ``"human"`` or ``None``.
@@ -56,19 +59,17 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.user_agents = [f"user_{k}" for k in range(K)]
         self.possible_agents = self.uav_agents + self.user_agents
         self.agents: list[str] = []
-        self.state_space = spaces.Box(0.0, 1.0, (self.core.state_dim + 1,), np.float64)
+        self.state_space = observation_box(self.core.state_dim + 1)
         self.user_obs_dim = self.core.user_obs_dim
-        user_obs = spaces.Box(0.0, 1.0, (self.user_obs_dim,), np.float64)
-        uav_obs = spaces.Box(0.0, 1.0, (self.core.uav_obs_dim,), np.float64)
+        user_obs, uav_obs = observation_box(self.user_obs_dim), observation_box(self.core.uav_obs_dim)
         self.observation_spaces = {a: uav_obs for a in self.uav_agents} | {a: user_obs for a in self.user_agents}
-        uav_act = spaces.Box(0.0, 1.0, (3 + K,), np.float64)
-        user_act = spaces.Box(0.0, 1.0, (2,), np.float64)
+        uav_act, user_act = action_box((3 + K,)), action_box((2,))
         self.action_spaces = {a: uav_act for a in self.uav_agents} | {a: user_act for a in self.user_agents}
         self._shape_uav, self._shape_user = uav_act.shape, user_act.shape
         self.np_random: np.random.Generator | None = None
         self.np_random_seed: int | None = None
-        self._history_planned: list[Array] = []
-        self._history_actual: list[Array] = []
+        self._history_planned: list[Positions] = []
+        self._history_actual: list[Positions] = []
         self._fig: Any = None
         self._association: NDArray[np.int64] | None = None  # the last slot's, for rendering
         self.clipped_actions = 0
@@ -83,12 +84,12 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
     # ----------------------------------------------------------------------------------------- observe
     def state(self) -> Array:
         """Global state: the single-agent state plus n/N."""
-        return self.core.observe_state(with_slot=True)[0]
+        return self.core.observe_state(with_slot=True)[0].astype(np.float32)
 
     def _observations(self) -> dict[str, Array]:
         uavs, users = self.core.observe_groups()
-        obs: dict[str, Array] = dict(zip(self.uav_agents, uavs[0], strict=True))
-        obs.update(zip(self.user_agents, users[0], strict=True))
+        obs: dict[str, Array] = dict(zip(self.uav_agents, uavs[0].astype(np.float32), strict=True))
+        obs.update(zip(self.user_agents, users[0].astype(np.float32), strict=True))
         return obs
 
     # --------------------------------------------------------------------------------------- lifecycle
@@ -103,8 +104,9 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         self._history_actual = []
         return self._observations(), {a: {} for a in self.agents}
 
-    def joint_action(self, actions: dict[str, Any]) -> tuple[Array, int]:
-        """Check every agent's action and flatten them in the flat order of docs/formulations.md; (flat action, components clipped)."""
+    def joint_action(self, actions: dict[str, Any]) -> tuple[NDArray[np.float64], int]:
+        """Check every agent's action and flatten them in the flat order of docs/formulations.md: (the flat joint
+        action ``MecEnv`` takes, clipped to [-1, 1]; components clipped)."""
         if not self.agents:
             raise RuntimeError("the episode is over (or reset() was never called); call reset() first")
         if actions.keys() != set(self.agents):
@@ -125,13 +127,11 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             users = np.stack([a for a, _ in checked])
             clipped += sum(c for _, c in checked)
         else:
-            outside = int(np.count_nonzero((users < 0.0) | (users > 1.0)))
-            if outside:
-                users = np.clip(users, 0.0, 1.0)
-                clipped += outside
+            users, outside = clip_to_box(users)
+            clipped += int(outside)
         return self.core.joint_from_groups(uavs[None], users[None])[0], clipped
 
-    def _stacked_user_actions(self, actions: dict[str, Any]) -> Array | None:
+    def _stacked_user_actions(self, actions: dict[str, Any]) -> NDArray[np.float64] | None:
         """All users' actions as one (K, 2) array when every one is well formed (one check instead of K)."""
         try:
             users = np.array([actions[a] for a in self.user_agents], dtype=np.float64)
@@ -141,12 +141,12 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             return None
         return users
 
-    def step_joint(self, flat: Array, clipped: int = 0) -> tuple[SlotResult, dict[str, Any]]:
-        """Advance one slot with a checked flat joint action; returns the slot and the shared info dict."""
+    def step_joint(self, flat: NDArray[np.float64], clipped: int = 0) -> tuple[SlotResult, dict[str, Any]]:
+        """Advance one slot with a checked flat joint action (in [-1, 1]); returns the slot and the shared info dict."""
         if not self.agents:
             raise RuntimeError("the episode is over (or reset() was never called); call reset() first")
         core = self.core
-        result = core.step(core.split_flat_actions(flat[None]))
+        result = core.step(core.split_flat_actions(to_decisions(flat[None])))
         self.clipped_actions += clipped
         info: dict[str, Any] = {"slot": slot_info(result, 0), "clipped_actions": clipped}
         self._history_actual.append(result.uav_actual[0])

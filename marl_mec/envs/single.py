@@ -7,19 +7,19 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from numpy.typing import NDArray
 
 from marl_mec.config import Config, ScenarioConfig
-from marl_mec.envs.actions import checked_action
+from marl_mec.envs.actions import action_box, checked_action, observation_box
 from marl_mec.envs.parallel import MecParallelEnv
 
-Array = NDArray[np.float64]
+Array = NDArray[np.float32]
 
 
 class MecEnv(gym.Env[Array, Array]):
     """Observation: 2K+4 values in [0, 1] (plus 2K user positions with ``randomize_layout``); action: 3K+3 in
-    [0, 1] ordered [trajectory (3), CPU weights (K), alpha (K), gamma (K)].
+    [-1, 1] ordered [trajectory (3), CPU weights (K), alpha (K), gamma (K)], mapped onto the model's [0, 1]
+    decisions by ``envs.actions.to_decisions``. Spaces and observations are float32.
 
     ``observation="agents"`` observes instead the joint observation of centralised training (the state, then
     every agent's own observation; ``agent_layout()`` says where), for learners with decentralised actors.
@@ -39,13 +39,13 @@ class MecEnv(gym.Env[Array, Array]):
         self.scenario = self.parallel.scenario
         self.render_mode = render_mode
         core = self.parallel.core
-        self.observation_space = spaces.Box(0.0, 1.0, (core.observation_dim(observation),), np.float64)
+        self.observation_space = observation_box(core.observation_dim(observation))
         self.observation = observation
-        self.action_space = spaces.Box(0.0, 1.0, (core.action_dim,), np.float64)
+        self.action_space = action_box((core.action_dim,))
         self._shape = self.action_space.shape
 
     def _obs(self) -> Array:
-        return self.parallel.core.observe(self.observation)[0]
+        return self.parallel.core.observe(self.observation)[0].astype(np.float32)
 
     def agent_layout(self) -> dict[str, Any]:
         """With ``observation="agents"``: where the state and each agent group sit (``MecCore.agent_layout``)."""

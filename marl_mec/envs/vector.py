@@ -7,21 +7,23 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from marl_mec.config import Config, ScenarioConfig, scenario_from
+from marl_mec.envs.actions import action_box, clip_to_box, observation_box, to_decisions
 from marl_mec.envs.core import MecCore
 from marl_mec.rng import generator_from_state
 
-Array = NDArray[np.float64]
+Array = NDArray[np.float32]
 
 
 class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     """``num_envs`` copies of the single-agent MDP; sub-env ``i`` behaves exactly like ``MecEnv`` seeded alike.
+
+    Spaces as ``MecEnv``'s: float32 observations in [0, 1], actions in [-1, 1] (``envs.actions``).
 
     Autoreset follows Gymnasium 1.x's default, next-step mode: the step after a truncation resets the envs and
     ignores their actions. All episodes have N slots, so the sub-envs always truncate together.
@@ -41,10 +43,10 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     ) -> None:  # fmt: skip
         self.scenario = scenario_from(config, **overrides)
         self.core = MecCore(self.scenario, batch_size=num_envs, rows=rows)
-        self.single_observation_space = spaces.Box(0.0, 1.0, (self.core.observation_dim(observation),), np.float64)
+        self.single_observation_space = observation_box(self.core.observation_dim(observation))
         self.observation = observation
         self.num_envs = num_envs
-        self.single_action_space = spaces.Box(0.0, 1.0, (self.core.action_dim,), np.float64)
+        self.single_action_space = action_box((self.core.action_dim,))
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.render_mode = None
@@ -67,9 +69,12 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self.core.reset(self._rngs)
         self._needs_reset = False
-        return self.core.observe(self.observation), {}
+        return self._observe(), {}
 
-    def step(self, actions: Array) -> tuple[Array, Array, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+    def _observe(self) -> Array:
+        return self.core.observe(self.observation).astype(np.float32)
+
+    def step(self, actions: Array) -> tuple[Array, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         B = self.num_envs
         if self._needs_reset:
             if self._rngs is None:
@@ -84,18 +89,15 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
         if not finite.all():
             bad = np.flatnonzero(~finite.all(axis=1))
             raise ValueError(f"actions: NaN or inf in the actions of sub-envs {bad.tolist()[:8]}")
-        clipped = ((a < 0.0) | (a > 1.0)).sum(axis=1)
-        if clipped.any():
-            a = np.clip(a, 0.0, 1.0)
-        result = self.core.step(self.core.split_flat_actions(a))
+        a, clipped = clip_to_box(a, axis=1)
+        result = self.core.step(self.core.split_flat_actions(to_decisions(a)))
         truncated = np.full(B, self.core.truncated)
         infos: dict[str, Any] = {"slot": result._asdict(), "clipped_actions": clipped}
         if truncated.any():
             infos["episode_totals"] = self.core.episode_stats().as_info()
             infos["_episode_totals"] = truncated
             self._needs_reset = bool(truncated.all())
-        obs = self.core.observe(self.observation)
-        return obs, result.reward, np.zeros(B, dtype=bool), truncated, infos
+        return self._observe(), result.reward, np.zeros(B, dtype=bool), truncated, infos
 
     def agent_layout(self) -> dict[str, Any]:
         """With ``observation="agents"``: where the state and each agent group sit (``MecCore.agent_layout``)."""

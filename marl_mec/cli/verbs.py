@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -64,14 +63,10 @@ def holds_run(run_dir: Path) -> bool:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from marl_mec.algos.registry import algo_spec
-    from marl_mec.experiments.checkpoint import CheckpointError
-    from marl_mec.experiments.train import (
-        POPULATION_FILE,
-        TrainingInterrupted,
-        read_run_config,
-        train,
-        train_population,
-    )
+    from marl_mec.training.checkpoint import CheckpointError
+    from marl_mec.training.loop import TrainingInterrupted
+    from marl_mec.training.recorder import read_run_config
+    from marl_mec.training.run import POPULATION_FILE, train, train_population
 
     overrides = list(args.overrides)
     for flag, key in ((args.total_steps, "run.total_steps"), (args.seed, "run.seed"), (args.device, "run.device"),
@@ -137,7 +132,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def print_baselines(cfg: Any, summary: dict[str, Any], run_dir: Path) -> None:
     """The trained policy's energy beside uniform random and the optimisation reference on the same evaluation
     seeds (what the number means); also written to ``baselines.json``."""
-    from marl_mec.experiments.evaluate import optimisation_reference, random_reference
+    from marl_mec.evaluation.evaluate import optimisation_reference, random_reference
 
     rows = {cfg.run.algo: summary, "uniform random": random_reference(cfg)}
     if cfg.scenario.num_uavs == 1 and not cfg.scenario.randomize_layout and cfg.run.algo != "reference":
@@ -157,9 +152,10 @@ def print_baselines(cfg: Any, summary: dict[str, Any], run_dir: Path) -> None:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from marl_mec.algos.policy import RandomPolicy
-    from marl_mec.experiments.checkpoint import CheckpointError, load_policy_file
-    from marl_mec.experiments.evaluate import evaluate_policy, policy_from_file, summarise
-    from marl_mec.experiments.train import make_env, read_run_config
+    from marl_mec.evaluation.evaluate import evaluate_policy, policy_from_file, summarise
+    from marl_mec.training.checkpoint import CheckpointError, load_policy_file
+    from marl_mec.training.recorder import read_run_config
+    from marl_mec.training.run import make_env
 
     run_dir = Path(args.run_dir)
     cfg = read_run_config(run_dir)
@@ -195,7 +191,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from marl_mec.experiments.plots import plot_run
+    from marl_mec.studies.plots import plot_run
 
     run_dir = Path(args.run_dir)
     if not (run_dir / "eval.csv").is_file():
@@ -204,45 +200,6 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         print(path)
     return 0
 
-
-def _cmd_bench_redq(args: argparse.Namespace) -> int:
-    from marl_mec.experiments.bench import bench_redq
-
-    out = Path(args.out) if args.out else Path("reports") / "bench" / f"redq_{time.strftime('%Y%m%d-%H%M%S')}.json"
-    ensure_dir(out.parent, "--out")
-    result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, populations=args.population,
-                        device=args.device, num_users=args.num_users, splits=not args.no_splits)  # fmt: skip
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(bench_redq_table(result))
-    print(f"written to {out}", file=sys.stderr)
-    return 0
-
-
-def bench_redq_table(result: dict[str, Any]) -> str:
-    """``bench redq``'s figures as a text table: run-steps/s and critic run-updates/s per precision, threads, P."""
-    lines = [f"{result['machine']['cpu']} ({', '.join(result['machine']['flags'])}), {result['machine']['cores']} cores, "
-             f"torch {result['machine']['torch']}; G = {result['sizes']['utd']}, X = {result['sizes']['critics']}, "
-             f"batch {result['sizes']['batch']}",
-             f"{'precision':<10} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21}",
-             "(MA cost: MA-REDQ's time per step over REDQ's, same P, precision and threads)"]  # fmt: skip
-    for prec, rows in result["redq_run_steps_per_s"].items():
-        for th, row in rows.items():
-            for P, v in row.items():
-                lines.append(f"{prec:<10} {'1x' + th:<6} {P:>3} {v:17.2f} {result['ma_redq_run_steps_per_s'][prec][th][P]:8.2f} "
-                             f"{result['ma_redq_cost_ratio'][prec][th][P]:7.2f}x {result['critic_run_updates_per_s'][prec][th][P]:21.1f}")  # fmt: skip
-    for split, precs in result.get("splits", {}).items():
-        for prec, row in precs.items():
-            for P, v in row.items():
-                lines.append(f"{prec:<10} {split:<6} {P:>3} {v:17.2f}")
-    ref = ", ".join(f"{th} thread(s) {v:.1f}" for th, v in result["reference_critic_updates_per_s"].items())
-    best = result["best"]
-    lines.append(f"per-module reference (float32, one run): {ref} critic updates/s")
-    lines.append(f"best: {best['run_steps_per_s']:.2f} REDQ run-steps/s ({best['processes_x_threads']} processes x threads, "
-                 f"{best['precision']}, P = {best['population']})")  # fmt: skip
-    return "\n".join(lines)
 
 
 def add_batch_args(p: argparse.ArgumentParser) -> None:
@@ -287,16 +244,15 @@ def add_verbs(verbs: Any) -> None:
     ev.add_argument("--out", default=None, help="file stem inside the run dir")
     ev.set_defaults(func=_cmd_evaluate)
 
-    from marl_mec.experiments.compare import COMPARISONS, PROFILES
+    from marl_mec.studies import files
 
-    helps = {"formulations": "single-agent REDQ vs MA-REDQ vs IPPO", "algorithms": "REDQ vs PPO vs A2C (the paper's headline)",
-             "utd": "REDQ at G = 5, 10, 20", "precision": "REDQ in float32 vs bfloat16 autocast"}  # fmt: skip
-    cf = verbs.add_parser("compare", help="compare learners side by side: " + "; ".join(f"{k}: {v}" for k, v in helps.items()))
-    cf.add_argument("what", nargs="+", choices=list(COMPARISONS), metavar="WHAT",
-                    help="one or more of " + ", ".join(COMPARISONS) + "; several are one batch (shared runs trained once)")
-    cf.add_argument("--profile", choices=list(PROFILES), default="smoke",
-                    help="smoke (default): CI plumbing; quick: K = 15, 8,000 steps, G = 5, 3 seeds; converged: 20,000 "
-                         "steps, G = 20, 5 seeds (utd: 3); paper: 40,000 steps, G = 20, 5 seeds")  # fmt: skip
+    cf = verbs.add_parser("compare", help="compare learners side by side: " + files.describe("comparisons"))
+    cf.add_argument("what", nargs="+", metavar="WHAT",
+                    help=f"one or more of {', '.join(files.names('comparisons'))} (configs/studies/comparisons/) or "
+                         "paths to comparison files; several are one batch (shared runs trained once)")  # fmt: skip
+    cf.add_argument("--profile", default="smoke",
+                    help="a profile of configs/studies/profiles/ or a path to one (default smoke): "
+                         + files.describe("profiles"))  # fmt: skip
     cf.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per variant")
     cf.add_argument("--out", default=None, help="default runs/compare_{what}_{profile}; finished runs are reused, "
                     "interrupted ones resumed")  # fmt: skip
@@ -307,19 +263,17 @@ def add_verbs(verbs: Any) -> None:
     cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
     cf.set_defaults(func=_cmd_compare)
 
-    from marl_mec.experiments.jobs import BACKENDS
-    from marl_mec.experiments.paper import FIGURES
-    from marl_mec.experiments.paper import PROFILES as PAPER_PROFILES
+    from marl_mec.studies.jobs import BACKENDS
 
     rp = verbs.add_parser("reproduce", help="the paper's figures with their numbers (PNG, PDF, CSV, headline.md), "
                                             "resumable, on a local pool or Ray")  # fmt: skip
-    rp.add_argument("what", choices=[*FIGURES, "all", "uavs"],
-                    help="a figure of the paper (its Section IV), all of them, or uavs: energy against the number of "
-                         "UAVs (M = 1, 2, 3, K = 30; the extension, not part of all)")  # fmt: skip
-    rp.add_argument("--profile", choices=list(PAPER_PROFILES), default="smoke",
-                    help="smoke (default): CI plumbing in minutes; quick: the paper's grids, 4,000 steps, REDQ G = 2, 3 "
-                         "seeds (all in about an hour on 2 cores); converged: 20,000 steps, G = 20, 5 seeds; paper: "
-                         "40,000 steps, G = 20, 5 seeds (a cluster or GPU)")  # fmt: skip
+    rp.add_argument("what", metavar="WHAT",
+                    help=f"a figure of the paper (configs/studies/figures/: {files.describe('figures')}), a path to a "
+                         "figure file, all (every named figure), or uavs: energy against the number of UAVs (the "
+                         "extension, not part of all)")  # fmt: skip
+    rp.add_argument("--profile", default="smoke",
+                    help="a profile of configs/studies/profiles/ or a path to one (default smoke): "
+                         + files.describe("profiles"))  # fmt: skip
     rp.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per point")
     rp.add_argument("--out", default=None, help="default runs/reproduce_{profile}; finished runs in it are reused")
     rp.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
@@ -337,14 +291,19 @@ def add_verbs(verbs: Any) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from marl_mec.experiments.compare import compare
+    from marl_mec.studies import files
+    from marl_mec.studies.compare import compare
 
     what = list(dict.fromkeys(args.what))
-    out = Path(args.out or f"runs/compare_{'_'.join(what)}_{args.profile}")
+    for name in what:  # every study file is checked before anything is written
+        files.comparison(name)
+    files.section(files.profile(args.profile), "compare", args.profile)
+    stems = [files.figure_name(w) for w in what]
+    out = Path(args.out or f"runs/compare_{'_'.join(stems)}_{files.figure_name(args.profile)}")
     ensure_dir(out, "--out")
     result = compare(what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config,
                      population=args.population, supersede=args.supersede, train=args.train)  # fmt: skip
-    for name in what:
+    for name in stems:
         print((out if len(what) == 1 else out / name).joinpath("table.md").read_text())
     where = "" if len(what) == 1 else " (one folder per comparison)"
     print(f"figures and tables in {out}{where}: curves.png/.pdf, table.csv, orderings.csv, table.md", file=sys.stderr)
@@ -362,14 +321,19 @@ def _report_failed(failed: list[str]) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    out = Path(args.out or f"runs/reproduce_{args.profile}")
+    from marl_mec.studies import files
+
     if args.ray_address is not None and args.backend != "ray":
         raise ConfigError("--ray-address: only with --backend ray")
+    files.section(files.profile(args.profile), "uavs" if args.what == "uavs" else "reproduce", args.profile)
+    if args.what not in ("uavs", "all"):
+        files.figure(args.what)  # checked before anything is written
+    out = Path(args.out or f"runs/reproduce_{files.figure_name(args.profile)}")
     ensure_dir(out, "--out")
     batch = {"seeds": args.seeds, "out": out, "workers": args.workers, "backend": args.backend,
              "ray_address": args.ray_address, "population": args.population, "supersede": args.supersede}  # fmt: skip
     if args.what == "uavs":
-        from marl_mec.experiments.reproduce import reproduce_uavs
+        from marl_mec.studies.uavs import reproduce_uavs
 
         result = reproduce_uavs(args.profile, **batch)
         for r in result["rows"]:
@@ -378,7 +342,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                   f"{100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%")  # fmt: skip
         print(f"uavs.csv, uavs.png, uavs.pdf in {out}", file=sys.stderr)
         return _report_failed(result["failed"])
-    from marl_mec.experiments.paper import reproduce_paper
+    from marl_mec.studies.paper import reproduce_paper
 
     result = reproduce_paper(args.what, args.profile, **batch)
     print(result["headline"])
@@ -386,17 +350,3 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return _report_failed(result["failed"])
 
 
-def add_bench_verbs(bench_verbs: Any) -> None:
-    br = bench_verbs.add_parser("redq", help="critic run-updates/s and REDQ/MA-REDQ run-steps/s of populations, float32 "
-                                "and bfloat16, threads and processes x threads, against a per-module reference")
-    br.add_argument("--repeats", type=int_at_least("--repeats", 1), default=3)
-    br.add_argument("--updates", type=int_at_least("--updates", 1), default=100, help="critic updates per repeat")
-    br.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1, 2])
-    br.add_argument("--population", type=int_at_least("--population", 1), nargs="+", default=[1, 2, 4, 8],
-                    help="population sizes P (members trained in one process)")
-    br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
-    br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
-    br.add_argument("--no-splits", action="store_true", help="skip the processes x threads splits of the cores")
-    br.add_argument("--out", help="the JSON file (default: reports/bench/redq_<time>.json)")
-    br.add_argument("--json", action="store_true", help="print the JSON instead of the table")
-    br.set_defaults(func=_cmd_bench_redq)

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from marl_mec.experiments.train import read_eval_csv
+from marl_mec.training.recorder import read_eval_csv
 
 
 def plot_run(run_dir: str | Path) -> list[Path]:

@@ -15,8 +15,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from marl_mec.experiments.checkpoint import CheckpointError, to_arrays, to_tensors
 from marl_mec.rng import generator_from_state
+from marl_mec.training.checkpoint import CheckpointError, to_arrays, to_tensors
 
 
 class EpisodeLog:

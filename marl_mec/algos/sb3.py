@@ -13,41 +13,22 @@ env has agents x copies entries, so SB3's timesteps are agent-steps; every budge
 from __future__ import annotations
 
 import time
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import torch
-from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
+from marl_mec.algos.base import Reporter, params_checksum
+from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError
-from marl_mec.experiments.train import Recorder, make_env, params_checksum, resolve_device
-
-
-def unit_box_actions(env: Any) -> Any:
-    """The parallel env with every agent acting in [-1, 1], mapped affinely onto its [0, 1] actions.
-
-    SB3's Gaussian policies start at mean 0 with std 1 and clip to the action box; on [0, 1] half of every
-    component would sit at 0 from the start (no compression budget, no CPU weight), a policy far worse than
-    uniform random. On [-1, 1] the initial policy is centred in the box, as SB3's docs recommend.
-    """
-    from pettingzoo.utils.wrappers import BaseParallelWrapper
-
-    class UnitBoxActions(BaseParallelWrapper):  # type: ignore[misc]
-        def action_space(self, agent: str) -> spaces.Box:
-            inner = self.env.action_space(agent)
-            return spaces.Box(-1.0, 1.0, inner.shape, inner.dtype)
-
-        def step(self, actions: dict[str, Any]) -> Any:
-            return self.env.step({a: (np.asarray(v, dtype=np.float64) + 1.0) / 2.0 for a, v in actions.items()})
-
-    return UnitBoxActions(env)
+from marl_mec.envs.actions import action_box, observation_box
 
 
 class CoreVecEnv(VecEnv):  # type: ignore[misc]
     """An SB3 ``VecEnv`` over ``copies`` scenarios of the batched core (``MecVectorEnv``, the paper's state): one
-    numpy call steps them all. Actions are in [-1, 1], mapped onto the [0, 1] box (see ``unit_box_actions``).
+    numpy call steps them all, in the envs' own spaces (float32; actions in [-1, 1]).
     SB3's same-step autoreset: when the episodes end (they run in lockstep, truncated after N slots), each info
     holds ``terminal_observation``, ``TimeLimit.truncated`` (so SB3 bootstraps the value) and ``episode_totals``,
     and the returned observations are the next episodes' first.
@@ -60,33 +41,30 @@ class CoreVecEnv(VecEnv):  # type: ignore[misc]
         from marl_mec.envs import MecVectorEnv
 
         self.env = MecVectorEnv(copies, cfg.scenario, observation="state")
-        shape = self.env.single_observation_space.shape
-        super().__init__(copies, spaces.Box(0.0, 1.0, shape, np.float32),
-                         spaces.Box(-1.0, 1.0, self.env.single_action_space.shape, np.float32))  # fmt: skip
+        super().__init__(copies, self.env.single_observation_space, self.env.single_action_space)
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
         seeds = None if any(s is None for s in self._seeds) else list(self._seeds)
         obs, _ = self.env.reset(seed=seeds)
         self._reset_seeds()
-        return obs.astype(np.float32)
+        return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         assert self._actions is not None, "step_async first"
-        a = (np.clip(np.asarray(self._actions, dtype=np.float64), -1.0, 1.0) + 1.0) / 2.0
-        obs, reward, terminated, truncated, infos = self.env.step(a)
+        obs, reward, terminated, truncated, infos = self.env.step(self._actions)
         done = terminated | truncated
         out: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done.any():
             totals = infos["episode_totals"]
             for b in np.flatnonzero(done):
-                out[b] = {"terminal_observation": obs[b].astype(np.float32), "TimeLimit.truncated": bool(truncated[b]),
+                out[b] = {"terminal_observation": obs[b], "TimeLimit.truncated": bool(truncated[b]),
                           "episode_totals": {k: float(v[b]) for k, v in totals.items()}}  # fmt: skip
             obs, _ = self.env.reset()
-        return obs.astype(np.float32), reward.astype(np.float32), done, out
+        return obs, reward.astype(np.float32), done, out
 
     def close(self) -> None:
         self.env.close()
@@ -112,14 +90,14 @@ class CoreVecEnv(VecEnv):  # type: ignore[misc]
 
 
 class StatePolicy:
-    """An SB3 policy acting on the paper's state, its [-1, 1] actions mapped onto the [0, 1] box."""
+    """An SB3 policy acting on the paper's state, in the env's [-1, 1] actions."""
 
     def __init__(self, policy: Any) -> None:
         self.policy = policy
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         a, _ = self.policy.predict(np.asarray(obs, dtype=np.float32), deterministic=deterministic)
-        return (np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0) + 1.0) / 2.0
+        return np.asarray(a, dtype=np.float64)
 
 
 def sb3_policy_from_export(saved: dict[str, Any], env: Any) -> StatePolicy:
@@ -133,9 +111,7 @@ def sb3_policy_from_export(saved: dict[str, Any], env: Any) -> StatePolicy:
 def _rebuild_policy(saved: dict[str, Any], obs_dim: int, act_dim: int) -> Any:
     from stable_baselines3.common.policies import ActorCriticPolicy
 
-    obs_space = spaces.Box(0.0, 1.0, (obs_dim,), np.float32)
-    act_space = spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
-    policy = ActorCriticPolicy(obs_space, act_space, lambda _: 0.0, **_policy_kwargs(saved["hidden"], saved["layers"]))
+    policy = ActorCriticPolicy(observation_box(obs_dim), action_box((act_dim,)), lambda _: 0.0, **_policy_kwargs(saved["hidden"], saved["layers"]))
     policy.load_state_dict(saved["actor"])
     policy.set_training_mode(False)
     return policy
@@ -147,8 +123,7 @@ def ippo_vec_env(cfg: Config, copies: int) -> tuple[Any, Any]:
 
     from marl_mec.envs import MecParallelEnv
 
-    par = unit_box_actions(MecParallelEnv(cfg.scenario))
-    par = ss.agent_indicator_v0(ss.pad_action_space_v0(ss.pad_observations_v0(par)))
+    par = ss.agent_indicator_v0(ss.pad_action_space_v0(ss.pad_observations_v0(MecParallelEnv(cfg.scenario))))
     sb3_vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par), copies, num_cpus=0, base_class="stable_baselines3")
     return sb3_vec, sb3_vec.venv
 
@@ -160,8 +135,8 @@ def _policy_kwargs(hidden: int, layers: int) -> dict[str, Any]:
 class SharedAgentPolicy:
     """The shared SB3 policy acting for every agent on the joint observation (``observation="agents"``), each
     agent on its own observation padded and tagged exactly as SuperSuit does (zeros to the widest observation,
-    then a one-hot agent index); the agents' padded actions in [-1, 1] are cut to size, mapped onto [0, 1]
-    (``unit_box_actions``) and placed in the flat joint action.
+    then a one-hot agent index); the agents' padded actions in [-1, 1] are cut to size and placed in the flat
+    joint action.
 
     :param policy: an SB3 ``ActorCriticPolicy`` (its ``predict`` acts).
     :param layout: the env's ``agent_layout()``.
@@ -194,7 +169,7 @@ class SharedAgentPolicy:
         joint = joint[None] if single else joint
         B = joint.shape[0]
         acts, _ = self.policy.predict(self.agent_observations(joint), deterministic=deterministic)
-        acts = (np.clip(acts.reshape(B, self.n_agents, self.act_width), -1.0, 1.0) + 1.0) / 2.0  # as unit_box_actions
+        acts = acts.reshape(B, self.n_agents, self.act_width)
         flat = np.empty((B, self.act_dim))
         i = 0
         for g in self.layout["groups"].values():
@@ -209,9 +184,9 @@ def ippo_policy_from_export(saved: dict[str, Any], layout: dict[str, Any]) -> Sh
     return SharedAgentPolicy(_rebuild_policy(saved, saved["obs_width"], saved["act_width"]), layout)
 
 
-def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
-    """Train ``ippo``, ``ppo`` or ``a2c`` for ``run.total_steps`` environment steps, evaluating every
-    ``run.eval_every``."""
+def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Callable[[], Any]) -> dict[str, Any]:
+    """Train ``ippo``, ``ppo`` or ``a2c`` for ``run.total_steps`` environment steps into the run directory that
+    ``open_reporter`` opens, evaluating every ``run.eval_every`` on ``make_env()``."""
     from stable_baselines3 import A2C, PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.utils import set_random_seed
@@ -229,7 +204,7 @@ def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
         torch.set_num_threads(run.threads)
     device = resolve_device(run.device)
     if algo == "ippo":
-        eval_env = make_env(cfg)
+        eval_env = make_env()
         layout = eval_env.unwrapped.agent_layout()
         eval_env.close()
         stride = sum(g["n_agents"] for g in layout["groups"].values())  # SuperSuit: one entry per agent and copy
@@ -239,7 +214,7 @@ def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
         stride = 1
         vec = seeded = CoreVecEnv(cfg, hp.copies)
         as_policy = StatePolicy
-    rec = Recorder(cfg, run_dir)
+    rec = open_reporter()
     rows: list[dict[str, float]] = []
     t0 = time.perf_counter()
     state = {"episodes": 0, "next_eval": run.eval_every, "returns": np.zeros(hp.copies)}
@@ -275,7 +250,7 @@ def train_sb3(cfg: Config, run_dir: Path) -> dict[str, Any]:
 
         def evaluate(self, step: int) -> None:
             self.model.policy.set_training_mode(False)
-            rec.evaluate(as_policy(self.model.policy), lambda: make_env(cfg), rows, step, time.perf_counter() - t0)
+            rec.evaluate(as_policy(self.model.policy), make_env, rows, step, time.perf_counter() - t0)
 
     common = dict(learning_rate=hp.learning_rate, n_steps=hp.n_steps, gamma=hp.discount, gae_lambda=hp.gae_lambda,
                   ent_coef=hp.ent_coef, policy_kwargs=_policy_kwargs(hp.hidden_sizes, hp.num_hidden_layers),

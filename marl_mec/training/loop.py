@@ -1,27 +1,16 @@
 """The training loop shared by the off-policy learners, for a solo run or a population of P same-shaped runs in
 one process: collection from the batched core (``run.num_envs`` scenarios a step per member), random warm-up,
 UTD, evaluation, logging, checkpoints, signals and resume. It asks the registry (``marl_mec.algos.registry``) for
-the learner and never names one.
-
-A run directory holds ``config.yaml`` (resolved config, package version, git revision), TensorBoard events,
-``eval.csv``, ``checkpoints/{latest,previous}.pt`` (a population's: in its own directory, with
-``population.json``), ``actor.pt`` and, when finished, ``summary.json``.
-"""
+the learner and never names one."""
 
 from __future__ import annotations
 
-import csv
 import functools
-import hashlib
-import json
-import os
-import shutil
 import signal
-import subprocess
 import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -29,16 +18,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-import yaml
 
 from marl_mec import __version__
-from marl_mec.algos.base import Learner, Stats
+from marl_mec.algos.base import Learner, Stats, params_checksum
 from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy, BoxScaling
-from marl_mec.algos.precision import resolve_precision
+from marl_mec.algos.precision import resolve_device
 from marl_mec.algos.registry import algo_spec, hyperparameters
-from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config, flat_keys
-from marl_mec.experiments.checkpoint import (
+from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, flat_keys
+from marl_mec.rng import generator_from_state
+from marl_mec.training.checkpoint import (
     FORMAT,
     CheckpointError,
     load_checkpoint,
@@ -46,12 +35,9 @@ from marl_mec.experiments.checkpoint import (
     to_arrays,
     to_tensors,
 )
-from marl_mec.experiments.collect import CoreCollector, GymCollector, restore_collector
-from marl_mec.experiments.evaluate import eval_seeds, evaluate_policy, summarise
-from marl_mec.rng import generator_from_state
-
-EVAL_FIELDS = ("step", "wall_s", "return_mean", "return_ci95", "energy_J_mean", "energy_J_ci95",
-               "deadline_violation_rate_mean", "outage_rate_mean", "battery_violation_mean")  # fmt: skip
+from marl_mec.training.collect import restore_collector
+from marl_mec.training.recorder import Recorder
+from marl_mec.training.resolve import check_population, make_collector, make_env, resolve_run
 
 
 class TrainingInterrupted(Exception):
@@ -60,105 +46,6 @@ class TrainingInterrupted(Exception):
     def __init__(self, signum: int, step: int, path: Path) -> None:
         super().__init__(f"interrupted by signal {signum} at step {step}; checkpoint {path}; resume with --resume")
         self.signum, self.step, self.path = signum, step, path
-
-
-def make_env(cfg: Config, observation: str | None = None) -> gym.Env:
-    """The evaluation env: the scenario's single-agent MDP (observing what ``run.algo`` learns from, or
-    ``observation``), or any Gymnasium id."""
-    from marl_mec.envs import MecEnv  # also registers the marl_mec/* Gymnasium ids
-
-    if cfg.run.env == "marl_mec":
-        return MecEnv(cfg.scenario, observation=observation or algo_spec(cfg.run.algo).observation)
-    try:
-        return gym.make(cfg.run.env)
-    except gym.error.Error as exc:
-        raise ConfigError(f"run.env: {cfg.run.env!r} is not 'marl_mec' nor a registered Gymnasium id ({exc})") from None
-
-
-def make_collector(cfg: Config, members: Sequence[Config] | None = None) -> CoreCollector | GymCollector:
-    """The training env: ``run.num_envs`` scenarios of the batched core per member (``members``: a population's
-    configs, each member's rows carrying its own scenario values), or a Gymnasium id as a batch of one."""
-    from marl_mec.envs import MecVectorEnv
-
-    run = cfg.run
-    members = list(members or [cfg])
-    if run.env == "marl_mec":
-        rows = [m.scenario for m in members for _ in range(run.num_envs)]
-        env = MecVectorEnv(len(rows), cfg.scenario, observation=algo_spec(run.algo).observation, rows=rows)
-        return CoreCollector(env)
-    if run.num_envs != 1 or len(members) != 1:
-        raise ConfigError(f"run.env: {run.env!r} is collected one env at a time (run.num_envs {run.num_envs}, "
-                          f"{len(members)} members); populations and num_envs > 1 need run.env: marl_mec (the batched core)")  # fmt: skip
-    return GymCollector(make_env(cfg))
-
-
-def population_key(cfg: Config) -> dict[str, Any]:
-    """What members of one population share: everything but the run seed and the scenario's per-row values
-    (``MecCore``'s ``ROW_FIELDS``: scheme, jitter, task ranges, layout)."""
-    from marl_mec.envs.core import ROW_FIELDS
-
-    flat = flat_keys(config_to_dict(cfg))
-    return {k: v for k, v in flat.items() if k != "run.seed" and k.removeprefix("scenario.") not in ROW_FIELDS}
-
-
-def check_population(cfgs: Sequence[Config]) -> None:
-    """Members of one population must share ``population_key``; a ``ConfigError`` names the fields that differ."""
-    from marl_mec.envs.core import ROW_FIELDS
-
-    first = population_key(cfgs[0])
-    for i, c in enumerate(cfgs[1:], start=1):
-        diff = sorted(k for k, v in population_key(c).items() if first.get(k) != v)
-        if diff:
-            raise ConfigError(f"population: member {i} differs from member 0 in {', '.join(diff)}; members may differ "
-                              f"only in run.seed and scenario.{{{', '.join(ROW_FIELDS)}}}")  # fmt: skip
-
-
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ConfigError("run.device: 'cuda' was asked for but torch sees no CUDA device; use cpu or auto")
-    return torch.device(name)
-
-
-def resolve_run(cfg: Config) -> Config:
-    """The config with its device-dependent choices made: ``precision: auto`` of the learner sections resolved
-    for ``run.device`` (``marl_mec.algos.precision``). The run's ``config.yaml`` records this one."""
-    device = resolve_device(cfg.run.device)
-    sections = {}
-    for name in ("redq", "ma_redq"):
-        section = getattr(cfg.run, name)
-        sections[name] = replace(section, precision=resolve_precision(section.precision, device))
-    return replace(cfg, run=replace(cfg.run, **sections))
-
-
-def git_revision() -> str | None:
-    """The checkout's commit when the package runs from one (an editable install), else None."""
-    git = shutil.which("git")
-    if git is None:
-        return None
-    try:
-        out = subprocess.run([git, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,  # noqa: S603
-                             cwd=Path(__file__).resolve().parent)  # fmt: skip
-        return (out.stdout.strip() or None) if out.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def params_checksum(module: torch.nn.Module | dict[str, torch.Tensor]) -> str:
-    """SHA-256 of a module's parameters (or of a state dict): equal runs give equal checksums."""
-    h = hashlib.sha256()
-    state = module.state_dict() if isinstance(module, torch.nn.Module) else module
-    for p in state.values():
-        h.update(p.detach().cpu().numpy().tobytes())
-    return h.hexdigest()[:16]
-
-
-def hyperparameter_table(cfg: Config) -> str:
-    from marl_mec.config import describe_fields
-
-    rows = describe_fields(cfg.run, "run.") + describe_fields(cfg.scenario, "scenario.")
-    return "|parameter|value|\n|-|-|\n" + "\n".join(f"|{name}|{json.dumps(value)}|" for name, value, *_ in rows)
 
 
 @dataclass
@@ -182,76 +69,6 @@ RESUMABLE_CHANGES = {"run.total_steps", "run.device", "run.threads", "run.progre
 def crossed(before: int, after: int, every: int) -> bool:
     """Whether a multiple of ``every`` lies in (before, after]: a step of B env-steps passed a schedule point."""
     return before // every != after // every
-
-
-class Recorder:
-    """The run directory's files, for every learner and loop: ``config.yaml``, TensorBoard, ``eval.csv``,
-    ``summary.json``, and evaluation on the shared seeds.
-
-    :param cfg: the resolved configuration.
-    :param run_dir: the run directory.
-    :param purge_step: on resume, TensorBoard events after this step are dropped (they are written again).
-    """
-
-    def __init__(self, cfg: Config, run_dir: Path, purge_step: int | None = None) -> None:
-        from torch.utils.tensorboard import SummaryWriter
-
-        self.cfg, self.run_dir = cfg, run_dir
-        run_dir.mkdir(parents=True, exist_ok=True)
-        meta = {"version": __version__, "git_revision": git_revision()}
-        _atomic_write(run_dir / "config.yaml", dump_config(cfg) + yaml.safe_dump({"meta": meta}, sort_keys=False))
-        self.writer = SummaryWriter(str(run_dir), purge_step=purge_step)
-        if purge_step is None:
-            self.writer.add_text("hyperparameters", hyperparameter_table(cfg))
-
-    def stats(self, stats: Stats, step: int) -> None:
-        """Log a learner's named statistics as they come (``losses/...``, ``charts/...``)."""
-        for name, value in stats.items():
-            self.writer.add_scalar(name, float(value), step)
-
-    def episodes(self, returns: list[float], totals: list[dict[str, float]], step: int) -> None:
-        """Training episodes that ended at ``step`` (their mean when several ended together)."""
-        if not returns:
-            return
-        self.writer.add_scalar("charts/episodic_return", float(np.mean(returns)), step)
-        for key, tag in (("energy_J", "episodic_energy_J"), ("outage_rate", "outage_rate"),
-                         ("deadline_violation_rate", "deadline_violation_rate")):  # fmt: skip
-            vals = [t[key] for t in totals if key in t]
-            if vals:
-                self.writer.add_scalar(f"charts/{tag}", float(np.mean(vals)), step)
-
-    def evaluate(self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int,
-                 wall_s: float) -> dict[str, float]:  # fmt: skip
-        """Evaluate ``policy`` deterministically on seeds ``eval_seed + i``; append the row, write ``eval.csv``."""
-        summ = summarise(evaluate_policy(make_env, policy, eval_seeds(self.cfg)))
-        rows.append({"step": step, "wall_s": wall_s} | summ)
-        self.writer.add_scalar("eval/return", summ["return_mean"], step)
-        if "energy_J_mean" in summ:
-            self.writer.add_scalar("eval/energy_J", summ["energy_J_mean"], step)
-            self.writer.add_scalar("eval/outage_rate", summ["outage_rate_mean"], step)
-            self.writer.add_scalar("eval/deadline_violation_rate", summ["deadline_violation_rate_mean"], step)
-        lines = [",".join(EVAL_FIELDS)] + [",".join(_fmt(r.get(k, float("nan"))) for k in EVAL_FIELDS) for r in rows]
-        _atomic_write(self.run_dir / "eval.csv", "\n".join(lines) + "\n")
-        return summ
-
-    def export(self, policy_file: dict[str, Any]) -> None:
-        """The trained policy as weights-only data (``actor.pt``)."""
-        torch.save(policy_file | {"config": config_to_dict(self.cfg)}, self.run_dir / "actor.pt")
-
-    def summary(self, fields: dict[str, Any], rows: list[dict[str, float]]) -> dict[str, Any]:
-        """``summary.json``: the run's facts and its final evaluation."""
-        cfg = self.cfg
-        final = rows[-1] if rows else {}
-        summary = {"algo": cfg.run.algo, "env": cfg.run.env, "scheme": cfg.scenario.scheme,
-                   "num_users": cfg.scenario.num_users, "seed": cfg.run.seed, "num_envs": cfg.run.num_envs,
-                   "eval_episodes": cfg.run.eval_episodes} | fields  # fmt: skip
-        summary |= {k: v for k, v in final.items() if k not in ("step", "wall_s", "episodes")}
-        _atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-        return summary
-
-    def close(self) -> None:
-        self.writer.flush()
-        self.writer.close()
 
 
 class Trainer:
@@ -284,7 +101,7 @@ class Trainer:
         run = cfg.run
         self.spec = algo_spec(run.algo)
         if self.spec.kind != "off_policy":
-            raise ConfigError(f"run.algo: {run.algo!r} brings its own rollout loop; train it with marl_mec.experiments.train.train")
+            raise ConfigError(f"run.algo: {run.algo!r} brings its own rollout loop; train it with marl_mec.training.run.train")
         self.hp = hyperparameters(run)
         if run.threads:
             torch.set_num_threads(run.threads)
@@ -511,99 +328,3 @@ class Trainer:
 
 def _fmt_energies(values: Sequence[float]) -> str:
     return "/".join(f"{v:.3g}" for v in values)
-
-
-def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) -> dict[str, Any]:
-    """Train (or resume) a run of ``run.algo``: the shared off-policy loop, or an SB3 learner's own rollout loop
-    on the same recorder and evaluator."""
-    cfg = resolve_run(cfg)  # every kind's config.yaml records the resolved settings (jobs.finished compares them)
-    kind = algo_spec(cfg.run.algo).kind
-    if kind == "planner":
-        if resume is not None:
-            raise ConfigError(f"--resume: {cfg.run.algo} does not train; run it again (it only evaluates)")
-        return evaluate_reference(cfg, Path(run_dir))
-    if kind == "sb3":
-        from marl_mec.experiments.sb3 import train_sb3
-
-        if resume is not None:
-            raise ConfigError(f"--resume: {cfg.run.algo} runs are not resumable (SB3's rollout state is not "
-                              "checkpointed); start the run again")  # fmt: skip
-        return train_sb3(cfg, Path(run_dir))
-    trainer = Trainer(cfg, run_dir)
-    return trainer.run(Path(resume) if resume is not None else None)[0]
-
-
-POPULATION_FILE = "population.json"
-
-
-def population_dir_of(run_dirs: Sequence[str | Path], root: str | Path, settings: str = "") -> Path:
-    """Where a population of these member run directories keeps its checkpoints and ``population.json``:
-    ``root/populations/<name>``, the name a digest of the members' directories and ``settings`` (what decides their
-    numbers), so the same batch finds it again and a batch of other settings never resumes it."""
-    names = "\n".join(str(Path(d).resolve()) for d in run_dirs) + "\n" + settings
-    return Path(root) / "populations" / f"pop-{hashlib.sha256(names.encode()).hexdigest()[:10]}"
-
-
-def train_population(cfgs: Sequence[Config], run_dirs: Sequence[str | Path], population_dir: str | Path,
-                     resume: bool | str | Path = False) -> list[dict[str, Any]]:  # fmt: skip
-    """Train P same-shaped off-policy runs in one process (``Trainer``); ``population_dir`` holds the population's
-    checkpoints and ``population.json`` (its members' run directories and seeds). ``resume``: continue from its
-    latest checkpoint (``True``) or from the checkpoint file given."""
-    pop = Path(population_dir)
-    trainer = Trainer(cfgs, run_dirs, pop / "checkpoints")
-    pop.mkdir(parents=True, exist_ok=True)
-    members = {"run_dirs": [str(d) for d in trainer.run_dirs], "seeds": trainer.seeds, "algo": trainer.cfg.run.algo}
-    _atomic_write(pop / POPULATION_FILE, json.dumps(members, indent=2) + "\n")
-    if resume is True:
-        resume = pop / "checkpoints" / "latest.pt"
-    return trainer.run(Path(resume) if resume else None)
-
-
-def evaluate_reference(cfg: Config, run_dir: Path) -> dict[str, Any]:
-    """The non-learning reference's run directory: its evaluation on the shared seeds (at step 0, nothing is
-    trained), ``summary.json`` and ``actor.pt`` (its grid sizes only)."""
-    from marl_mec.algos.reference import ReferencePolicy, reference_policy_file
-
-    if cfg.run.env != "marl_mec":
-        raise ConfigError(f"run.env: {cfg.run.env!r}; the reference plans on the marl_mec model only (allowed: marl_mec)")
-    policy = ReferencePolicy(cfg.scenario, cfg.run.reference)
-    rec = Recorder(cfg, run_dir)
-    rows: list[dict[str, float]] = []
-    t0 = time.perf_counter()
-    try:
-        rec.evaluate(policy, lambda: make_env(cfg), rows, 0, 0.0)
-    finally:
-        rec.close()
-    rec.export(reference_policy_file(cfg.scenario, cfg.run.reference))
-    return rec.summary({"steps": 0, "train_episodes": 0, "wall_s": time.perf_counter() - t0,
-                        "threads": torch.get_num_threads(), "device": "cpu"}, rows)  # fmt: skip
-
-
-def _fmt(x: Any) -> str:
-    return f"{x:.10g}" if isinstance(x, float) else str(x)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def read_run_config(run_dir: str | Path) -> Config:
-    """A run directory's configuration, from its ``config.yaml``.
-
-    :raises ConfigError: when there is none or it does not validate.
-    """
-    from marl_mec.config import yaml_load
-
-    path = Path(run_dir) / "config.yaml"
-    if not path.is_file():
-        raise ConfigError(f"{run_dir}: no config.yaml; is this a run directory?")
-    data = yaml_load(path.read_text())
-    data.pop("meta", None)
-    return config_from_dict(data)
-
-
-def read_eval_csv(path: str | Path) -> list[dict[str, float]]:
-    with open(path, newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]

@@ -17,7 +17,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -29,8 +28,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
-
-import numpy as np
 
 from marl_mec.config import ConfigError
 
@@ -70,7 +67,7 @@ def relevant(cfg: Any) -> dict[str, Any]:
     changed default of another learner must not invalidate finished runs), less what a resume may change."""
     from marl_mec.algos.registry import ALGOS, algo_spec
     from marl_mec.config import config_to_dict, flat_keys
-    from marl_mec.experiments.train import RESUMABLE_CHANGES
+    from marl_mec.training.loop import RESUMABLE_CHANGES
 
     data = config_to_dict(cfg)
     own = algo_spec(cfg.run.algo).section
@@ -81,7 +78,8 @@ def relevant(cfg: Any) -> dict[str, Any]:
 def settings_diff(job: Job) -> list[str] | None:
     """The settings in which the run in ``job.run_dir`` differs from the job (``[]``: none); ``None`` when the
     directory holds no readable run configuration."""
-    from marl_mec.experiments.train import read_run_config, resolve_run
+    from marl_mec.training.recorder import read_run_config
+    from marl_mec.training.run import resolve_run
 
     d = Path(job.run_dir)
     if not (d / "config.yaml").is_file():
@@ -129,7 +127,8 @@ def plan(jobs: Sequence[Job], root: Path, workers: int, population: int | None) 
     """Units over *all* the jobs (finished or not, in job order): same-shaped off-policy jobs packed into
     populations of ``population`` (``None``: ``default_population``), the rest one job a unit."""
     from marl_mec.algos.registry import algo_spec
-    from marl_mec.experiments.train import population_dir_of, population_key
+    from marl_mec.training.resolve import population_key
+    from marl_mec.training.run import population_dir_of
 
     groups: dict[str, list[Job]] = {}
     units: list[tuple[int, Unit]] = []  # (position of the unit's first job, unit): units run in the jobs' order
@@ -191,7 +190,7 @@ def adopt_population(unit: Unit, root: Path) -> None:
     it resumes instead of restarting; its checkpoint's configuration is still checked when it loads."""
     from tqdm import tqdm
 
-    from marl_mec.experiments.train import POPULATION_FILE
+    from marl_mec.training.run import POPULATION_FILE
 
     if unit.population_dir is None or _resumable(unit) is not None:
         return
@@ -213,8 +212,8 @@ def adopt_population(unit: Unit, root: Path) -> None:
 def _same_settings(unit: Unit, population_dir: Path) -> bool:
     """Whether a population's latest checkpoint was made with exactly the unit's settings, member for member."""
     from marl_mec.config import config_from_dict
-    from marl_mec.experiments.checkpoint import CheckpointError, load_checkpoint
-    from marl_mec.experiments.train import resolve_run
+    from marl_mec.training.checkpoint import CheckpointError, load_checkpoint
+    from marl_mec.training.run import resolve_run
 
     try:
         saved = [relevant(config_from_dict(c)) for c in load_checkpoint(population_dir / "checkpoints" / "latest.pt")["configs"]]
@@ -229,8 +228,8 @@ def run_unit(unit: Unit) -> None:
     before). One torch thread."""
     import torch
 
-    from marl_mec.experiments.checkpoint import PREVIOUS, CheckpointError
-    from marl_mec.experiments.train import train, train_population
+    from marl_mec.training.checkpoint import PREVIOUS, CheckpointError
+    from marl_mec.training.run import train, train_population
 
     torch.set_num_threads(1)
     resume = _resumable(unit)
@@ -412,58 +411,3 @@ def _run_ray(units: list[Unit], address: str | None, desc: str) -> list[Job]:
             print(f"{unit.name}: failed twice under Ray ({result.error}); giving up", flush=True)
             failed.extend(unit.jobs)
     return failed
-
-
-# ------------------------------------------------------------------------------------------- results
-def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
-    """The ``summary.json`` of each run that finished (a run that failed twice is left out of the tables)."""
-    return [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs if (Path(d) / "summary.json").is_file()]
-
-
-def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> dict[str, Any]:
-    """One method's runs (one per training seed): final energy with its mean, 95% bootstrap interval and IQM over
-    the seeds (``marl_mec.experiments.significance``), outage with its interval, the mean violation rates and wall
-    time. ``expected``: the seeds asked for; ``missing`` counts those that failed."""
-    from marl_mec.experiments.significance import point
-
-    e = point([s["energy_J_mean"] for s in runs])
-    o = point([s["outage_rate_mean"] for s in runs])
-    mean = lambda key: float(np.mean([s[key] for s in runs])) if runs else math.nan  # noqa: E731
-    return {"seeds": e["seeds"], "missing": max(0, (expected or len(runs)) - len(runs)),
-            "energy_J_mean": e["mean"], "energy_J_ci_lo": e["ci_lo"], "energy_J_ci_hi": e["ci_hi"], "energy_J_iqm": e["iqm"],
-            "energy_J_per_seed": " ".join(f"{s['energy_J_mean']:.4f}" for s in runs),
-            "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": o["mean"],
-            "outage_rate_ci_lo": o["ci_lo"], "outage_rate_ci_hi": o["ci_hi"], "return_mean": mean("return_mean"),
-            "wall_s_mean": mean("wall_s"), "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
-            "steps": runs[0]["steps"] if runs else 0}  # fmt: skip
-
-
-def per_seed(row: dict[str, Any]) -> list[float]:
-    """The per-seed final energies a row of ``over_seeds`` was made from."""
-    return [float(v) for v in str(row.get("energy_J_per_seed", "")).split()]
-
-
-def reference_row(summary: dict[str, float]) -> dict[str, Any]:
-    """A non-learning policy's evaluation (``evaluate.summarise``) in the same columns; its interval (Student-t)
-    is over the evaluation episodes, not over training seeds."""
-    e, h = summary["energy_J_mean"], summary["energy_J_ci95"]
-    o, oh = summary["outage_rate_mean"], summary["outage_rate_ci95"]
-    return {"seeds": 1, "missing": 0, "energy_J_mean": e, "energy_J_ci_lo": e - h, "energy_J_ci_hi": e + h,
-            "energy_J_iqm": math.nan, "energy_J_per_seed": f"{e:.4f}",
-            "deadline_violation_rate": summary["deadline_violation_rate_mean"], "outage_rate": o,
-            "outage_rate_ci_lo": o - oh, "outage_rate_ci_hi": o + oh, "return_mean": summary["return_mean"],
-            "wall_s_mean": 0.0, "critic_updates": 0, "steps": 0}  # fmt: skip
-
-
-def error_bars(rows: Sequence[dict[str, Any]], key: str = "energy_J") -> list[list[float]]:
-    """matplotlib's asymmetric ``yerr`` of the rows' intervals, [[below], [above]]."""
-    mean = [r[f"{key}_mean" if f"{key}_mean" in r else key] for r in rows]
-    return [[m - r[f"{key}_ci_lo"] for m, r in zip(mean, rows, strict=True)],
-            [r[f"{key}_ci_hi"] - m for m, r in zip(mean, rows, strict=True)]]  # fmt: skip
-
-
-def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)

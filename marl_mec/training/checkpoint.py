@@ -72,15 +72,6 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     return payload
 
 
-# The kinds of ``actor.pt`` (its ``kind`` key; None: an off-policy actor): their size keys and what holds the policy.
-POLICY_KINDS: dict[str | None, tuple[tuple[str, ...], str]] = {
-    None: (("obs_dim", "act_dim"), "actor"),
-    "sb3_shared_agents": (("obs_width", "act_width", "hidden", "layers"), "actor"),
-    "sb3_single_agent": (("obs_dim", "act_dim", "hidden", "layers"), "actor"),
-    "reference": (("obs_dim", "act_dim"), "reference"),
-}
-
-
 def load_policy_file(path: str | Path) -> dict[str, Any]:
     """A run's exported policy (``actor.pt``): ``{"actor": state dict, "obs_dim": int, "act_dim": int, ...}``.
 
@@ -89,11 +80,14 @@ def load_policy_file(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{str(path)!r} does not exist (the run has not finished; resume it first)")
+    from marl_mec.algos.registry import POLICY_FILES  # the kinds of actor.pt and what each holds
+
     saved = load_weights_only(path, path)
     kind = saved.get("kind") if isinstance(saved, dict) else None
-    sizes, weights = POLICY_KINDS.get(kind, POLICY_KINDS[None])
+    spec = POLICY_FILES.get(kind, POLICY_FILES[None])
+    sizes, weights = spec.sizes, spec.holds
     ok = (
-        isinstance(saved, dict) and kind in POLICY_KINDS
+        isinstance(saved, dict) and kind in POLICY_FILES
         and all(isinstance(saved.get(k), int) and saved[k] > 0 for k in sizes)
         and (weights != "actor" or (isinstance(saved.get("actor"), dict)
                                     and all(isinstance(v, torch.Tensor) for v in saved["actor"].values())))

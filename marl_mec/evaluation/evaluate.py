@@ -67,30 +67,14 @@ def summarise(rows: Sequence[dict[str, float]]) -> dict[str, float]:
 
 
 def policy_from_file(saved: dict[str, Any], env: gym.Env) -> Policy:
-    """The acting policy of an exported ``actor.pt`` (already loaded weights-only) for ``env``.
+    """The acting policy of an exported ``actor.pt`` (already loaded weights-only) for ``env``: the registry's
+    rebuild for the file's kind (``marl_mec.algos.registry.POLICY_FILES``).
 
     :raises ValueError: when the file's sizes do not fit the env's spaces.
     """
-    if saved.get("kind") == "reference":
-        from marl_mec.algos.reference import ReferencePolicy
-        from marl_mec.config import ReferenceConfig
+    from marl_mec.algos.registry import policy_from_file as rebuild
 
-        return ReferencePolicy(env.unwrapped.scenario, ReferenceConfig(**saved["reference"]))
-    if saved.get("kind") == "sb3_single_agent":
-        from marl_mec.experiments.sb3 import sb3_policy_from_export
-
-        return sb3_policy_from_export(saved, env)
-    if saved.get("kind") == "sb3_shared_agents":
-        from marl_mec.experiments.sb3 import ippo_policy_from_export
-
-        return ippo_policy_from_export(saved, env.unwrapped.agent_layout())
-    from marl_mec.algos.actors import actor_from_export
-    from marl_mec.algos.policy import ActorPolicy
-
-    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
-        raise ValueError(f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the actor was "
-                         f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)")  # fmt: skip
-    return ActorPolicy(actor_from_export(saved), env.action_space)
+    return rebuild(saved, env)
 
 
 def eval_seeds(cfg: Any) -> list[int]:

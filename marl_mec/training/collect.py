@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from marl_mec.envs.vector import MecVectorEnv
-from marl_mec.experiments.env_state import EpisodeLog, env_state, restore_env
+from marl_mec.training.env_state import EpisodeLog, env_state, restore_env
 
 
 class Step(NamedTuple):

@@ -1,17 +1,16 @@
-"""The ``marl-mec`` command line: thin verbs that parse, load the config and call the library."""
+"""The ``marl-mec`` parser and entry point: the ``scenario`` verbs here, the rest from ``verbs`` and ``bench``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-import time
 from collections.abc import Sequence
-from pathlib import Path
 
 from marl_mec import __version__
+from marl_mec.cli.bench import add_bench_verbs
+from marl_mec.cli.verbs import add_config_args, add_verbs, resolve_config_arg
 from marl_mec.config import ConfigError, describe_fields, load_config
-from marl_mec.experiments.cli_verbs import add_bench_verbs, add_config_args, add_verbs, int_at_least, resolve_config_arg
 
 
 class UsageError(Exception):
@@ -46,23 +45,6 @@ def _cmd_scenario_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_bench_env(args: argparse.Namespace) -> int:
-    from marl_mec.experiments.bench import bench_env, machine
-    from marl_mec.experiments.cli_verbs import ensure_dir
-
-    out = Path(args.out) if args.out else Path("reports") / "bench" / f"env_{time.strftime('%Y%m%d-%H%M%S')}.json"
-    ensure_dir(out.parent, "--out")
-    result = bench_env(num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps,
-                       num_uavs=args.num_uavs)  # fmt: skip
-    out.write_text(json.dumps(result | {"machine": machine()}, indent=2) + "\n")
-    print(f"written to {out}", file=sys.stderr)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for k, v in result.items():
-            print(f"{k:<28} {v:,.0f}" if isinstance(v, float) else f"{k:<28} {v}")
-    return 0
-
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="marl-mec", description="UAV-assisted MEC with compression and jitter")
@@ -81,19 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_args(check, required=True)
     check.set_defaults(func=_cmd_scenario_check)
 
-    bench = verbs.add_parser("bench", help="benchmarks that print their figures")
-    bench_verbs = bench.add_subparsers(dest="what", metavar="WHAT")
-    bench_verbs.required = True
-    be = bench_verbs.add_parser("env", help="steps/s of the single, parallel and vector envs")
-    be.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
-    be.add_argument("--num-uavs", type=int_at_least("--num-uavs", 1), default=1)
-    be.add_argument("--batch", type=int_at_least("--batch", 1), default=1024)
-    be.add_argument("--repeats", type=int_at_least("--repeats", 1), default=5)
-    be.add_argument("--steps", type=int_at_least("--steps", 1), default=5000, help="single-env steps per repeat")
-    be.add_argument("--json", action="store_true")
-    be.add_argument("--out", help="the JSON file (default: reports/bench/env_<time>.json)")
-    be.set_defaults(func=_cmd_bench_env)
-    add_bench_verbs(bench_verbs)
+    add_bench_verbs(verbs)
     add_verbs(verbs)
     return parser
 

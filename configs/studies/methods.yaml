@@ -1,0 +1,10 @@
+# The paper's methods: a learner trained on a scheme (docs/model.md#schemes). The paper's comparisons are
+# schemes, not code. Figures name these; a new method is a new entry.
+redq: {algo: redq, scheme: robust, label: REDQ (proposed)}
+ppo: {algo: ppo, scheme: robust, label: PPO}
+a2c: {algo: a2c, scheme: robust, label: A2C}
+random_move: {algo: redq, scheme: random_move, label: random move}
+no_compression: {algo: redq, scheme: no_compression, label: without compression}
+untreated: {algo: redq, scheme: untreated, label: untreated jitter}
+conventional: {algo: redq, scheme: conventional, label: conventional (no jitter)}
+reference: {algo: reference, scheme: robust, label: optimisation reference}

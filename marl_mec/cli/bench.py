@@ -1,0 +1,98 @@
+"""``marl-mec bench {env | redq}``: the benchmarks, printing their figures and saving them with the machine as
+JSON under ``reports/bench/`` (``marl_mec.bench`` measures)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from marl_mec.cli.verbs import ensure_dir, int_at_least
+
+
+def _cmd_bench_env(args: argparse.Namespace) -> int:
+    from marl_mec.bench import bench_env, machine
+
+    out = Path(args.out) if args.out else Path("reports") / "bench" / f"env_{time.strftime('%Y%m%d-%H%M%S')}.json"
+    ensure_dir(out.parent, "--out")
+    result = bench_env(num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps,
+                       num_uavs=args.num_uavs)  # fmt: skip
+    out.write_text(json.dumps(result | {"machine": machine()}, indent=2) + "\n")
+    print(f"written to {out}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:<28} {v:,.0f}" if isinstance(v, float) else f"{k:<28} {v}")
+    return 0
+
+
+def _cmd_bench_redq(args: argparse.Namespace) -> int:
+    from marl_mec.bench import bench_redq
+
+    out = Path(args.out) if args.out else Path("reports") / "bench" / f"redq_{time.strftime('%Y%m%d-%H%M%S')}.json"
+    ensure_dir(out.parent, "--out")
+    result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, populations=args.population,
+                        device=args.device, num_users=args.num_users, splits=not args.no_splits)  # fmt: skip
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(bench_redq_table(result))
+    print(f"written to {out}", file=sys.stderr)
+    return 0
+
+
+def bench_redq_table(result: dict[str, Any]) -> str:
+    """``bench redq``'s figures as a text table: run-steps/s and critic run-updates/s per precision, threads, P."""
+    lines = [f"{result['machine']['cpu']} ({', '.join(result['machine']['flags'])}), {result['machine']['cores']} cores, "
+             f"torch {result['machine']['torch']}; G = {result['sizes']['utd']}, X = {result['sizes']['critics']}, "
+             f"batch {result['sizes']['batch']}",
+             f"{'precision':<10} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21}",
+             "(MA cost: MA-REDQ's time per step over REDQ's, same P, precision and threads)"]  # fmt: skip
+    for prec, rows in result["redq_run_steps_per_s"].items():
+        for th, row in rows.items():
+            for P, v in row.items():
+                lines.append(f"{prec:<10} {'1x' + th:<6} {P:>3} {v:17.2f} {result['ma_redq_run_steps_per_s'][prec][th][P]:8.2f} "
+                             f"{result['ma_redq_cost_ratio'][prec][th][P]:7.2f}x {result['critic_run_updates_per_s'][prec][th][P]:21.1f}")  # fmt: skip
+    for split, precs in result.get("splits", {}).items():
+        for prec, row in precs.items():
+            for P, v in row.items():
+                lines.append(f"{prec:<10} {split:<6} {P:>3} {v:17.2f}")
+    ref = ", ".join(f"{th} thread(s) {v:.1f}" for th, v in result["reference_critic_updates_per_s"].items())
+    best = result["best"]
+    lines.append(f"per-module reference (float32, one run): {ref} critic updates/s")
+    lines.append(f"best: {best['run_steps_per_s']:.2f} REDQ run-steps/s ({best['processes_x_threads']} processes x threads, "
+                 f"{best['precision']}, P = {best['population']})")  # fmt: skip
+    return "\n".join(lines)
+
+
+def add_bench_verbs(verbs: Any) -> None:
+    bench = verbs.add_parser("bench", help="benchmarks that print their figures")
+    bench_verbs = bench.add_subparsers(dest="what", metavar="WHAT")
+    bench_verbs.required = True
+    be = bench_verbs.add_parser("env", help="steps/s of the single, parallel and vector envs")
+    be.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
+    be.add_argument("--num-uavs", type=int_at_least("--num-uavs", 1), default=1)
+    be.add_argument("--batch", type=int_at_least("--batch", 1), default=1024)
+    be.add_argument("--repeats", type=int_at_least("--repeats", 1), default=5)
+    be.add_argument("--steps", type=int_at_least("--steps", 1), default=5000, help="single-env steps per repeat")
+    be.add_argument("--json", action="store_true")
+    be.add_argument("--out", help="the JSON file (default: reports/bench/env_<time>.json)")
+    be.set_defaults(func=_cmd_bench_env)
+    br = bench_verbs.add_parser("redq", help="critic run-updates/s and REDQ/MA-REDQ run-steps/s of populations, float32 "
+                                "and bfloat16, threads and processes x threads, against a per-module reference")
+    br.add_argument("--repeats", type=int_at_least("--repeats", 1), default=3)
+    br.add_argument("--updates", type=int_at_least("--updates", 1), default=100, help="critic updates per repeat")
+    br.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1, 2])
+    br.add_argument("--population", type=int_at_least("--population", 1), nargs="+", default=[1, 2, 4, 8],
+                    help="population sizes P (members trained in one process)")
+    br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
+    br.add_argument("--no-splits", action="store_true", help="skip the processes x threads splits of the cores")
+    br.add_argument("--out", help="the JSON file (default: reports/bench/redq_<time>.json)")
+    br.add_argument("--json", action="store_true", help="print the JSON instead of the table")
+    br.set_defaults(func=_cmd_bench_redq)

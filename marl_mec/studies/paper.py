@@ -1,0 +1,100 @@
+"""``marl-mec reproduce {convergence | users | jitter | task-size | trajectory | all}``: the paper's figures
+as PNG and PDF, each with its CSV (mean and 95% bootstrap interval over training seeds), and ``headline.md``:
+the paper's headline percentages beside ours, and every learner's energy as a ratio to the optimisation reference.
+
+The figures, the methods and the profiles are study files (``configs/studies/``, ``marl_mec.studies.files``): a
+new figure or profile is a new YAML file. Every figure is a set of points (a method in a scenario: K users, jitter eps0, task sizes), each trained for S
+seeds; points that several figures share (REDQ at the paper's defaults) are trained once. Before them, a small
+sweep picks PPO's and A2C's learning rate and rollout length per profile on validation seeds (``sweep.csv``), so
+that the baselines are tuned, not strawmen. Runs already finished in ``--out`` are reused; the batch runs on a
+local process pool or as Ray Tune trials (``marl_mec.studies.jobs``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from marl_mec.studies import files
+from marl_mec.studies.figures import PLOTS
+from marl_mec.studies.headline import headline
+from marl_mec.studies.jobs import Job, run_jobs
+from marl_mec.studies.points import Batch, Point, figure_points, with_references
+from marl_mec.studies.tables import over_seeds, summaries, write_csv
+
+# The validation seeds of the sweep: never the evaluation seeds (10,000 + i) of the figures.
+# The validation seeds of the sweep: never the evaluation seeds (10,000 + i) of the figures.
+SWEEP_EVAL_SEED = 20_000
+SWEEP_SEED_OFFSET = 100
+
+
+# ----------------------------------------------------------------------------------------------- sweep
+def sweep(profile: str | Path, out: Path, workers: int | None, backend: str, ray_address: str | None,
+          supersede: bool = False, swept: Sequence[str] | None = None) -> dict[str, list[str]]:  # fmt: skip
+    """PPO's and A2C's learning rate x rollout length at the profile's budget and default scenario, on
+    validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (highest mean return).
+    ``swept``: the learners to sweep (default: every learner of the profile's ``sweep_grid``)."""
+    batch = Batch(profile, None, out / "sweep", {})
+    p = batch.p
+    batch.seeds = p.sweep_seeds
+    trials: list[tuple[str, dict[str, Any], Point, list[str]]] = []
+    by_algo = {m.algo: name for name, m in files.methods().items() if m.scheme == "robust"}  # a method per learner
+    for algo, grid in p.sweep_grid.items():
+        if swept is not None and algo not in swept:
+            continue
+        for lr in grid.learning_rate:
+            for n in grid.n_steps:
+                settings = [f"{algo}.learning_rate={lr!r}", f"{algo}.n_steps={n}"]
+                trials.append((algo, {"learning_rate": lr, "n_steps": n}, Point(by_algo[algo], p.default_users), settings))
+    def run_dir(algo: str, hp: dict[str, Any], s: int) -> Path:
+        return out / "sweep" / f"{algo}_lr{hp['learning_rate']:g}_n{hp['n_steps']}_seed{s}"
+
+    jobs = []
+    for algo, hp, pt, settings in trials:
+        for s in range(batch.seeds):
+            over = [*pt.overrides(p, SWEEP_SEED_OFFSET + s, {algo: settings}), f"run.eval_seed={SWEEP_EVAL_SEED}"]
+            jobs.append(Job(str(run_dir(algo, hp, s)), tuple(over)))
+    run_jobs(jobs, workers, desc=f"sweep ({batch.profile})", backend=backend, ray_address=ray_address, supersede=supersede,
+             root=out)  # fmt: skip
+    rows, best = [], {}
+    for algo, hp, _, settings in trials:
+        dirs = [run_dir(algo, hp, s) for s in range(batch.seeds)]
+        r = {"algo": algo} | hp | over_seeds(summaries(dirs), len(dirs))
+        rows.append(r)
+        # Ranked by the return, the penalised objective every learner maximises: energy bought with missed
+        # deadlines or speed outages does not win the sweep.
+        if algo not in best or r["return_mean"] > best[algo][0]["return_mean"]:
+            best[algo] = (r, settings)
+    for r in rows:
+        r["chosen"] = r is best[r["algo"]][0]
+    write_csv(out / "sweep.csv", rows)
+    return {algo: settings for algo, (_, settings) in best.items()}
+
+
+# ------------------------------------------------------------------------------------------------ entry
+def reproduce_paper(figure: str | Path, profile: str | Path = "smoke", seeds: int | None = None,
+                    out: str | Path = "runs/reproduce", workers: int | None = None, backend: str = "local",
+                    ray_address: str | None = None, population: int | None = None,
+                    supersede: bool = False) -> dict[str, Any]:  # fmt: skip
+    """Sweep the swept baselines, train (or reuse) every run of ``figure`` (a name, a path to a figure file, or
+    ``all``: every named figure, in their ``order``), then write the figures, their CSVs and ``headline.md`` into ``out``."""
+    batch = Batch(profile, seeds, Path(out), {})  # validates the profile
+    names = files.all_figures() if str(figure) == "all" else [figure]
+    figures = {files.figure_name(f): files.figure(f) for f in names}  # validates every figure before any work
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    points = [pt for spec in figures.values() for pt in figure_points(spec, batch.p)]
+    algos = {files.methods()[pt.method].algo for pt in points}
+    swept = [a for a in batch.p.sweep_grid if a in algos]
+    tuned = sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {}
+    batch.tuned = tuned
+    jobs = batch.jobs(with_references(points))
+    failed = run_jobs(jobs, workers, desc=f"reproduce {files.figure_name(figure)} ({batch.profile})", backend=backend,
+                      ray_address=ray_address, population=population, supersede=supersede, root=out)  # fmt: skip
+    results = {name: PLOTS[spec.plot](batch, spec, name) for name, spec in figures.items()}
+    text = headline(batch, figures)
+    (out / "tuned.json").write_text(json.dumps(tuned, indent=2) + "\n")
+    return {"figures": list(figures), "runs": len(jobs), "failed": [j.run_dir for j in failed], "headline": text,
+            "rows": {f: len(r) for f, r in results.items()}}  # fmt: skip

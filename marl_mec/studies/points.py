@@ -1,0 +1,122 @@
+"""A reproduction's data model: a point (a method in a scenario: K users, jitter eps0, task sizes), the batch of
+runs of its points and seeds in ``--out`` with their results, and the points of a figure file."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from marl_mec.evaluation import significance
+from marl_mec.studies import files
+from marl_mec.studies.files import Figure, ReproduceProfile
+from marl_mec.studies.jobs import Job
+from marl_mec.studies.tables import over_seeds, summaries
+
+DEFAULT_JITTER = 2.0
+
+
+@dataclass(frozen=True)
+class Point:
+    """One method in one scenario; ``task`` None is the scenario's default task sizes."""
+
+    method: str
+    users: int
+    jitter: float = DEFAULT_JITTER
+    task: tuple[float, float] | None = None
+
+    @property
+    def name(self) -> str:
+        d = "default" if self.task is None else f"{self.task[0] / 1e6:g}-{self.task[1] / 1e6:g}"
+        return f"{self.method}_K{self.users}_eps{self.jitter:g}_D{d}"
+
+    def reference(self) -> Point:
+        """The optimisation reference in this point's scenario, on the paper's (robust) problem."""
+        return Point("reference", self.users, self.jitter, self.task)
+
+    def overrides(self, p: ReproduceProfile, seed: int, tuned: dict[str, list[str]]) -> list[str]:
+        method = files.methods()[self.method]
+        algo, scheme = method.algo, method.scheme
+        task = [] if self.task is None else [f"scenario.task_bits_range=[{self.task[0]!r}, {self.task[1]!r}]"]
+        return [f"scenario.num_users={self.users}", f"scenario.jitter_std_m={self.jitter!r}", *task,
+                f"scenario.scheme={scheme}", *p.common, *p.learners.get(algo, ()), *tuned.get(algo, []), f"run.algo={algo}",
+                f"run.seed={seed}"]  # fmt: skip
+
+
+class Batch:
+    """The runs of a reproduction in ``out``: jobs by point and seed, and their results."""
+
+    def __init__(self, profile: str | Path, seeds: int | None, out: Path, tuned: dict[str, list[str]]) -> None:
+        self.profile, self.out, self.tuned = Path(profile).stem, out, tuned
+        self.p: ReproduceProfile = files.section(files.profile(profile), "reproduce", profile)
+        self.seeds = seeds or self.p.seeds
+
+    def n_seeds(self, point: Point) -> int:
+        return 1 if point.method == "reference" else self.seeds  # the reference does not learn: one run
+
+    def run_dir(self, point: Point, seed: int) -> Path:
+        return self.out / "runs" / f"{point.name}_seed{seed}"
+
+    def jobs(self, points: Sequence[Point]) -> list[Job]:
+        seen: dict[str, Job] = {}
+        for pt in points:
+            for s in range(self.n_seeds(pt)):
+                job = Job(str(self.run_dir(pt, s)), tuple(pt.overrides(self.p, s, self.tuned)))
+                seen.setdefault(job.run_dir, job)
+        return list(seen.values())
+
+    def row(self, point: Point) -> dict[str, Any]:
+        """The point's final evaluation over its seeds, with its ratio to the reference of its scenario."""
+        r = over_seeds(summaries([self.run_dir(point, s) for s in range(self.n_seeds(point))]), self.n_seeds(point))
+        ref = over_seeds(summaries([self.run_dir(point.reference(), 0)]))
+        task = "default" if point.task is None else f"[{point.task[0] / 1e6:g}, {point.task[1] / 1e6:g}]"
+        return {"method": point.method, "users": point.users, "jitter_m": point.jitter, "task_Mbit": task} | r | {
+            "reference_energy_J": ref["energy_J_mean"], "ratio_to_reference": r["energy_J_mean"] / ref["energy_J_mean"]}
+
+    def curves(self, point: Point) -> list[dict[str, Any]]:
+        """Evaluation energy against environment steps, mean and 95% bootstrap interval over the seeds."""
+        from marl_mec.training.recorder import read_eval_csv
+
+        runs = [read_eval_csv(self.run_dir(point, s) / "eval.csv") for s in range(self.n_seeds(point))
+                if (self.run_dir(point, s) / "summary.json").is_file()]  # fmt: skip
+        if not runs:
+            return []
+        rows = []
+        for j, first in enumerate(runs[0]):
+            st = significance.point([run[j]["energy_J_mean"] for run in runs if j < len(run)])
+            rows.append({"method": point.method, "step": int(first["step"]), "energy_J_mean": st["mean"],
+                         "energy_J_ci_lo": st["ci_lo"], "energy_J_ci_hi": st["ci_hi"], "seeds": len(runs)})  # fmt: skip
+        return rows
+
+
+# ---------------------------------------------------------------------------------------------- points
+def figure_points(fig: Figure, p: ReproduceProfile) -> list[Point]:
+    """The figure's points: its methods at every value of its axis in the profile's grid (``none``: the default
+    scenario), the reference added by ``with_references``."""
+    k0 = p.default_users
+    if fig.x == "users":
+        return [Point(m, k) for k in p.users for m in fig.methods]
+    if fig.x == "jitter":
+        return [Point(m, k0, eps) for eps in p.jitters for m in fig.methods]
+    if fig.x == "task":
+        return [Point(m, k0, DEFAULT_JITTER, d) for d in p.tasks for m in fig.methods]
+    return [Point(m, k0) for m in fig.methods]
+
+
+def x_of(fig: Figure) -> Any:
+    """A point's value on the figure's axis."""
+    return {"users": lambda pt: pt.users, "jitter": lambda pt: pt.jitter, "task": lambda pt: pt.task}[fig.x]
+
+
+def with_references(points: Sequence[Point]) -> list[Point]:
+    refs = {pt.reference() for pt in points}
+    return [*points, *sorted(refs, key=lambda p: p.name)]
+
+
+def _name(method: str) -> str:
+    return files.methods()[method].label
+
+
+def _label(method: str, seeds: int) -> str:
+    return _name(method) + ("" if method == "reference" else f" ({seeds} seeds)")

@@ -1,0 +1,68 @@
+"""A batch's results as tables: each run's summary, the statistics over its training seeds (mean, bootstrap
+interval, IQM, per-seed values, missing seeds), the floors' rows, error bars and CSV files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+# ------------------------------------------------------------------------------------------- results
+def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
+    """The ``summary.json`` of each run that finished (a run that failed twice is left out of the tables)."""
+    return [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs if (Path(d) / "summary.json").is_file()]
+
+
+def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> dict[str, Any]:
+    """One method's runs (one per training seed): final energy with its mean, 95% bootstrap interval and IQM over
+    the seeds (``marl_mec.evaluation.significance``), outage with its interval, the mean violation rates and wall
+    time. ``expected``: the seeds asked for; ``missing`` counts those that failed."""
+    from marl_mec.evaluation.significance import point
+
+    e = point([s["energy_J_mean"] for s in runs])
+    o = point([s["outage_rate_mean"] for s in runs])
+    mean = lambda key: float(np.mean([s[key] for s in runs])) if runs else math.nan  # noqa: E731
+    return {"seeds": e["seeds"], "missing": max(0, (expected or len(runs)) - len(runs)),
+            "energy_J_mean": e["mean"], "energy_J_ci_lo": e["ci_lo"], "energy_J_ci_hi": e["ci_hi"], "energy_J_iqm": e["iqm"],
+            "energy_J_per_seed": " ".join(f"{s['energy_J_mean']:.4f}" for s in runs),
+            "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": o["mean"],
+            "outage_rate_ci_lo": o["ci_lo"], "outage_rate_ci_hi": o["ci_hi"], "return_mean": mean("return_mean"),
+            "wall_s_mean": mean("wall_s"), "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
+            "steps": runs[0]["steps"] if runs else 0}  # fmt: skip
+
+
+def per_seed(row: dict[str, Any]) -> list[float]:
+    """The per-seed final energies a row of ``over_seeds`` was made from."""
+    return [float(v) for v in str(row.get("energy_J_per_seed", "")).split()]
+
+
+def reference_row(summary: dict[str, float]) -> dict[str, Any]:
+    """A non-learning policy's evaluation (``evaluate.summarise``) in the same columns; its interval (Student-t)
+    is over the evaluation episodes, not over training seeds."""
+    e, h = summary["energy_J_mean"], summary["energy_J_ci95"]
+    o, oh = summary["outage_rate_mean"], summary["outage_rate_ci95"]
+    return {"seeds": 1, "missing": 0, "energy_J_mean": e, "energy_J_ci_lo": e - h, "energy_J_ci_hi": e + h,
+            "energy_J_iqm": math.nan, "energy_J_per_seed": f"{e:.4f}",
+            "deadline_violation_rate": summary["deadline_violation_rate_mean"], "outage_rate": o,
+            "outage_rate_ci_lo": o - oh, "outage_rate_ci_hi": o + oh, "return_mean": summary["return_mean"],
+            "wall_s_mean": 0.0, "critic_updates": 0, "steps": 0}  # fmt: skip
+
+
+def error_bars(rows: Sequence[dict[str, Any]], key: str = "energy_J") -> list[list[float]]:
+    """matplotlib's asymmetric ``yerr`` of the rows' intervals, [[below], [above]]."""
+    mean = [r[f"{key}_mean" if f"{key}_mean" in r else key] for r in rows]
+    return [[m - r[f"{key}_ci_lo"] for m, r in zip(mean, rows, strict=True)],
+            [r[f"{key}_ci_hi"] - m for m, r in zip(mean, rows, strict=True)]]  # fmt: skip
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)

@@ -1,0 +1,63 @@
+"""Training entry points: a run of any learner of the registry (the shared off-policy loop, or a learner's own
+loop on the same recorder and evaluator), and a population.
+
+A run directory holds ``config.yaml`` (resolved config, package version, git revision), TensorBoard events,
+``eval.csv``, ``checkpoints/{latest,previous}.pt`` (a population's: in its own directory, with
+``population.json``), ``actor.pt`` and, when finished, ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from marl_mec.algos.registry import algo_spec
+from marl_mec.config import Config, ConfigError
+from marl_mec.training.loop import Trainer
+from marl_mec.training.recorder import Recorder, _atomic_write
+from marl_mec.training.resolve import make_env, resolve_run
+
+
+def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) -> dict[str, Any]:
+    """Train (or resume) a run of ``run.algo``: the shared off-policy loop, or the registry entry's own loop
+    (SB3's rollouts, the reference's planning) on the same recorder and evaluator."""
+    cfg = resolve_run(cfg)  # every kind's config.yaml records the resolved settings (jobs.finished compares them)
+    spec = algo_spec(cfg.run.algo)
+    if spec.run is not None:
+        if resume is not None:
+            why = "does not train; run it again (it only evaluates)" if spec.kind == "planner" else \
+                "runs are not resumable (their own loop's state is not checkpointed); start the run again"
+            raise ConfigError(f"--resume: {cfg.run.algo} {why}")
+        # the recorder is opened by the learner once its settings are checked: a refused run leaves no files
+        return spec.run(cfg, lambda: Recorder(cfg, Path(run_dir)), lambda: make_env(cfg))
+    trainer = Trainer(cfg, run_dir)
+    return trainer.run(Path(resume) if resume is not None else None)[0]
+
+
+POPULATION_FILE = "population.json"
+
+
+def population_dir_of(run_dirs: Sequence[str | Path], root: str | Path, settings: str = "") -> Path:
+    """Where a population of these member run directories keeps its checkpoints and ``population.json``:
+    ``root/populations/<name>``, the name a digest of the members' directories and ``settings`` (what decides their
+    numbers), so the same batch finds it again and a batch of other settings never resumes it."""
+    names = "\n".join(str(Path(d).resolve()) for d in run_dirs) + "\n" + settings
+    return Path(root) / "populations" / f"pop-{hashlib.sha256(names.encode()).hexdigest()[:10]}"
+
+
+def train_population(cfgs: Sequence[Config], run_dirs: Sequence[str | Path], population_dir: str | Path,
+                     resume: bool | str | Path = False) -> list[dict[str, Any]]:  # fmt: skip
+    """Train P same-shaped off-policy runs in one process (``Trainer``); ``population_dir`` holds the population's
+    checkpoints and ``population.json`` (its members' run directories and seeds). ``resume``: continue from its
+    latest checkpoint (``True``) or from the checkpoint file given."""
+    pop = Path(population_dir)
+    trainer = Trainer(cfgs, run_dirs, pop / "checkpoints")
+    pop.mkdir(parents=True, exist_ok=True)
+    members = {"run_dirs": [str(d) for d in trainer.run_dirs], "seeds": trainer.seeds, "algo": trainer.cfg.run.algo}
+    _atomic_write(pop / POPULATION_FILE, json.dumps(members, indent=2) + "\n")
+    if resume is True:
+        resume = pop / "checkpoints" / "latest.pt"
+    return trainer.run(Path(resume) if resume else None)
