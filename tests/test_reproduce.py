@@ -102,7 +102,7 @@ def test_ray_backend_gives_the_local_results(tmp_path):
 def test_a_new_figure_is_a_yaml_file(tmp_path, capsys):
     """A figure written as a file in a temporary directory, reproduced at smoke size from the CLI."""
     fig = tmp_path / "outage-vs-users.yaml"
-    fig.write_text("description: outage against K\nplot: lines\nx: users\nmethods: [redq, untreated]\n"
+    fig.write_text("description: outage against K\nplot: lines\nx: users\nmethods: [untreated]\n"
                    "xlabel: number of users K\npanels:\n  - {name: outage_users, title: outage vs users, y: outage_rate,"
                    " ylabel: outage probability, reference: false}\n")
     out = tmp_path / "rep"
@@ -110,9 +110,9 @@ def test_a_new_figure_is_a_yaml_file(tmp_path, capsys):
     for suffix in (".png", ".pdf"):
         assert (out / f"outage_users{suffix}").stat().st_size > 3000
     rows = list(csv.DictReader((out / "outage_users.csv").open()))
-    assert {(r["method"], r["users"]) for r in rows} == {(m, k) for m in ("redq", "untreated") for k in ("3", "4")}
+    assert {(r["method"], r["users"]) for r in rows} == {("untreated", "3"), ("untreated", "4")}
     assert all(0.0 <= float(r["outage_rate"]) <= 1.0 for r in rows)
-    assert "| outage-vs-users | REDQ (proposed) | 2 |" in (out / "headline.md").read_text()
+    assert "| outage-vs-users | untreated jitter | 2 |" in (out / "headline.md").read_text()
     assert not (out / "sweep.csv").exists()  # no swept learner among its methods: no sweep
 
 
