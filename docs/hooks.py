@@ -38,6 +38,28 @@ def _learner_sections() -> str:
     return "\n".join(out)
 
 
+def _study_files() -> str:
+    from marl_mec.config import describe_fields
+    from marl_mec.studies import files
+
+    parts = [("`methods.yaml`: each entry", files.Method()), ("a figure (`figures/<name>.yaml`)", files.Figure()),
+             ("a figure's panel (`panels: [...]`)", files.Panel()),
+             ("a profile's `reproduce:` section (`profiles/<name>.yaml`)", files.ReproduceProfile()),
+             ("a `sweep_grid` entry", files.SweepGrid()), ("a profile's `compare:` section", files.CompareProfile()),
+             ("a profile's `uavs:` section", files.UavsProfile()),
+             ("a comparison (`comparisons/<name>.yaml`)", files.Comparison()),
+             ("a comparison's variant (`variants: {name: ...}`)", files.Variant()),
+             ("a comparison's claim (`claims: [...]`)", files.Claim())]  # fmt: skip
+    out = []
+    for title, obj in parts:
+        out += [f"### {title}", "", "| field | default | allowed | meaning |", "|---|---|---|---|"]
+        for name, value, _unit, allowed, doc in describe_fields(obj):
+            cell = str(value).replace("|", "\\|")
+            out.append(f"| `{name}` | `{cell}` | {allowed.replace('|', '/')} | {doc.replace('|', '/')} |")
+        out.append("")
+    return "\n".join(out)
+
+
 def _cli_reference() -> str:
     from marl_mec.cli.main import build_parser
 
@@ -63,6 +85,8 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
         markdown = markdown.replace("<!-- config-reference -->", _config_reference())
     if "<!-- learner-sections -->" in markdown:
         markdown = markdown.replace("<!-- learner-sections -->", _learner_sections())
+    if "<!-- study-files -->" in markdown:
+        markdown = markdown.replace("<!-- study-files -->", _study_files())
     if "<!-- cli-reference -->" in markdown:
         markdown = markdown.replace("<!-- cli-reference -->", _cli_reference())
     return markdown
