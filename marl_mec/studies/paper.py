@@ -1,10 +1,11 @@
-"""``marl-mec reproduce {convergence | users | jitter | task-size | trajectory | all}``: the paper's figures
-as PNG and PDF, each with its CSV (mean and 95% bootstrap interval over training seeds), and ``headline.md``:
-the paper's headline percentages beside ours, and every learner's energy as a ratio to the optimisation reference.
+"""``marl-mec reproduce {convergence | users | jitter | task-size | trajectory | all | FIGURE.yaml}``: the
+paper's figures as PNG and PDF, each with its CSV (mean and 95% bootstrap interval over training seeds), and
+``headline.md``: the paper's headline percentages beside ours, and every learner's energy as a ratio to the
+optimisation reference.
 
 The figures, the methods and the profiles are study files (``configs/studies/``, ``marl_mec.studies.files``): a
-new figure or profile is a new YAML file. Every figure is a set of points (a method in a scenario: K users, jitter eps0, task sizes), each trained for S
-seeds; points that several figures share (REDQ at the paper's defaults) are trained once. Before them, a small
+new figure or profile is a new YAML file. Every figure is a set of points (``marl_mec.studies.points``: a method
+in a scenario, K users, jitter eps0, task sizes), each trained for S seeds; points that several figures share (REDQ at the paper's defaults) are trained once. Before them, a small
 sweep picks PPO's and A2C's learning rate and rollout length per profile on validation seeds (``sweep.csv``), so
 that the baselines are tuned, not strawmen. Runs already finished in ``--out`` are reused; the batch runs on a
 local process pool or as Ray Tune trials (``marl_mec.studies.jobs``).
@@ -25,7 +26,6 @@ from marl_mec.studies.points import Batch, Point, figure_points, with_references
 from marl_mec.studies.tables import over_seeds, summaries, write_csv
 
 # The validation seeds of the sweep: never the evaluation seeds (10,000 + i) of the figures.
-# The validation seeds of the sweep: never the evaluation seeds (10,000 + i) of the figures.
 SWEEP_EVAL_SEED = 20_000
 SWEEP_SEED_OFFSET = 100
 
@@ -33,7 +33,7 @@ SWEEP_SEED_OFFSET = 100
 # ----------------------------------------------------------------------------------------------- sweep
 def sweep(profile: str | Path, out: Path, workers: int | None, backend: str, ray_address: str | None,
           supersede: bool = False, swept: Sequence[str] | None = None) -> dict[str, list[str]]:  # fmt: skip
-    """PPO's and A2C's learning rate x rollout length at the profile's budget and default scenario, on
+    """The swept learners' (PPO's and A2C's) learning rate x rollout length at the profile's budget and default scenario, on
     validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (highest mean return).
     ``swept``: the learners to sweep (default: every learner of the profile's ``sweep_grid``)."""
     batch = Batch(profile, None, out / "sweep", {})
