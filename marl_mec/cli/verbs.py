@@ -298,8 +298,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     for name in what:  # every study file is checked before anything is written
         files.comparison(name)
     files.section(files.profile(args.profile), "compare", args.profile)
-    stems = [files.figure_name(w) for w in what]
-    out = Path(args.out or f"runs/compare_{'_'.join(stems)}_{files.figure_name(args.profile)}")
+    stems = [files.stem(w) for w in what]
+    out = Path(args.out or f"runs/compare_{'_'.join(stems)}_{files.stem(args.profile)}")
     ensure_dir(out, "--out")
     result = compare(what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config,
                      population=args.population, supersede=args.supersede, train=args.train)  # fmt: skip
@@ -328,7 +328,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     files.section(files.profile(args.profile), "uavs" if args.what == "uavs" else "reproduce", args.profile)
     if args.what not in ("uavs", "all"):
         files.figure(args.what)  # checked before anything is written
-    out = Path(args.out or f"runs/reproduce_{files.figure_name(args.profile)}")
+    out = Path(args.out or f"runs/reproduce_{files.stem(args.profile)}")
     ensure_dir(out, "--out")
     batch = {"seeds": args.seeds, "out": out, "workers": args.workers, "backend": args.backend,
              "ray_address": args.ray_address, "population": args.population, "supersede": args.supersede}  # fmt: skip

@@ -48,7 +48,7 @@ def run_config(profile: str | Path, method: str, seed: int, base: str | Path | N
 def n_seeds_of(profile: str | Path, comparison: str | Path, seeds: int | None) -> int:
     """Training seeds per variant: ``seeds``, else the profile's (``seeds_by_comparison`` where it sets one)."""
     p = _profile(profile)
-    return seeds or p.seeds_by_comparison.get(files.figure_name(comparison), p.seeds)
+    return seeds or p.seeds_by_comparison.get(files.stem(comparison), p.seeds)
 
 
 def compare(comparison: str | Sequence[str] = "formulations", profile: str | Path = "smoke", seeds: int | None = None,
@@ -61,14 +61,14 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str | Pat
     failed twice (their rows are marked missing)."""
     names = [comparison] if isinstance(comparison, str | Path) else list(comparison)
     _profile(profile)  # validates the profile and every comparison file before any work
-    specs = {files.figure_name(n): files.comparison(n) for n in names}
+    specs = {files.stem(n): files.comparison(n) for n in names}
     out = Path(out)
     # A variant whose settings equal another's (REDQ at G = 20 in "utd" and REDQ in "formulations") is one run.
     jobs: dict[str, Job] = {}
     by_settings: dict[str, str] = {}
     dirs: dict[tuple[str, int], Path] = {}
     for name in names:
-        for m in specs[files.figure_name(name)].variants:
+        for m in specs[files.stem(name)].variants:
             for s in range(n_seeds_of(profile, name, seeds)):
                 job = Job(str(out / f"{m}_seed{s}"), tuple(run_overrides(profile, m, s, name)), None if base is None else str(base))
                 key = json.dumps(relevant(job_config(job)), sort_keys=True, default=str)
@@ -77,16 +77,16 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str | Pat
                 dirs[(m, s)] = Path(run_dir)
     failed: list[Job] = []
     if train:
-        failed = run_jobs(list(jobs.values()), workers, desc=f"compare {' '.join(specs)} ({files.figure_name(profile)})",
+        failed = run_jobs(list(jobs.values()), workers, desc=f"compare {' '.join(specs)} ({files.stem(profile)})",
                           population=population, supersede=supersede, root=out)  # fmt: skip
     rows = {}
     for name in names:
-        where = out if len(names) == 1 else out / files.figure_name(name)
+        where = out if len(names) == 1 else out / files.stem(name)
         where.mkdir(parents=True, exist_ok=True)
         n = n_seeds_of(profile, name, seeds)
         rows[name] = table(dirs, n, profile, base, name, where)
         curves(dirs, n, name, where, [r for r in rows[name] if r["method"] in ("random", "reference")])
-    return {"profile": files.figure_name(profile), "rows": {files.figure_name(k): v for k, v in rows.items()},
+    return {"profile": files.stem(profile), "rows": {files.stem(k): v for k, v in rows.items()},
             "failed": [j.run_dir for j in failed]}
 
 
@@ -151,7 +151,7 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str | Path, 
         write_csv(where / "orderings.csv", claims)
     cfg = run_config(profile, next(iter(variants)), 0, base, comparison)
     (where / "table.md").write_text(
-        f"Profile `{files.figure_name(profile)}`: {cfg.run.total_steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
+        f"Profile `{files.stem(profile)}`: {cfg.run.total_steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
         f"evaluated on the same {cfg.run.eval_episodes} seeds ({cfg.run.eval_seed} + i). Intervals are 95% percentile "
         "bootstrap intervals over training seeds (the floors': Student-t over evaluation episodes); IQM where seeds "
         ">= 5; \"significant\": the interval of the difference excludes 0.\n\n" + "\n".join(lines) + "\n")  # fmt: skip

@@ -224,8 +224,8 @@ def comparison(name: str | Path) -> Comparison:
     return _read("comparisons", name, Comparison)  # type: ignore[no-any-return]
 
 
-def figure_name(name: str | Path) -> str:
-    """A figure's name: its file's stem."""
+def stem(name: str | Path) -> str:
+    """A study file's name (a figure, profile or comparison, named or given as a path): its file's stem."""
     return Path(name).stem
 
 

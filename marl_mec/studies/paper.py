@@ -82,7 +82,7 @@ def reproduce_paper(figure: str | Path, profile: str | Path = "smoke", seeds: in
     ``all``: every named figure, in their ``order``), then write the figures, their CSVs and ``headline.md`` into ``out``."""
     batch = Batch(profile, seeds, Path(out), {})  # validates the profile
     names = files.all_figures() if str(figure) == "all" else [figure]
-    figures = {files.figure_name(f): files.figure(f) for f in names}  # validates every figure before any work
+    figures = {files.stem(f): files.figure(f) for f in names}  # validates every figure before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     points = [pt for spec in figures.values() for pt in figure_points(spec, batch.p)]
@@ -91,7 +91,7 @@ def reproduce_paper(figure: str | Path, profile: str | Path = "smoke", seeds: in
     tuned = sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {}
     batch.tuned = tuned
     jobs = batch.jobs(with_references(points))
-    failed = run_jobs(jobs, workers, desc=f"reproduce {files.figure_name(figure)} ({batch.profile})", backend=backend,
+    failed = run_jobs(jobs, workers, desc=f"reproduce {files.stem(figure)} ({batch.profile})", backend=backend,
                       ray_address=ray_address, population=population, supersede=supersede, root=out)  # fmt: skip
     results = {name: PLOTS[spec.plot](batch, spec, name) for name, spec in figures.items()}
     text = headline(batch, figures)

@@ -42,7 +42,7 @@ def reproduce_uavs(profile: str | Path = "smoke", seeds: int | None = None, out:
     n = seeds or p.seeds
     jobs = [Job(str(out / "uavs" / f"{m}_M{u}_seed{s}"), tuple(uav_overrides(profile, m, u, s)))
             for u in p.uav_counts for m in p.methods for s in range(n)]  # fmt: skip
-    failed = run_jobs(jobs, workers, desc=f"reproduce uavs ({files.figure_name(profile)})", backend=backend, ray_address=ray_address,
+    failed = run_jobs(jobs, workers, desc=f"reproduce uavs ({files.stem(profile)})", backend=backend, ray_address=ray_address,
                       population=population, supersede=supersede, root=out)  # fmt: skip
     rows = []
     for u in p.uav_counts:
@@ -71,7 +71,7 @@ def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str | Pat
     ax.set_xticks(list(p.uav_counts))
     ax.set_xlabel("number of UAVs M")
     ax.set_ylabel("total user energy per episode (J)")
-    ax.set_title(f"K = {p.users} users, profile {files.figure_name(profile)} (mean, 95% bootstrap interval over seeds)", fontsize=9)
+    ax.set_title(f"K = {p.users} users, profile {files.stem(profile)} (mean, 95% bootstrap interval over seeds)", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
