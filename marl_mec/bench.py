@@ -142,9 +142,15 @@ def machine() -> dict[str, Any]:
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None}  # fmt: skip
 
 
-def _learner(kind: str, population: int, precision: str, num_users: int, device: str) -> tuple[Any, Any]:
-    """A REDQ or MA-REDQ learner of ``population`` members (seeds 0 ... P-1) at the paper's sizes, and its buffer
-    holding 5,000 random transitions per member."""
+def _mode(name: str) -> tuple[str, bool]:
+    """A benchmark mode's precision and whether the critic loss is compiled: ``bfloat16`` or ``bfloat16+compile``."""
+    precision, _, compiled = name.partition("+")
+    return precision, compiled == "compile"
+
+
+def _learner(kind: str, population: int, mode: str, num_users: int, device: str) -> tuple[Any, Any]:
+    """A REDQ or MA-REDQ learner of ``population`` members (seeds 0 ... P-1) at the paper's sizes in ``mode``
+    (``_mode``), and its buffer holding 5,000 random transitions per member."""
     import torch
 
     from marl_mec.algos.buffer import ReplayBuffer
@@ -155,12 +161,13 @@ def _learner(kind: str, population: int, precision: str, num_users: int, device:
 
     core = MecCore(ScenarioConfig(num_users=num_users))
     act_dim, seeds, dev = core.action_dim, list(range(population)), torch.device(device)
+    precision, compiled = _mode(mode)
     if kind == "redq":
-        cfg: Any = RedqConfig(precision=precision)
+        cfg: Any = RedqConfig(precision=precision, compile=compiled)
         obs_dim = core.state_dim
         learner = REDQ(obs_dim, act_dim, cfg, dev, seed=seeds)
     else:
-        cfg = MaRedqConfig(precision=precision)
+        cfg = MaRedqConfig(precision=precision, compile=compiled)
         layout = core.agent_layout()
         obs_dim = core.observation_dim("agents")
         spec = ma_actor_spec(layout, cfg.hidden_sizes, cfg.num_hidden_layers, cfg.share_user_actor)
@@ -187,15 +194,45 @@ def _rate(fn: Callable[[], object], n: int, device: str) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def _bare_products(learner: Any) -> Callable[[], None]:
+    """The matrix products of one critic update of ``learner``'s shapes and nothing else, in its precision: the
+    forward of its X online and Y target critics per member, the weight gradients of every layer and the input
+    gradients of all but the first (what autograd computes). Random operands, drawn once; the bound the rest of
+    the update's work (casts, ReLUs, the loss, Adam, the polyak step, the minibatch) is measured against."""
+    import torch
+
+    cfg, P = learner.cfg, learner.population
+    dtype = torch.bfloat16 if learner.precision == "bfloat16" else torch.float32
+    dims = [learner.critic_obs_dim + learner.act_dim] + [cfg.hidden_sizes] * cfg.num_hidden_layers + [1]
+    layers, n, dev = list(zip(dims[:-1], dims[1:], strict=True)), cfg.batch_size, learner.device
+
+    def operands(rows: int) -> list[tuple[Any, Any, Any, Any]]:  # (input, weight, bias, output gradient) per layer
+        return [(torch.randn(rows, n, i, dtype=dtype, device=dev), torch.randn(rows, i, o, dtype=dtype, device=dev),
+                 torch.randn(rows, 1, o, dtype=dtype, device=dev), torch.randn(rows, n, o, dtype=dtype, device=dev))
+                for i, o in layers]  # fmt: skip
+
+    online, target = operands(P * cfg.num_critics), operands(P * cfg.num_target_min)
+
+    def run() -> None:
+        for x, w, b, _ in online + target:
+            torch.baddbmm(b, x, w)
+        for i, (x, w, _, g) in enumerate(online):
+            torch.bmm(x.transpose(1, 2), g)
+            if i:
+                torch.bmm(g, w.transpose(1, 2))
+
+    return run
+
+
 def _split_worker(args: tuple[int, str, int, int, int, int, Any]) -> list[float]:
     """One process of a processes x threads split: REDQ run-steps/s of a population, timed together with the
     other processes (they start each repeat at a barrier)."""
     import torch
 
-    population, precision, threads, steps, repeats, num_users, barrier = args
+    population, mode, threads, steps, repeats, num_users, barrier = args
     torch.set_num_threads(threads)
     torch.set_flush_denormal(True)  # its own process: as the training loop runs
-    learner, buffer = _learner("redq", population, precision, num_users, "cpu")
+    learner, buffer = _learner("redq", population, mode, num_users, "cpu")
     learner.update(buffer)
     rates = []
     for _ in range(repeats):
@@ -205,13 +242,16 @@ def _split_worker(args: tuple[int, str, int, int, int, int, Any]) -> list[float]
 
 
 def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1, 2), populations: Sequence[int] = (1, 2, 4, 8),
-               device: str = "cpu", num_users: int = 15, splits: bool = True) -> dict[str, Any]:  # fmt: skip
+               device: str = "cpu", num_users: int = 15, splits: bool = True, compiled: bool = False) -> dict[str, Any]:  # fmt: skip
     """Populations of P REDQ (and MA-REDQ) runs at the paper's sizes (G = 20, X = 10, 2 x 128, batch 256), medians of
     interleaved repeats in one process:
-    - ``critic_run_updates_per_s``: P x critic updates/s; ``redq_run_steps_per_s``: P x full REDQ steps/s (G critic
+    - ``critic_run_updates_per_s``: P x critic updates/s; ``critic_products_run_updates_per_s``: the same for the
+      update's bare matrix products alone (``_bare_products``), the bound of what removing the rest could give; ``redq_run_steps_per_s``: P x full REDQ steps/s (G critic
       updates, one actor and one alpha update), each in float32 and bfloat16, at each thread count;
     - ``ma_redq_run_steps_per_s`` and ``ma_redq_cost_ratio`` (its cost per step over REDQ's, same P, precision and
       threads);
+    - with ``compiled``, each figure also in the modes ``float32+compile`` and ``bfloat16+compile``
+      (``run.redq.compile: true``: the critic loss under ``torch.compile``; the warm-up that compiles is untimed);
     - ``reference_critic_updates_per_s``: the public REDQ code's structure (X modules, X Adams), float32, one run:
       the in-process baseline of ``speedup``;
     - ``splits`` (CPU, ``splits``): the cores split into processes x threads, every process a population timed
@@ -225,9 +265,12 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     G = 20
     steps = max(1, updates // G)
     flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
-    precisions = ("float32", "bfloat16")
+    precisions = ("float32", "bfloat16") + (("float32+compile", "bfloat16+compile") if compiled else ())
     learners = {(kind, prec, P): _learner(kind, P, prec, num_users, device)
                 for kind in ("redq", "ma-redq") for prec in precisions for P in populations}  # fmt: skip
+    for learner, buffer in learners.values():  # the first update compiles (compile modes) and allocates
+        learner.update(buffer)
+    products = {(prec, P): _bare_products(learners[("redq", prec, P)][0]) for prec in ("float32", "bfloat16") for P in populations}
     solo, solo_buffer = learners[("redq", "float32", populations[0])]
     ref = _ReferenceEnsemble(solo.obs_dim, solo.act_dim, solo.cfg, lambda o: tuple(x[0] for x in solo.actor(o[None])), device)
     raw: dict[str, list[float]] = {}
@@ -242,13 +285,15 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
                 if kind == "redq":
                     step = lambda lr=learner, b=buffer: lr.critic_update(b.sample(lr.cfg.batch_size, lr.generators))  # noqa: E731
                     raw.setdefault(f"critic|{prec}|{th}|{P}", []).append(P * _rate(step, updates, device))
+                    if (prec, P) in products:
+                        raw.setdefault(f"products|{prec}|{th}|{P}", []).append(P * _rate(products[prec, P], updates, device))
                 raw.setdefault(f"{kind}|{prec}|{th}|{P}", []).append(P * _rate(lambda lr=learner, b=buffer: lr.update(b), steps, device))
             raw.setdefault(f"reference|{th}", []).append(_rate(reference_step, updates, device))
     med = {k: float(statistics.median(v)) for k, v in raw.items()}
 
-    def table(kind: str) -> dict[str, dict[str, dict[str, float]]]:
+    def table(kind: str, modes: Sequence[str] = precisions) -> dict[str, dict[str, dict[str, float]]]:
         return {prec: {str(th): {str(P): med[f"{kind}|{prec}|{th}|{P}"] for P in populations} for th in threads}
-                for prec in precisions}  # fmt: skip
+                for prec in modes}  # fmt: skip
 
     out: dict[str, Any] = {
         "machine": machine(), "device": device,
@@ -256,7 +301,8 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
                   "critics": solo.cfg.num_critics, "target_min": solo.cfg.num_target_min, "batch": solo.cfg.batch_size,
                   "utd": G, "num_users": num_users},  # fmt: skip
         "repeats": repeats, "updates": updates, "populations": list(populations), "threads": list(threads),
-        "critic_run_updates_per_s": table("critic"), "redq_run_steps_per_s": table("redq"),
+        "critic_run_updates_per_s": table("critic"), "critic_products_run_updates_per_s": table("products", ("float32", "bfloat16")),
+        "redq_run_steps_per_s": table("redq"),
         "ma_redq_run_steps_per_s": table("ma-redq"),
         "reference_critic_updates_per_s": {str(th): med[f"reference|{th}"] for th in threads},
     }

@@ -81,6 +81,7 @@ def test_bench_redq_json(capsys, tmp_path):
         assert set(out[table]) == {"float32", "bfloat16"} and set(out[table]["float32"]["1"]) == {"1", "2"}
         assert all(v > 0 for rows in out[table].values() for row in rows.values() for v in row.values())
     assert out["reference_critic_updates_per_s"]["1"] > 0 and out["speedup"]["float32"]["1"]["2"] > 0
+    assert all(v > 0 for rows in out["critic_products_run_updates_per_s"].values() for row in rows.values() for v in row.values())
     assert out["sizes"]["obs"] == 8 and out["sizes"]["utd"] == 20
     assert out["machine"]["cores"] >= 1 and out["machine"]["torch"] and out["best"]["population"] in (1, 2)
 

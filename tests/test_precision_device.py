@@ -113,3 +113,46 @@ def test_a_tiny_cuda_run_trains_and_records_its_device(tmp_path):
 
     summary = train(bandit_config(steps=300, **{"run.device": "cuda"}), tmp_path / "run")
     assert summary["device"].startswith("cuda") and np.isfinite(summary["return_mean"])
+
+
+def test_the_bfloat16_relu_is_relu_in_values_and_gradients():
+    from marl_mec.algos.networks import relu_
+
+    x = torch.tensor([-3.0, -1e-30, -0.0, 0.0, 1e-30, 0.5, 7.0, -2.5] * 40, dtype=torch.bfloat16)
+    x = x[torch.randperm(x.numel(), generator=torch.Generator().manual_seed(0))].reshape(4, 80)
+    w = torch.randn(4, 80, dtype=torch.bfloat16)
+    mine, theirs = (x.clone().requires_grad_(True) for _ in range(2))
+    out_mine, out_theirs = relu_(mine * 1), torch.relu(theirs * 1)  # * 1: in place on a non-leaf, as in a layer
+    assert torch.equal(out_mine, out_theirs) and (out_mine >= 0).all() and out_mine.dtype == torch.bfloat16
+    (out_mine * w).sum().backward()
+    (out_theirs * w).sum().backward()
+    assert torch.equal(mine.grad, theirs.grad) and (mine.grad[x <= 0] == 0).all() and (mine.grad[x > 0] != 0).any()
+
+
+def _tiny_redq(compile_: bool, precision: str = "float32") -> REDQ:
+    cfg = RedqConfig(num_critics=3, num_target_min=2, hidden_sizes=16, batch_size=32, utd_ratio=2,
+                     precision=precision, compile=compile_)  # fmt: skip
+    return REDQ(6, 3, cfg, "cpu", seed=[0, 1])
+
+
+def test_the_compiled_critic_update_equals_eager_and_repeats_itself():
+    if (why := prec.compile_blocker(torch.device("cpu"))) is not None:
+        pytest.skip(why)
+    eager, comp, again = _tiny_redq(False), _tiny_redq(True), _tiny_redq(True)
+    buf = _filled("cpu", population=2)
+    for learner in (eager, comp, again):
+        for _ in range(3):
+            learner.update(buf)
+    for a, b, c in zip(eager.critic.parameters(), comp.critic.parameters(), again.critic.parameters(), strict=True):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-6) and torch.equal(b, c)
+    assert not all(torch.equal(a, b) for a, b in zip(_tiny_redq(False).critic.parameters(), comp.critic.parameters(), strict=True))
+
+
+def test_compile_without_a_compiler_is_a_named_config_error(monkeypatch):
+    from marl_mec.config import ConfigError, load_config
+    from marl_mec.training import resolve
+
+    monkeypatch.setattr(resolve, "compile_blocker", lambda device: "torch.compile on CPU needs a C++ compiler")
+    with pytest.raises(ConfigError, match=r"run\.redq\.compile: true, but torch.compile on CPU needs a C\+\+ compiler"):
+        resolve.resolve_run(load_config(None, ["redq.compile=true"]))
+    resolve.resolve_run(load_config(None, ["ma_redq.compile=true"]))  # the learner that runs (redq) does not compile

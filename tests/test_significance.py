@@ -77,6 +77,9 @@ def test_over_seeds_rows_carry_the_statistics_and_the_missing_seeds():
     assert below == pytest.approx(3.0 - row["energy_J_ci_lo"]) and above == pytest.approx(row["energy_J_ci_hi"] - 3.0)
     empty = over_seeds([], expected=3)
     assert empty["seeds"] == 0 and empty["missing"] == 3 and math.isnan(empty["energy_J_mean"])
+    # a population's members share its process's wall time: (30 / 3 + 10 / 1) / 2 = 10 s a member
+    packed = over_seeds([runs[0] | {"wall_s": 30.0, "population": 3}, runs[1]])
+    assert packed["wall_s_mean"] == 20.0 and packed["wall_s_per_member"] == 10.0
 
 
 def test_headline_helpers():

@@ -18,6 +18,40 @@ from torch.nn import functional as F
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 
 
+class _Bf16Relu(torch.autograd.Function):
+    """ReLU in place on a bfloat16 tensor through its int16 view, exactly ``F.relu_``'s values and gradients.
+
+    A bfloat16's sign is its int16's sign, so clamping the int16 view at 0 is the ReLU, and the backward's mask
+    is the output's int16 clamped to {0, 1}, multiplied into the gradient's int16. On CPU, torch's bfloat16 elementwise kernels run about 1 GB/s here,
+    and the ReLUs and their backward were about 15% of a bfloat16 critic update; the int16 kernels are several
+    times faster.
+    """
+
+    @staticmethod
+    def forward(ctx: torch.autograd.function.FunctionCtx, x: Tensor) -> Tensor:  # type: ignore[override]
+        x.view(torch.int16).clamp_min_(0)
+        ctx.mark_dirty(x)
+        ctx.save_for_backward(x)
+        return x
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, grad: Tensor) -> Tensor:  # type: ignore[override]
+        (out,) = ctx.saved_tensors  # type: ignore[attr-defined]
+        mask = out.view(torch.int16).clamp_max(1)  # 0 where out = 0, 1 where out > 0
+        return mask.mul_(grad.contiguous().view(torch.int16)).view(torch.bfloat16)  # the gradient's bits, or +0
+
+
+def relu_(x: Tensor) -> Tensor:
+    """``F.relu_`` (in place: the product it follows is not needed for the backward, its output is), through
+    ``_Bf16Relu`` for bfloat16 CPU tensors."""
+    if x.dtype == torch.bfloat16 and x.device.type == "cpu" and not torch.compiler.is_compiling():
+        if not (x.requires_grad and torch.is_grad_enabled()):  # no graph to record: skip autograd's overhead
+            x.view(torch.int16).clamp_min_(0)
+            return x
+        return _Bf16Relu.apply(x)  # type: ignore[no-any-return]
+    return F.relu_(x)
+
+
 def mlp(in_dim: int, out_dim: int, hidden: int, layers: int) -> nn.Sequential:
     """``layers`` hidden ReLU layers of ``hidden`` units, then a linear output."""
     mods: list[nn.Module] = []
@@ -81,6 +115,8 @@ class EnsembleCritic(nn.Module):
         """``obs`` [P, batch, obs_dim], ``act`` [P, batch, act_dim] -> Q values [P, X (or Y), batch] of each member's
         critics (all, or those in ``idx`` [P, Y], each member's own subset)."""
         h = torch.cat([obs, act], dim=-1)
+        if torch.is_autocast_enabled(h.device.type):  # cast before the X-fold copy below, not after: the same values
+            h = h.to(torch.get_autocast_dtype(h.device.type))
         P, n, width = h.shape
         k = self.members if idx is None else idx.shape[1]
         rows = None if idx is None else (idx + self.offsets[:, None]).reshape(-1)
@@ -89,7 +125,7 @@ class EnsembleCritic(nn.Module):
         for i, layer in enumerate(self.layers):
             h = layer(h, rows)
             if i < last:
-                h = F.relu_(h)  # in place: the layer's product is not needed for its backward, the ReLU's output is
+                h = relu_(h)
         return h.reshape(P, k, n)
 
 
@@ -183,7 +219,7 @@ class EnsembleSquashedGaussianActor(nn.Module):
                 h = _indexed_linear(layer, h, agents)
             else:
                 h = layer(h)
-            h = F.relu_(h)  # in place: the product is not needed for the backward, the ReLU's output is
+            h = relu_(h)
         if first is None and agents:  # no hidden layer: the heads read the index
             mu, h_std = _indexed_linear(self.mu, h, agents), h
             head = _IndexedHead(self.log_std, agents)

@@ -1,20 +1,31 @@
-"""Which matmul precision a learner runs in: ``run.<learner>.precision: auto`` becomes bfloat16 where the
+"""How a learner's update runs: its matmul precision and whether its critic loss is compiled.
+
+Precision: ``run.<learner>.precision: auto`` becomes bfloat16 where the
 hardware computes it natively and float32 elsewhere, resolved once, before the run's ``config.yaml`` is written.
 
 bfloat16 autocast at the paper's 40k-step scale (``reports/paper_redq_40k``) ends no worse than float32, and
 each update is cheaper only where bf16 matrix products run natively: AVX512-BF16 or AMX on x86 CPUs, compute
 capability 8.0+ on NVIDIA GPUs. Without them autocast emulates bf16 and is slower than float32.
+
+Compilation (``run.<learner>.compile: true``): ``torch.compile`` of the critic loss whole (autocast's casts, the
+products, the ReLUs, the target's min and the loss, with AOTAutograd's backward), opt-in because its kernels round
+differently from eager ones, so a compiled run's numbers are its own (the same seed gives the same numbers within
+either mode), and the first update of each shape waits for compilation.
 """
 
 from __future__ import annotations
 
 import functools
+import shutil
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import torch
 
 PRECISIONS = ("auto", "float32", "bfloat16")
 BF16_CPU_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
+F = TypeVar("F", bound=Callable[..., object])
 
 
 @functools.cache
@@ -57,3 +68,30 @@ def resolve_device(name: str) -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise ConfigError("run.device: 'cuda' was asked for but torch sees no CUDA device; use cpu or auto")
     return torch.device(name)
+
+
+def compile_blocker(device: torch.device) -> str | None:
+    """Why ``torch.compile`` cannot run on ``device`` here (inductor needs a C++ compiler on CPU and Triton on
+    CUDA), or None where it can."""
+    if device.type == "cuda":
+        from torch.utils._triton import has_triton
+
+        return None if has_triton() else "torch.compile on CUDA needs Triton, which is not installed"
+    try:
+        from torch._inductor.cpp_builder import get_cpp_compiler
+
+        cxx = get_cpp_compiler()
+    except Exception as exc:  # noqa: BLE001 - whatever inductor's probe raises, the answer is "no compiler"
+        return f"torch.compile on CPU needs a C++ compiler ({exc})"
+    return None if shutil.which(cxx) else f"torch.compile on CPU needs a C++ compiler ({cxx!r} not found)"
+
+
+def compiled(fn: F) -> F:
+    """``fn`` under ``torch.compile`` with static shapes (a run's shapes never change)."""
+    import torch._dynamo
+
+    # Every learner's method shares one code object, whose compiled variants dynamo caps at 8 by default; a process
+    # holding more learners (``bench redq --compile``: 2 kinds x 2 precisions x 4 population sizes) would fall
+    # back to eager without a word.
+    torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 64)
+    return torch.compile(fn, dynamic=False)  # type: ignore[return-value]

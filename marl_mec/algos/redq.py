@@ -22,7 +22,7 @@ from torch import Tensor
 from marl_mec.algos.actors import JointActor, single_agent_spec
 from marl_mec.algos.buffer import Batch, ReplayBuffer
 from marl_mec.algos.networks import EnsembleCritic, member_state, stack_states
-from marl_mec.algos.precision import resolve_precision
+from marl_mec.algos.precision import compiled, resolve_precision
 from marl_mec.config import RedqConfig
 
 
@@ -93,6 +93,7 @@ class REDQ:
         self._autocast = self.precision == "bfloat16"
         self._online = list(self.critic.parameters())
         self._target = list(self.critic_target.parameters())
+        self._critic_losses = compiled(self.critic_losses) if cfg.compile else self.critic_losses
         self.updates = 0
 
     @property
@@ -110,13 +111,16 @@ class REDQ:
         X, Y = self.cfg.num_critics, self.cfg.num_target_min
         return torch.stack([torch.randperm(X, generator=g, device=self.device)[:Y] for g in self.generators])
 
-    def critic_target_value(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    def critic_target_value(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None,
+                            subsets: Tensor | None = None) -> Tensor:  # fmt: skip
         """y = r + gamma (1 - terminated) (min over a random Y-subset of target critics - sum_g alpha_g log pi_g),
         [P, batch], with the next actions (and their log-probabilities per group) drawn from every group's current
-        actor at s', or given as ``next_action`` when drawn already."""
+        actor at s', or given as ``next_action`` when drawn already, and each member's subset drawn here or given
+        as ``subsets`` [P, Y]."""
         with torch.no_grad():
             next_a, next_logp = next_action if next_action is not None else self.actor(batch.next_obs, generators=self.generators)
-            q_next = self.critic_target(self.critic_obs(batch.next_obs), next_a, self.target_subsets()).min(dim=1).values
+            subsets = self.target_subsets() if subsets is None else subsets
+            q_next = self.critic_target(self.critic_obs(batch.next_obs), next_a, subsets).min(dim=1).values
             entropy = (self.alpha[:, None, :] * next_logp).sum(-1)
             return batch.rew + self.cfg.discount * (1.0 - batch.terminated) * (q_next - entropy)
 
@@ -125,14 +129,24 @@ class REDQ:
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
+    def critic_losses(self, batch: Batch, next_action: tuple[Tensor, Tensor], subsets: Tensor) -> Tensor:
+        """Each critic's mean squared error against its member's target, [P, X]: a pure function of its inputs and
+        the weights, so that ``compile: true`` can hand it to ``torch.compile`` whole (casts, products, ReLUs, the
+        target's min and the loss in one graph, its backward with it)."""
+        with self._precision():
+            y = self.critic_target_value(batch, next_action, subsets)
+            q = self.critic(self.critic_obs(batch.obs), batch.act)  # [P, X, batch]
+        return ((q.float() - y.float().unsqueeze(1)) ** 2).mean(dim=2)
+
     def critic_update(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """One gradient step of every critic towards its member's target, then the polyak step; each member's mean
         critic loss, [P] (no host synchronisation here)."""
-        with self._precision():
-            y = self.critic_target_value(batch, next_action)
-            q = self.critic(self.critic_obs(batch.obs), batch.act)  # [P, X, batch]
-        # Sum over members and critics of each critic's MSE: the gradient each critic would get from its own loss.
-        per_critic = ((q.float() - y.float().unsqueeze(1)) ** 2).mean(dim=2)  # [P, X]
+        if next_action is None:
+            with torch.no_grad(), self._precision():
+                next_action = self.actor(batch.next_obs, generators=self.generators)
+        # The random draws stay outside the (possibly compiled) loss: generators are host objects.
+        per_critic = self._critic_losses(batch, next_action, self.target_subsets())
+        # Summed over members and critics: the gradient each critic would get from its own loss.
         self.critic_opt.zero_grad(set_to_none=True)
         per_critic.sum().backward()
         self.critic_opt.step()

@@ -36,7 +36,8 @@ def _cmd_bench_redq(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("reports") / "bench" / f"redq_{time.strftime('%Y%m%d-%H%M%S')}.json"
     ensure_dir(out.parent, "--out")
     result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, populations=args.population,
-                        device=args.device, num_users=args.num_users, splits=not args.no_splits)  # fmt: skip
+                        device=args.device, num_users=args.num_users, splits=not args.no_splits,
+                        compiled=args.compile)  # fmt: skip
     out.write_text(json.dumps(result, indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
@@ -51,17 +52,20 @@ def bench_redq_table(result: dict[str, Any]) -> str:
     lines = [f"{result['machine']['cpu']} ({', '.join(result['machine']['flags'])}), {result['machine']['cores']} cores, "
              f"torch {result['machine']['torch']}; G = {result['sizes']['utd']}, X = {result['sizes']['critics']}, "
              f"batch {result['sizes']['batch']}",
-             f"{'precision':<10} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21}",
-             "(MA cost: MA-REDQ's time per step over REDQ's, same P, precision and threads)"]  # fmt: skip
+             f"{'mode':<16} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21} {'bare products':>14}",
+             "(MA cost: MA-REDQ's time per step over REDQ's, same P, precision and threads; bare products: the critic "
+             "update's matrix products alone, in run-updates/s)"]  # fmt: skip
+    products = result.get("critic_products_run_updates_per_s", {})
     for prec, rows in result["redq_run_steps_per_s"].items():
         for th, row in rows.items():
             for P, v in row.items():
-                lines.append(f"{prec:<10} {'1x' + th:<6} {P:>3} {v:17.2f} {result['ma_redq_run_steps_per_s'][prec][th][P]:8.2f} "
-                             f"{result['ma_redq_cost_ratio'][prec][th][P]:7.2f}x {result['critic_run_updates_per_s'][prec][th][P]:21.1f}")  # fmt: skip
+                lines.append(f"{prec:<16} {'1x' + th:<6} {P:>3} {v:17.2f} {result['ma_redq_run_steps_per_s'][prec][th][P]:8.2f} "
+                             f"{result['ma_redq_cost_ratio'][prec][th][P]:7.2f}x {result['critic_run_updates_per_s'][prec][th][P]:21.1f}"
+                             + (f" {products[prec][th][P]:14.1f}" if prec in products else ""))  # fmt: skip
     for split, precs in result.get("splits", {}).items():
         for prec, row in precs.items():
             for P, v in row.items():
-                lines.append(f"{prec:<10} {split:<6} {P:>3} {v:17.2f}")
+                lines.append(f"{prec:<16} {split:<6} {P:>3} {v:17.2f}")
     ref = ", ".join(f"{th} thread(s) {v:.1f}" for th, v in result["reference_critic_updates_per_s"].items())
     best = result["best"]
     lines.append(f"per-module reference (float32, one run): {ref} critic updates/s")
@@ -93,6 +97,8 @@ def add_bench_verbs(verbs: Any) -> None:
     br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
     br.add_argument("--no-splits", action="store_true", help="skip the processes x threads splits of the cores")
+    br.add_argument("--compile", action="store_true",
+                    help="also time the modes float32+compile and bfloat16+compile (run.redq.compile: true)")
     br.add_argument("--out", help="the JSON file (default: reports/bench/redq_<time>.json)")
     br.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     br.set_defaults(func=_cmd_bench_redq)

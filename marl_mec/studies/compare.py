@@ -136,7 +136,8 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str | Path, 
         ci = f"[{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}]" + (" (over episodes)" if floor_row else "")
         iqm = "—" if r["energy_J_iqm"] != r["energy_J_iqm"] else f"{r['energy_J_iqm']:.2f}"
         upd = "—" if floor_row or r["critic_updates"] != r["critic_updates"] else f"{r['critic_updates']:,.0f}"
-        wall = "—" if floor_row else f"{r['wall_s_mean']:.0f} s"
+        share = r.get("wall_s_per_member", r["wall_s_mean"])
+        wall = "—" if floor_row else f"{r['wall_s_mean']:.0f} s" + (f" ({share:.0f} s a member)" if round(share) != round(r["wall_s_mean"]) else "")
         lines.append(f"| {labels[r['method']]} | {seeds} | {r['energy_J_mean']:.2f} {ci} | {iqm} | "
                      f"{r['energy_J_mean'] / floor:.2f}× | {r['energy_J_mean'] / ref:.2f}× | "
                      f"{100 * r['deadline_violation_rate']:.1f}% | {100 * r['outage_rate']:.1f}% | {wall} | {upd} |")  # fmt: skip
@@ -154,7 +155,9 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str | Path, 
         f"Profile `{files.stem(profile)}`: {cfg.run.total_steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
         f"evaluated on the same {cfg.run.eval_episodes} seeds ({cfg.run.eval_seed} + i). Intervals are 95% percentile "
         "bootstrap intervals over training seeds (the floors': Student-t over evaluation episodes); IQM where seeds "
-        ">= 5; \"significant\": the interval of the difference excludes 0.\n\n" + "\n".join(lines) + "\n")  # fmt: skip
+        ">= 5; \"significant\": the interval of the difference excludes 0. Wall time: the training process's (each "
+        "run's share in brackets where a population trained several runs in one process); runs trained side by side "
+        "or packed differently are compared by critic updates, not by wall time.\n\n" + "\n".join(lines) + "\n")  # fmt: skip
     return rows
 
 

@@ -22,7 +22,8 @@ def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
 def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> dict[str, Any]:
     """One method's runs (one per training seed): final energy with its mean, 95% bootstrap interval and IQM over
     the seeds (``marl_mec.evaluation.significance``), outage with its interval, the mean violation rates and wall
-    time. ``expected``: the seeds asked for; ``missing`` counts those that failed."""
+    time (the process's, and each run's share of it where a population trained several in one process).
+    ``expected``: the seeds asked for; ``missing`` counts those that failed."""
     from marl_mec.evaluation.significance import point
 
     e = point([s["energy_J_mean"] for s in runs])
@@ -33,7 +34,10 @@ def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> d
             "energy_J_per_seed": " ".join(f"{s['energy_J_mean']:.4f}" for s in runs),
             "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": o["mean"],
             "outage_rate_ci_lo": o["ci_lo"], "outage_rate_ci_hi": o["ci_hi"], "return_mean": mean("return_mean"),
-            "wall_s_mean": mean("wall_s"), "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
+            "wall_s_mean": mean("wall_s"),
+            # a population's members share its process: each run's share is its process time over the members
+            "wall_s_per_member": float(np.mean([s["wall_s"] / s.get("population", 1) for s in runs])) if runs else math.nan,
+            "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
             "steps": runs[0]["steps"] if runs else 0}  # fmt: skip
 
 
@@ -51,7 +55,7 @@ def reference_row(summary: dict[str, float]) -> dict[str, Any]:
             "energy_J_iqm": math.nan, "energy_J_per_seed": f"{e:.4f}",
             "deadline_violation_rate": summary["deadline_violation_rate_mean"], "outage_rate": o,
             "outage_rate_ci_lo": o - oh, "outage_rate_ci_hi": o + oh, "return_mean": summary["return_mean"],
-            "wall_s_mean": 0.0, "critic_updates": 0, "steps": 0}  # fmt: skip
+            "wall_s_mean": 0.0, "wall_s_per_member": 0.0, "critic_updates": 0, "steps": 0}  # fmt: skip
 
 
 def error_bars(rows: Sequence[dict[str, Any]], key: str = "energy_J") -> list[list[float]]:

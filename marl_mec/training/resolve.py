@@ -10,7 +10,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from marl_mec.algos.precision import resolve_device, resolve_precision
+from marl_mec.algos.precision import compile_blocker, resolve_device, resolve_precision
 from marl_mec.algos.registry import algo_spec
 from marl_mec.config import Config, ConfigError, config_to_dict, flat_keys
 from marl_mec.training.collect import CoreCollector, GymCollector
@@ -69,11 +69,14 @@ def check_population(cfgs: Sequence[Config]) -> None:
 
 def resolve_run(cfg: Config) -> Config:
     """The config with its device-dependent choices made: ``precision: auto`` of the learner sections resolved
-    for ``run.device`` (``marl_mec.algos.precision``). The run's ``config.yaml`` records this one."""
+    for ``run.device`` (``marl_mec.algos.precision``), and ``compile: true`` checked against what the machine has.
+    The run's ``config.yaml`` records this one."""
     device = resolve_device(cfg.run.device)
     sections = {}
     for f in fields(cfg.run):  # every learner section that has a precision
         section = getattr(cfg.run, f.name)
         if is_dataclass(section) and hasattr(section, "precision"):
             sections[f.name] = replace(section, precision=resolve_precision(section.precision, device))
+        if f.name == algo_spec(cfg.run.algo).section and getattr(section, "compile", False) and (why := compile_blocker(device)):
+            raise ConfigError(f"run.{f.name}.compile: true, but {why}; set it false")
     return replace(cfg, run=replace(cfg.run, **sections))
