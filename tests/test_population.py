@@ -19,6 +19,7 @@ import torch
 
 from marl_mec.algos import REDQ, ReplayBuffer
 from marl_mec.algos.buffer import Batch
+from marl_mec.algos.precision import compile_blocker
 from marl_mec.config import ConfigError, RedqConfig, ScenarioConfig, load_config
 from marl_mec.envs import MecCore
 from marl_mec.training.loop import Trainer
@@ -187,8 +188,13 @@ def _wait_for(path: Path, step: int, proc: subprocess.Popen, timeout: float = 12
     raise AssertionError(f"no checkpoint at step {step} within {timeout} s")
 
 
-def test_a_population_killed_with_sigkill_resumes_bit_for_bit(tmp_path):
-    sets = [x for kv in [*TINY, "run.total_steps=600", "run.checkpoint_every=100", "run.eval_every=200"] for x in ("--set", kv)]
+@pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=pytest.mark.slow, id="compiled")])
+def test_a_population_killed_with_sigkill_resumes_bit_for_bit(tmp_path, compiled):
+    """Also with ``redq.compile: true`` (slow: each process compiles): the resumed process compiles the same kernels."""
+    if compiled and (why := compile_blocker(torch.device("cpu"))):
+        pytest.skip(why)
+    extra = ["redq.compile=true"] if compiled else []
+    sets = [x for kv in [*TINY, "run.total_steps=600", "run.checkpoint_every=100", "run.eval_every=200", *extra] for x in ("--set", kv)]
     cli = [sys.executable, "-m", "marl_mec.cli", "train", *sets, "--seeds", "0", "1", "--no-baselines", "--run-dir"]
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
     subprocess.run([*cli, str(tmp_path / "full")], check=True, capture_output=True, env=env)
