@@ -246,7 +246,8 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     """Populations of P REDQ (and MA-REDQ) runs at the paper's sizes (G = 20, X = 10, 2 x 128, batch 256), medians of
     interleaved repeats in one process:
     - ``critic_run_updates_per_s``: P x critic updates/s; ``critic_products_run_updates_per_s``: the same for the
-      update's bare matrix products alone (``_bare_products``), the bound of what removing the rest could give; ``redq_run_steps_per_s``: P x full REDQ steps/s (G critic
+      update's bare matrix products alone (``_bare_products``; eager modes), the bound of what removing the rest
+      could give; ``redq_run_steps_per_s``: P x full REDQ steps/s (G critic
       updates, one actor and one alpha update), each in float32 and bfloat16, at each thread count;
     - ``ma_redq_run_steps_per_s`` and ``ma_redq_cost_ratio`` (its cost per step over REDQ's, same P, precision and
       threads);
@@ -265,12 +266,13 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     G = 20
     steps = max(1, updates // G)
     flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
-    precisions = ("float32", "bfloat16") + (("float32+compile", "bfloat16+compile") if compiled else ())
+    eager = ("float32", "bfloat16")
+    precisions = eager + tuple(f"{p}+compile" for p in eager if compiled)
     learners = {(kind, prec, P): _learner(kind, P, prec, num_users, device)
                 for kind in ("redq", "ma-redq") for prec in precisions for P in populations}  # fmt: skip
     for learner, buffer in learners.values():  # the first update compiles (compile modes) and allocates
         learner.update(buffer)
-    products = {(prec, P): _bare_products(learners[("redq", prec, P)][0]) for prec in ("float32", "bfloat16") for P in populations}
+    products = {(prec, P): _bare_products(learners[("redq", prec, P)][0]) for prec in eager for P in populations}
     solo, solo_buffer = learners[("redq", "float32", populations[0])]
     ref = _ReferenceEnsemble(solo.obs_dim, solo.act_dim, solo.cfg, lambda o: tuple(x[0] for x in solo.actor(o[None])), device)
     raw: dict[str, list[float]] = {}
@@ -301,7 +303,7 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
                   "critics": solo.cfg.num_critics, "target_min": solo.cfg.num_target_min, "batch": solo.cfg.batch_size,
                   "utd": G, "num_users": num_users},  # fmt: skip
         "repeats": repeats, "updates": updates, "populations": list(populations), "threads": list(threads),
-        "critic_run_updates_per_s": table("critic"), "critic_products_run_updates_per_s": table("products", ("float32", "bfloat16")),
+        "critic_run_updates_per_s": table("critic"), "critic_products_run_updates_per_s": table("products", eager),
         "redq_run_steps_per_s": table("redq"),
         "ma_redq_run_steps_per_s": table("ma-redq"),
         "reference_critic_updates_per_s": {str(th): med[f"reference|{th}"] for th in threads},

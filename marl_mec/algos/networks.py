@@ -22,9 +22,10 @@ class _Bf16Relu(torch.autograd.Function):
     """ReLU in place on a bfloat16 tensor through its int16 view, exactly ``F.relu_``'s values and gradients.
 
     A bfloat16's sign is its int16's sign, so clamping the int16 view at 0 is the ReLU, and the backward's mask
-    is the output's int16 clamped to {0, 1}, multiplied into the gradient's int16. On CPU, torch's bfloat16 elementwise kernels run about 1 GB/s here,
-    and the ReLUs and their backward were about 15% of a bfloat16 critic update; the int16 kernels are several
-    times faster.
+    is the output's int16 clamped to {0, 1}, multiplied into the gradient's int16. On CPU, torch's bfloat16
+    elementwise kernels run at about 1 GB/s here, and the ReLUs and their backward were about 15% of a bfloat16
+    critic update; the int16 kernels are several times faster. (One difference: a NaN with its sign bit set
+    becomes 0, where torch's ReLU keeps it.)
     """
 
     @staticmethod

@@ -1,7 +1,7 @@
 """How a learner's update runs: its matmul precision and whether its critic loss is compiled.
 
-Precision: ``run.<learner>.precision: auto`` becomes bfloat16 where the
-hardware computes it natively and float32 elsewhere, resolved once, before the run's ``config.yaml`` is written.
+Precision: ``run.<learner>.precision: auto`` becomes bfloat16 where the hardware computes it natively and float32
+elsewhere, resolved once, before the run's ``config.yaml`` is written.
 
 bfloat16 autocast at the paper's 40k-step scale (``reports/paper_redq_40k``) ends no worse than float32, and
 each update is cheaper only where bf16 matrix products run natively: AVX512-BF16 or AMX on x86 CPUs, compute
