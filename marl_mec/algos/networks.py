@@ -18,6 +18,12 @@ from torch.nn import functional as F
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 
 
+def _bf16_relu_values_(x: Tensor) -> Tensor:
+    """max(x, 0) in place on a bfloat16 tensor: its int16 view clamped at 0 (the sign bits agree)."""
+    x.view(torch.int16).clamp_min_(0)
+    return x
+
+
 class _Bf16Relu(torch.autograd.Function):
     """ReLU in place on a bfloat16 tensor through its int16 view, exactly ``F.relu_``'s values and gradients.
 
@@ -30,7 +36,7 @@ class _Bf16Relu(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: torch.autograd.function.FunctionCtx, x: Tensor) -> Tensor:  # type: ignore[override]
-        x.view(torch.int16).clamp_min_(0)
+        _bf16_relu_values_(x)
         ctx.mark_dirty(x)
         ctx.save_for_backward(x)
         return x
@@ -47,8 +53,7 @@ def relu_(x: Tensor) -> Tensor:
     ``_Bf16Relu`` for bfloat16 CPU tensors."""
     if x.dtype == torch.bfloat16 and x.device.type == "cpu" and not torch.compiler.is_compiling():
         if not (x.requires_grad and torch.is_grad_enabled()):  # no graph to record: skip autograd's overhead
-            x.view(torch.int16).clamp_min_(0)
-            return x
+            return _bf16_relu_values_(x)
         return _Bf16Relu.apply(x)  # type: ignore[no-any-return]
     return F.relu_(x)
 

@@ -16,16 +16,23 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 ACTION_LOW, ACTION_HIGH = -1.0, 1.0
+SPACE_DTYPE = np.float32  # every view's spaces, actions and observations
+Array = NDArray[np.float32]  # what the views hand out and take
+
+
+def as_observation(x: NDArray[np.float64]) -> Array:
+    """The core's float64 observation values as the views hand them out (``SPACE_DTYPE``)."""
+    return x.astype(SPACE_DTYPE)
 
 
 def action_box(shape: tuple[int, ...]) -> spaces.Box:
     """The agents' action space: [-1, 1]^shape, float32."""
-    return spaces.Box(ACTION_LOW, ACTION_HIGH, shape, np.float32)
+    return spaces.Box(ACTION_LOW, ACTION_HIGH, shape, SPACE_DTYPE)
 
 
 def observation_box(dim: int) -> spaces.Box:
     """An observation space: [0, 1]^dim, float32 (every observation is scaled into [0, 1])."""
-    return spaces.Box(0.0, 1.0, (dim,), np.float32)
+    return spaces.Box(0.0, 1.0, (dim,), SPACE_DTYPE)
 
 
 def to_decisions(a: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -13,11 +13,18 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from marl_mec.config import Config, ScenarioConfig, scenario_from
-from marl_mec.envs.actions import action_box, checked_action, clip_to_box, observation_box, to_decisions
+from marl_mec.envs.actions import (
+    Array,
+    action_box,
+    as_observation,
+    checked_action,
+    clip_to_box,
+    observation_box,
+    to_decisions,
+)
 from marl_mec.envs.core import SLOT_KEYS, EpisodeStats, MecCore, SlotResult
 from marl_mec.rng import generator_from_state
 
-Array = NDArray[np.float32]
 Positions = NDArray[np.float64]
 
 
@@ -84,12 +91,12 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
     # ----------------------------------------------------------------------------------------- observe
     def state(self) -> Array:
         """Global state: the single-agent state plus n/N."""
-        return self.core.observe_state(with_slot=True)[0].astype(np.float32)
+        return as_observation(self.core.observe_state(with_slot=True)[0])
 
     def _observations(self) -> dict[str, Array]:
         uavs, users = self.core.observe_groups()
-        obs: dict[str, Array] = dict(zip(self.uav_agents, uavs[0].astype(np.float32), strict=True))
-        obs.update(zip(self.user_agents, users[0].astype(np.float32), strict=True))
+        obs: dict[str, Array] = dict(zip(self.uav_agents, as_observation(uavs[0]), strict=True))
+        obs.update(zip(self.user_agents, as_observation(users[0]), strict=True))
         return obs
 
     # --------------------------------------------------------------------------------------- lifecycle

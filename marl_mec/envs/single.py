@@ -10,10 +10,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marl_mec.config import Config, ScenarioConfig
-from marl_mec.envs.actions import action_box, checked_action, observation_box
+from marl_mec.envs.actions import Array, action_box, as_observation, checked_action, observation_box
 from marl_mec.envs.parallel import MecParallelEnv
-
-Array = NDArray[np.float32]
 
 
 class MecEnv(gym.Env[Array, Array]):
@@ -45,7 +43,7 @@ class MecEnv(gym.Env[Array, Array]):
         self._shape = self.action_space.shape
 
     def _obs(self) -> Array:
-        return self.parallel.core.observe(self.observation)[0].astype(np.float32)
+        return as_observation(self.parallel.core.observe(self.observation)[0])
 
     def agent_layout(self) -> dict[str, Any]:
         """With ``observation="agents"``: where the state and each agent group sit (``MecCore.agent_layout``)."""

@@ -13,11 +13,9 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from marl_mec.config import Config, ScenarioConfig, scenario_from
-from marl_mec.envs.actions import action_box, clip_to_box, observation_box, to_decisions
+from marl_mec.envs.actions import Array, action_box, as_observation, clip_to_box, observation_box, to_decisions
 from marl_mec.envs.core import MecCore
 from marl_mec.rng import generator_from_state
-
-Array = NDArray[np.float32]
 
 
 class MecVectorEnv(VectorEnv):  # type: ignore[misc]
@@ -72,7 +70,7 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
         return self._observe(), {}
 
     def _observe(self) -> Array:
-        return self.core.observe(self.observation).astype(np.float32)
+        return as_observation(self.core.observe(self.observation))
 
     def step(self, actions: Array) -> tuple[Array, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         B = self.num_envs

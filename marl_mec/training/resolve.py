@@ -72,11 +72,12 @@ def resolve_run(cfg: Config) -> Config:
     for ``run.device`` (``marl_mec.algos.precision``), and ``compile: true`` checked against what the machine has.
     The run's ``config.yaml`` records this one."""
     device = resolve_device(cfg.run.device)
+    learner_section = algo_spec(cfg.run.algo).section
     sections = {}
     for f in fields(cfg.run):  # every learner section that has a precision
         section = getattr(cfg.run, f.name)
         if is_dataclass(section) and hasattr(section, "precision"):
             sections[f.name] = replace(section, precision=resolve_precision(section.precision, device))
-        if f.name == algo_spec(cfg.run.algo).section and getattr(section, "compile", False) and (why := compile_blocker(device)):
+        if f.name == learner_section and getattr(section, "compile", False) and (why := compile_blocker(device)):
             raise ConfigError(f"run.{f.name}.compile: true, but {why}; set it false")
     return replace(cfg, run=replace(cfg.run, **sections))
