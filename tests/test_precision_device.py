@@ -156,3 +156,21 @@ def test_compile_without_a_compiler_is_a_named_config_error(monkeypatch):
     with pytest.raises(ConfigError, match=r"run\.redq\.compile: true, but torch.compile on CPU needs a C\+\+ compiler"):
         resolve.resolve_run(load_config(None, ["redq.compile=true"]))
     resolve.resolve_run(load_config(None, ["ma_redq.compile=true"]))  # the learner that runs (redq) does not compile
+
+
+def test_compiling_after_supersuit_and_sb3_are_imported():
+    """SuperSuit's module ``__getattr__`` raises ImportError, which broke the FX graph cache's pickling of the
+    compiled graph once SuperSuit sat early in ``sys.modules`` (as after test_ecosystem's imports); run the two
+    tests that showed it in a fresh interpreter, in that order."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    if (why := prec.compile_blocker(torch.device("cpu"))) is not None:
+        pytest.skip(why)
+    here = Path(__file__).parent
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           f"{here / 'test_ecosystem.py'}::test_unknown_keyword_is_a_type_error_naming_it",
+                           f"{here / 'test_precision_device.py'}::test_the_compiled_critic_update_equals_eager_and_repeats_itself"],
+                          capture_output=True, text=True, cwd=here.parent)  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:]

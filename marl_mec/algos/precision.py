@@ -94,4 +94,7 @@ def compiled(fn: F) -> F:
     # holding more learners (``bench redq --compile``: 2 kinds x 2 precisions x 4 population sizes) would fall
     # back to eager without a word.
     torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 64)
-    return torch.compile(fn, dynamic=False)  # type: ignore[return-value]
+    # No FX graph cache: its key pickles the graph's globals, and pickle's module search stops at SuperSuit, whose
+    # module __getattr__ raises ImportError where Python expects AttributeError; with SuperSuit imported (the
+    # IPPO path, a user's script) the first compiled update crashed. Each process compiles afresh instead.
+    return torch.compile(fn, dynamic=False, options={"fx_graph_cache": False})  # type: ignore[return-value]
