@@ -143,8 +143,10 @@ def test_the_compiled_critic_update_equals_eager_and_repeats_itself():
     for learner in (eager, comp, again):
         for _ in range(3):
             learner.update(buf)
-    for a, b, c in zip(eager.critic.parameters(), comp.critic.parameters(), again.critic.parameters(), strict=True):
-        assert torch.allclose(a, b, rtol=1e-4, atol=1e-6) and torch.equal(b, c)
+    for net in ("critic", "actor"):
+        nets = (getattr(x, net).parameters() for x in (eager, comp, again))
+        for a, b, c in zip(*nets, strict=True):
+            assert torch.allclose(a, b, rtol=1e-4, atol=1e-6) and torch.equal(b, c), net
     assert not all(torch.equal(a, b) for a, b in zip(_tiny_redq(False).critic.parameters(), comp.critic.parameters(), strict=True))
 
 

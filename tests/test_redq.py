@@ -158,6 +158,20 @@ def test_replay_buffer_ring_and_state_roundtrip():
         ReplayBuffer(3, 1, 3).load_state_dict(b.state_dict())
 
 
+def test_replay_buffer_samples_each_members_own_rows_from_its_own_generator():
+    P, n = 3, 50
+    b = ReplayBuffer(2, 1, 40, population=P)
+    rng = np.random.default_rng(0)
+    b.add_batch(rng.random((P, n, 2)), rng.random((P, n, 1)), rng.random((P, n)), rng.random((P, n, 2)), np.zeros((P, n)))
+    gens = [torch.Generator().manual_seed(s) for s in (5, 6, 7)]
+    mirror = [torch.Generator().manual_seed(s) for s in (5, 6, 7)]
+    batch = b.sample(16, gens)
+    for p, g in enumerate(mirror):
+        idx = torch.randint(0, b.size, (16,), generator=g)  # what member p's generator draws, by hand
+        for name, field in zip(ReplayBuffer.FIELDS, batch, strict=True):
+            assert torch.equal(field[p], getattr(b, name)[p, idx]), name
+
+
 def bandit_config(steps=1500, **extra):
     sets = ["run.env=marl_mec/TargetBandit-v0", f"run.total_steps={steps}", "run.eval_every=500", "run.eval_episodes=20",
             "run.checkpoint_every=100000", "run.progress=false", "redq.random_steps=200", "redq.utd_ratio=2",

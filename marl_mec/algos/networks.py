@@ -94,8 +94,21 @@ class EnsembleLinear(nn.Module):
         """``x``: [X or len(idx), batch, in] (or [batch, in], shared by all members) -> [., batch, out]."""
         w, b = (self.weight, self.bias) if idx is None else (self.weight[idx], self.bias[idx])
         if x.dim() == 2:
-            return torch.baddbmm(b, x.unsqueeze(0).expand(w.shape[0], -1, -1), w)
-        return torch.baddbmm(b, x, w)
+            x = x.unsqueeze(0).expand(w.shape[0], -1, -1)
+        return affine(x, w, b)
+
+
+def affine(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
+    """x @ w + b over stacked members, [m, rows, in] x [m, in, out] + [m, 1, out] -> [m, rows, out].
+
+    Eager: one ``baddbmm``. Under ``torch.compile``: the product alone, and the bias added in the pointwise kernel
+    inductor fuses after it (with the ReLU and the next cast), where ``baddbmm`` would first copy the bias over the
+    whole output and then accumulate into it: one pass over the activations fewer (1.05x a compiled REDQ step).
+    """
+    if torch.compiler.is_compiling():
+        out = torch.bmm(x, w)
+        return out + b.to(out.dtype)  # in the product's precision (bfloat16 under autocast), as baddbmm's
+    return torch.baddbmm(b, x, w)
 
 
 class EnsembleCritic(nn.Module):
@@ -155,7 +168,7 @@ class SquashedGaussianActor(nn.Module):
     def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True) -> tuple[Tensor, Tensor | None]:
         """(action in [-1, 1], log pi(action|obs) or None)."""
         h = self.trunk_act(self.trunk(obs))
-        return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob)
+        return squash(self.mu(h), None if deterministic else self.log_std(h), deterministic, with_log_prob)
 
 
 def member_noise(shape: torch.Size, generators: Sequence[torch.Generator] | None, like: Tensor) -> Tensor:
@@ -170,13 +183,15 @@ def member_noise(shape: torch.Size, generators: Sequence[torch.Generator] | None
 
 
 def squash(
-    mu: Tensor, log_std_head: nn.Module, h: Tensor, deterministic: bool, with_log_prob: bool,
+    mu: Tensor, log_std: Tensor | None, deterministic: bool, with_log_prob: bool,
     generators: Sequence[torch.Generator] | None = None,
 ) -> tuple[Tensor, Tensor | None]:  # fmt: skip
-    """tanh(mu) or a tanh-squashed Gaussian sample with its log-density (summed over the last axis)."""
+    """tanh(mu) or a tanh-squashed Gaussian sample with its log-density (summed over the last axis); ``log_std``:
+    the log-std head's output before its clamp (unused, and may be None, when ``deterministic``)."""
     if deterministic:
         return torch.tanh(mu), None
-    log_std = log_std_head(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
+    assert log_std is not None, "a stochastic action needs the log-std head's output"
+    log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
     std = log_std.exp()
     u = mu + std * member_noise(mu.shape, generators, mu)
     a = torch.tanh(u)
@@ -227,31 +242,26 @@ class EnsembleSquashedGaussianActor(nn.Module):
                 h = layer(h)
             h = relu_(h)
         if first is None and agents:  # no hidden layer: the heads read the index
-            mu, h_std = _indexed_linear(self.mu, h, agents), h
-            head = _IndexedHead(self.log_std, agents)
-            return squash(mu, head, h_std, deterministic, with_log_prob, generators)
-        return squash(self.mu(h), self.log_std, h, deterministic, with_log_prob, generators)
+            mu = _indexed_linear(self.mu, h, agents)
+            log_std = None if deterministic else _indexed_linear(self.log_std, h, agents)
+        elif deterministic or not torch.compiler.is_compiling():
+            mu, log_std = self.mu(h), None if deterministic else self.log_std(h)
+        else:  # compiled: both heads in one product, one read of the last hidden layer instead of two (eager keeps
+            # two: oneDNN may pick another kernel for the wider product, and eager runs stay bit-exact across versions)
+            width = self.mu.weight.shape[-1]
+            both = affine(h, torch.cat([self.mu.weight, self.log_std.weight], -1), torch.cat([self.mu.bias, self.log_std.bias], -1))
+            mu, log_std = both[..., :width], both[..., width:]
+        return squash(mu, log_std, deterministic, with_log_prob, generators)
 
 
 def _indexed_linear(layer: EnsembleLinear, x: Tensor, agents: int) -> Tensor:
     """``layer`` on ``[x, one_hot(agent)]`` without building it: x [members, batch * n, in - n] (agent fastest)."""
     width = x.shape[-1]
-    out = torch.baddbmm(layer.bias, x, layer.weight[:, :width])
+    out = affine(x, layer.weight[:, :width], layer.bias)
     m, rows, o = out.shape
     # in place (the product is not needed for the backward), in the product's precision (bf16 under autocast)
     out.view(m, rows // agents, agents, o).add_(layer.weight[:, width:].unsqueeze(1).to(out.dtype))
     return out
-
-
-class _IndexedHead(nn.Module):
-    """A head read through ``_indexed_linear`` (the log-std head of a one-layer actor with an agent index)."""
-
-    def __init__(self, layer: EnsembleLinear, agents: int) -> None:
-        super().__init__()
-        self.layer, self.agents = layer, agents
-
-    def forward(self, x: Tensor) -> Tensor:
-        return _indexed_linear(self.layer, x, self.agents)
 
 
 def stack_states(states: Sequence[dict[str, Tensor]]) -> dict[str, Tensor]:

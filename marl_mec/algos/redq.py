@@ -94,6 +94,7 @@ class REDQ:
         self._online = list(self.critic.parameters())
         self._target = list(self.critic_target.parameters())
         self._critic_losses = compiled(self.critic_losses) if cfg.compile else self.critic_losses
+        self._next_action = compiled(self.next_action) if cfg.compile else self.next_action
         self.updates = 0
 
     @property
@@ -138,12 +139,18 @@ class REDQ:
             q = self.critic(self.critic_obs(batch.obs), batch.act)  # [P, X, batch]
         return ((q.float() - y.float().unsqueeze(1)) ** 2).mean(dim=2)
 
+    def next_action(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        """Every group's actions at ``obs`` (each member's noise from its own generator) and their log-probabilities
+        per group, for the targets: no gradient. Compiled with ``compile: true`` (the noise draws, host generators,
+        are graph breaks; the heads, the squash and its log-density are fused around them)."""
+        with torch.no_grad(), self._precision():
+            return self.actor(obs, generators=self.generators)
+
     def critic_update(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """One gradient step of every critic towards its member's target, then the polyak step; each member's mean
         critic loss, [P] (no host synchronisation here)."""
         if next_action is None:
-            with torch.no_grad(), self._precision():
-                next_action = self.actor(batch.next_obs, generators=self.generators)
+            next_action = self._next_action(batch.next_obs)
         # The random draws stay outside the (possibly compiled) loss: generators are host objects.
         per_critic = self._critic_losses(batch, next_action, self.target_subsets())
         # Summed over members and critics: the gradient each critic would get from its own loss.
@@ -196,8 +203,7 @@ class REDQ:
         # The actor and alpha stay fixed through the G critic updates, so the G minibatches and their next
         # actions are drawn at once: one index and one actor pass over G x batch rows instead of G of each.
         draws = buffer.sample(g * n, self.generators)
-        with torch.no_grad(), self._precision():
-            next_a, next_logp = self.actor(draws.next_obs, generators=self.generators)
+        next_a, next_logp = self._next_action(draws.next_obs)
         total = None
         for i in range(g):
             rows = slice(i * n, (i + 1) * n)

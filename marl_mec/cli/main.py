@@ -11,6 +11,7 @@ from marl_mec import __version__
 from marl_mec.cli.bench import add_bench_verbs
 from marl_mec.cli.verbs import add_config_args, add_verbs, resolve_config_arg
 from marl_mec.config import ConfigError, describe_fields, load_config
+from marl_mec.training.memory import hold_memory
 
 
 class UsageError(Exception):
@@ -69,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    hold_memory()  # before any learner allocates: torch reads its huge-page setting at its first large tensor
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
