@@ -33,9 +33,10 @@ class RedqConfig:
             "auto: bfloat16 where the device has native bf16, AVX512-BF16/AMX or a CUDA GPU of compute "
             "capability 8+, else float32; config.yaml records the resolved one)",
     )  # fmt: skip
-    compile: bool = param(False, doc="torch.compile the critic loss with its backward, and the targets' next-action draw (opt-in: faster updates after "
-                                     "a first one that waits for compilation; its numbers differ from eager's in "
-                                     "the last bits; needs a C++ compiler on CPU, Triton on CUDA)")  # fmt: skip
+    compile: bool = param(False, doc="torch.compile the critic loss with its backward, and the targets' next-action "
+                                     "draw (opt-in: faster updates after a first one that waits for compilation; its "
+                                     "numbers differ from eager's in the last bits; needs a C++ compiler on CPU, "
+                                     "Triton on CUDA)")  # fmt: skip
 
 
 @dataclass(frozen=True)
