@@ -229,10 +229,7 @@ def _split_worker(args: tuple[int, str, int, int, int, int, Any]) -> list[float]
     other processes (they start each repeat at a barrier)."""
     import torch
 
-    from marl_mec.training.memory import hold_memory
-
     population, mode, threads, steps, repeats, num_users, barrier = args
-    hold_memory()  # as a training process holds it (spawned: inherited from the parent's environment anyway)
     torch.set_num_threads(threads)
     torch.set_flush_denormal(True)  # its own process: as the training loop runs
     learner, buffer = _learner("redq", population, mode, num_users, "cpu")

@@ -4,6 +4,8 @@ import ctypes.util
 import subprocess
 import sys
 
+import pytest
+
 from marl_mec.training import memory
 
 
@@ -17,7 +19,7 @@ def test_hold_memory_sets_the_defaults_and_keeps_the_users_own(monkeypatch):
 
 def test_mallopt_reaches_glibc_and_a_bad_value_is_refused_quietly():
     if not sys.platform.startswith("linux") or ctypes.util.find_library("c") is None:
-        return  # no glibc here: only torch's setting applies, as the module says
+        pytest.skip("no glibc here: only torch's setting applies, as the module says")
     assert memory._mallopt(memory._M_MMAP_MAX, "65536")  # glibc answers 1 to a value it takes
     assert not memory._mallopt(memory._M_MMAP_MAX, "lots")
 

@@ -26,6 +26,11 @@ from marl_mec.algos.precision import compiled, resolve_precision
 from marl_mec.config import RedqConfig
 
 
+def _as_is(fn: Any) -> Any:
+    """The eager counterpart of ``compiled``: ``fn`` itself."""
+    return fn
+
+
 def polyak_update(target: list[Tensor], online: list[Tensor], polyak: float) -> None:
     """target <- polyak * target + (1 - polyak) * online, for every tensor at once."""
     torch._foreach_lerp_(target, online, 1.0 - polyak)
@@ -93,8 +98,9 @@ class REDQ:
         self._autocast = self.precision == "bfloat16"
         self._online = list(self.critic.parameters())
         self._target = list(self.critic_target.parameters())
-        self._critic_losses = compiled(self.critic_losses) if cfg.compile else self.critic_losses
-        self._next_action = compiled(self.next_action) if cfg.compile else self.next_action
+        fast = compiled if cfg.compile else _as_is
+        self._critic_losses = fast(self.critic_losses)
+        self._next_action = fast(self.next_action)
         self.updates = 0
 
     @property
