@@ -225,14 +225,13 @@ def _same_settings(unit: Unit, population_dir: Path) -> bool:
 def run_unit(unit: Unit) -> None:
     """Train one unit: resume it from its checkpoint when it has one (from the one before, ``previous.pt``, when the
     latest is corrupt: a crash while writing), else start it (a partial run without a checkpoint was moved aside
-    before). One torch thread, memory held as ``marl_mec.training.memory`` says."""
+    before). One torch thread; memory as the process's environment says (a worker of ``marl-mec`` inherits the
+    CLI's ``marl_mec.training.memory`` settings)."""
     import torch
 
     from marl_mec.training.checkpoint import PREVIOUS, CheckpointError
-    from marl_mec.training.memory import hold_memory
     from marl_mec.training.run import train, train_population
 
-    hold_memory()
     torch.set_num_threads(1)
     resume = _resumable(unit)
     cfgs = [job_config(j) for j in unit.jobs]

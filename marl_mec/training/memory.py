@@ -8,8 +8,7 @@ page-faulted and zeroed afresh. Measured on the 2-core machine of ``reports/benc
 inside that machine's spread between processes): a REDQ population of 8 (bfloat16, compiled, 1 thread) went from
 12.8-14.4 to 16.4-16.8 run-steps/s, MA-REDQ from 7.4-8.2 to 8.8-10.9, and the 8,000-13,000 minor page faults
 per step went to 0. The price: the process keeps its peak footprint until it exits, which a training run reaches in
-its first update anyway. The ``marl-mec`` process and every batch worker (``run_unit``) call it; processes they
-spawn inherit it through the environment.
+its first update anyway. The ``marl-mec`` process calls it; the workers it spawns inherit it through the environment.
 
 ``hold_memory`` sets, unless the environment sets them already (so a user can opt out with
 ``THP_MEM_ALLOC_ENABLE=0`` or their own ``MALLOC_*`` values):
