@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from marl_mec.algos import networks
 from marl_mec.algos.redq import REDQ
 from marl_mec.algos.registry import ALGOS, ma_actor_spec
 from marl_mec.config import ALGOS as CONFIG_ALGOS
@@ -105,6 +106,35 @@ def test_independent_user_actors_are_one_stacked_ensemble():
     user = learner.actor.groups["user"].net
     assert user.mu.weight.shape == (3, 16, 2)  # [K users, hidden, act]
     assert not any(isinstance(m, torch.nn.Linear) for m in user.modules())
+
+
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+@pytest.mark.parametrize("share", [True, False])
+def test_a_gradient_free_draw_in_blocks_of_rows_equals_one_pass(monkeypatch, share, precision):
+    """The targets' next-action draw runs the actors in blocks of rows (cache-sized): the values of one pass over
+    all rows (to the BLAS's rounding: it may pick another kernel for a block's shape), with blocks that do not
+    divide the rows evenly."""
+    env, lay, learner = ma_learner(share)
+    obs = torch.rand(1, 101, env.observation_space.shape[0])
+
+    def draw():
+        learner.generators[0].manual_seed(5)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
+            a, logp = learner.actor(obs, generators=learner.generators)
+        return a.detach(), logp.detach()
+
+    with torch.enable_grad():  # a forward that records a gradient is never blocked
+        whole = draw()
+    monkeypatch.setattr(networks, "CHUNK_ELEMENTS", 16 * 7 * 3)
+    user = learner.actor.groups["user"].net
+    agents = lay["groups"]["user"]["n_agents"]
+    members, rows = (1, 101 * agents) if share else (agents, 101)
+    assert user.chunk_rows(members, agents if share else 0) < rows  # blocks, several of them
+    with torch.no_grad():
+        blocked = draw()
+    tol = {"atol": 1e-5, "rtol": 1e-5} if precision == "float32" else {"atol": 3e-2, "rtol": 1e-2}
+    torch.testing.assert_close(blocked[0], whole[0], **tol)
+    torch.testing.assert_close(blocked[1], whole[1], **tol)
 
 
 MA = ["run.algo=ma-redq", "scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=2", "run.log_every=20",

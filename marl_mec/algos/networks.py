@@ -16,6 +16,9 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+# Hidden activations per block of a gradient-free actor forward (members x rows x units; 8 MiB in bfloat16): 2^21
+# and 2^22 timed best of 2^20 ... 2^24 for the multi-agent targets' draw at P = 1 ... 8, eager and compiled.
+CHUNK_ELEMENTS = 2**22
 
 
 def _bf16_relu_values_(x: Tensor) -> Tensor:
@@ -198,9 +201,20 @@ def squash(
     if not with_log_prob:
         return a, None
     # log N(u; mu, std) - sum log(1 - tanh(u)^2), the latter in the stable softplus form
-    log_prob = (-0.5 * ((u - mu) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
-    log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
-    return a, log_prob
+    gauss = -0.5 * ((u - mu) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
+    jacobian = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+    if torch.compiler.is_compiling():
+        return a, _sum_last(gauss - jacobian)
+    return a, gauss.sum(-1) - jacobian.sum(-1)
+
+
+def _sum_last(x: Tensor) -> Tensor:
+    """``x.sum(-1)`` in float32 as a product with a column of ones, for compiled code: inductor fuses a sum over a
+    short last axis (the users' 2 action components) into its producer as a scalar loop over rows (about 25 ns a
+    row), where the product keeps the producer a vectorised pointwise kernel (the users' log-densities in the
+    multi-agent targets' draw at P = 8: 4 ms instead of 31)."""
+    with torch.autocast(x.device.type, enabled=False):
+        return (x.float() @ torch.ones(x.shape[-1], 1, device=x.device)).squeeze(-1)
 
 
 class EnsembleSquashedGaussianActor(nn.Module):
@@ -231,7 +245,32 @@ class EnsembleSquashedGaussianActor(nn.Module):
         ([members, batch * n, obs_dim - n], agent index fastest): the first layer adds the index's weight rows
         instead of multiplying the one-hots, the same function at a fraction of the cost (no concatenated copy of
         the batch, n fewer input columns).
+
+        On the CPU, without a gradient to record, a large batch goes through the layers in blocks of rows
+        (``chunk_rows``): the same products row for row, so the same values (bit for bit at the paper's sizes
+        here; a BLAS may pick another kernel for a block's shape), but each block's activations stay in the cache
+        between one layer and the next instead of streaming through memory (the multi-agent targets' draw runs the
+        shared user actor on K x G x batch rows: 1.5x faster in blocks at P = 4 and 8).
         """
+        rows, total = self.chunk_rows(obs.shape[0], agents), obs.shape[1]
+        if torch.is_grad_enabled() or rows >= total or obs.device.type != "cpu":  # (the blocks are for a CPU's caches)
+            mu, log_std = self._heads(obs, deterministic, agents)
+        else:  # blocks of equal size, whole agents' rows each (none left small)
+            unit, count = max(agents, 1), -(-total // rows)
+            rows = -(-total // (count * unit)) * unit  # ceil(total / count), rounded up to whole agents
+            blocks = [self._heads(obs[:, s : s + rows], deterministic, agents) for s in range(0, total, rows)]
+            mu = torch.cat([m for m, _ in blocks], dim=1)
+            log_std = None if deterministic else torch.cat([ls for _, ls in blocks], dim=1)  # type: ignore[misc]
+        return squash(mu, log_std, deterministic, with_log_prob, generators)
+
+    def chunk_rows(self, members: int, agents: int) -> int:
+        """Rows per block of a gradient-free forward: ``CHUNK_ELEMENTS`` hidden activations over the members, a
+        whole number of agents' rows."""
+        unit = max(agents, 1)
+        return max(1, CHUNK_ELEMENTS // (members * self.mu.weight.shape[1] * unit)) * unit
+
+    def _heads(self, obs: Tensor, deterministic: bool, agents: int) -> tuple[Tensor, Tensor | None]:
+        """The trunk and the mean and log-std heads (the latter None when ``deterministic``)."""
         h = obs
         layers = [*self.trunk]
         first = layers[0] if layers else None
@@ -243,15 +282,14 @@ class EnsembleSquashedGaussianActor(nn.Module):
             h = relu_(h)
         if first is None and agents:  # no hidden layer: the heads read the index
             mu = _indexed_linear(self.mu, h, agents)
-            log_std = None if deterministic else _indexed_linear(self.log_std, h, agents)
-        elif deterministic or not torch.compiler.is_compiling():
-            mu, log_std = self.mu(h), None if deterministic else self.log_std(h)
-        else:  # compiled: both heads in one product, one read of the last hidden layer instead of two (eager keeps
-            # two: oneDNN may pick another kernel for the wider product, and eager runs stay bit-exact across versions)
-            width = self.mu.weight.shape[-1]
-            both = affine(h, torch.cat([self.mu.weight, self.log_std.weight], -1), torch.cat([self.mu.bias, self.log_std.bias], -1))
-            mu, log_std = both[..., :width], both[..., width:]
-        return squash(mu, log_std, deterministic, with_log_prob, generators)
+            return mu, None if deterministic else _indexed_linear(self.log_std, h, agents)
+        if deterministic or not torch.compiler.is_compiling():
+            return self.mu(h), None if deterministic else self.log_std(h)
+        # compiled: both heads in one product, one read of the last hidden layer instead of two (eager keeps two:
+        # oneDNN may pick another kernel for the wider product, and eager runs stay bit-exact across versions)
+        width = self.mu.weight.shape[-1]
+        both = affine(h, torch.cat([self.mu.weight, self.log_std.weight], -1), torch.cat([self.mu.bias, self.log_std.bias], -1))
+        return both[..., :width], both[..., width:]
 
 
 def _indexed_linear(layer: EnsembleLinear, x: Tensor, agents: int) -> Tensor:
