@@ -252,25 +252,36 @@ class EnsembleSquashedGaussianActor(nn.Module):
         between one layer and the next instead of streaming through memory (the multi-agent targets' draw runs the
         shared user actor on K x G x batch rows: 1.5x faster in blocks at P = 4 and 8).
         """
-        rows, total = self.chunk_rows(obs.shape[0], agents), obs.shape[1]
+        total = obs.shape[1]
+        rows = self.chunk_rows(obs.shape[0], agents, total)
+        # compiled: both heads in one product, one read of the last hidden layer instead of two, their weights
+        # joined once for all blocks (eager keeps two: oneDNN may pick another kernel for the wider product, and
+        # eager runs stay bit-exact across versions)
+        joined = None
+        if not deterministic and torch.compiler.is_compiling():
+            joined = (torch.cat([self.mu.weight, self.log_std.weight], -1), torch.cat([self.mu.bias, self.log_std.bias], -1))
         if torch.is_grad_enabled() or rows >= total or obs.device.type != "cpu":  # (the blocks are for a CPU's caches)
-            mu, log_std = self._heads(obs, deterministic, agents)
-        else:  # blocks of equal size, whole agents' rows each (none left small)
-            unit, count = max(agents, 1), -(-total // rows)
-            rows = -(-total // (count * unit)) * unit  # ceil(total / count), rounded up to whole agents
-            blocks = [self._heads(obs[:, s : s + rows], deterministic, agents) for s in range(0, total, rows)]
+            mu, log_std = self._heads(obs, deterministic, agents, joined)
+        else:
+            blocks = [self._heads(obs[:, s : s + rows], deterministic, agents, joined) for s in range(0, total, rows)]
             mu = torch.cat([m for m, _ in blocks], dim=1)
             log_std = None if deterministic else torch.cat([ls for _, ls in blocks], dim=1)  # type: ignore[misc]
         return squash(mu, log_std, deterministic, with_log_prob, generators)
 
-    def chunk_rows(self, members: int, agents: int) -> int:
+    def chunk_rows(self, members: int, agents: int, total: int | None = None) -> int:
         """Rows per block of a gradient-free forward: ``CHUNK_ELEMENTS`` hidden activations over the members, a
-        whole number of agents' rows."""
+        whole number of agents' rows; with ``total`` rows to cover, blocks of equal size (none left small)."""
         unit = max(agents, 1)
-        return max(1, CHUNK_ELEMENTS // (members * self.mu.weight.shape[1] * unit)) * unit
+        rows = max(1, CHUNK_ELEMENTS // (members * self.mu.weight.shape[1] * unit)) * unit
+        if total is None or rows >= total:
+            return rows
+        count = -(-total // rows)
+        return -(-total // (count * unit)) * unit  # ceil(total / count), rounded up to whole agents
 
-    def _heads(self, obs: Tensor, deterministic: bool, agents: int) -> tuple[Tensor, Tensor | None]:
-        """The trunk and the mean and log-std heads (the latter None when ``deterministic``)."""
+    def _heads(self, obs: Tensor, deterministic: bool, agents: int,
+               joined: tuple[Tensor, Tensor] | None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+        """The trunk and the mean and log-std heads (the latter None when ``deterministic``); ``joined``: both
+        heads' weights and biases side by side, for one product (compiled)."""
         h = obs
         layers = [*self.trunk]
         first = layers[0] if layers else None
@@ -283,12 +294,10 @@ class EnsembleSquashedGaussianActor(nn.Module):
         if first is None and agents:  # no hidden layer: the heads read the index
             mu = _indexed_linear(self.mu, h, agents)
             return mu, None if deterministic else _indexed_linear(self.log_std, h, agents)
-        if deterministic or not torch.compiler.is_compiling():
+        if joined is None:
             return self.mu(h), None if deterministic else self.log_std(h)
-        # compiled: both heads in one product, one read of the last hidden layer instead of two (eager keeps two:
-        # oneDNN may pick another kernel for the wider product, and eager runs stay bit-exact across versions)
         width = self.mu.weight.shape[-1]
-        both = affine(h, torch.cat([self.mu.weight, self.log_std.weight], -1), torch.cat([self.mu.bias, self.log_std.bias], -1))
+        both = affine(h, *joined)
         return both[..., :width], both[..., width:]
 
 
