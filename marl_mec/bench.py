@@ -3,9 +3,10 @@ processes x threads splits of ``bench_redq`` excepted, which time processes side
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -242,7 +243,8 @@ def _split_worker(args: tuple[int, str, int, int, int, int, Any]) -> list[float]
 
 
 def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1, 2), populations: Sequence[int] = (1, 2, 4, 8),
-               device: str = "cpu", num_users: int = 15, splits: bool = True, compiled: bool = False) -> dict[str, Any]:  # fmt: skip
+               device: str = "cpu", num_users: int = 15, splits: bool = True, compiled: bool = False,
+               modes: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
     """Populations of P REDQ (and MA-REDQ) runs at the paper's sizes (G = 20, X = 10, 2 x 128, batch 256), medians of
     interleaved repeats in one process:
     - ``critic_run_updates_per_s``: P x critic updates/s; ``critic_products_run_updates_per_s``: the same for the
@@ -253,6 +255,8 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
       threads);
     - with ``compiled``, each figure also in the modes ``float32+compile`` and ``bfloat16+compile``
       (``run.redq.compile: true``: the critic loss under ``torch.compile``; the warm-up that compiles is untimed);
+      ``modes`` names the modes instead (``("float32", "float32+compile")`` on a CPU without native bfloat16, where
+      bfloat16 is emulated and many times slower);
     - ``reference_critic_updates_per_s``: the public REDQ code's structure (X modules, X Adams), float32, one run:
       the in-process baseline of ``speedup``;
     - ``splits`` (CPU, ``splits``): the cores split into processes x threads, every process a population timed
@@ -266,14 +270,14 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     G = 20
     steps = max(1, updates // G)
     flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
-    eager = ("float32", "bfloat16")
-    precisions = eager + tuple(f"{p}+compile" for p in eager if compiled)
+    precisions = tuple(modes) if modes else ("float32", "bfloat16") + (("float32+compile", "bfloat16+compile") if compiled else ())
+    eager = tuple(m for m in precisions if not _mode(m)[1])
     learners = {(kind, prec, P): _learner(kind, P, prec, num_users, device)
                 for kind in ("redq", "ma-redq") for prec in precisions for P in populations}  # fmt: skip
     for learner, buffer in learners.values():  # the first update compiles (compile modes) and allocates
         learner.update(buffer)
     products = {(prec, P): _bare_products(learners[("redq", prec, P)][0]) for prec in eager for P in populations}
-    solo, solo_buffer = learners[("redq", "float32", populations[0])]
+    solo, solo_buffer = learners[("redq", precisions[0], populations[0])]  # (its actor is called outside autocast)
     ref = _ReferenceEnsemble(solo.obs_dim, solo.act_dim, solo.cfg, lambda o: tuple(x[0] for x in solo.actor(o[None])), device)
     raw: dict[str, list[float]] = {}
 
@@ -293,9 +297,9 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
             raw.setdefault(f"reference|{th}", []).append(_rate(reference_step, updates, device))
     med = {k: float(statistics.median(v)) for k, v in raw.items()}
 
-    def table(kind: str, modes: Sequence[str] = precisions) -> dict[str, dict[str, dict[str, float]]]:
+    def table(kind: str, which: Sequence[str] = precisions) -> dict[str, dict[str, dict[str, float]]]:
         return {prec: {str(th): {str(P): med[f"{kind}|{prec}|{th}|{P}"] for P in populations} for th in threads}
-                for prec in modes}  # fmt: skip
+                for prec in which}  # fmt: skip
 
     out: dict[str, Any] = {
         "machine": machine(), "device": device,
@@ -338,3 +342,89 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
 def _first_member(batch: Any) -> Any:
     """Member 0's part of a population batch, without the member axis (what the per-module reference takes)."""
     return type(batch)(*(f[0] for f in batch))
+
+
+# ------------------------------------------------------------------------------------ parts of a step
+PARTS = ("gather", "draw", "critics", "actor", "step")
+
+
+@contextlib.contextmanager
+def _one_pass_draws() -> Iterator[None]:
+    """Gradient-free actor forwards in one pass instead of cache-sized blocks (the draw before 0.4.3)."""
+    from marl_mec.algos import networks
+
+    blocks = networks.CHUNK_ELEMENTS
+    networks.CHUNK_ELEMENTS = 2**62
+    try:
+        yield
+    finally:
+        networks.CHUNK_ELEMENTS = blocks
+
+
+def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,), populations: Sequence[int] = (1, 8),
+                device: str = "cpu", num_users: int = 15, modes: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
+    """Where one step's time goes, REDQ beside MA-REDQ, at the paper's sizes: milliseconds per step of a population
+    of P, medians of interleaved repeats of ``calls`` calls each, in one process. The parts are the learner's own
+    methods, in the order ``REDQ.update`` calls them:
+    - ``gather``: the G minibatches drawn from the buffer (``sample_draws``);
+    - ``draw``: the targets' next actions at the G x batch next states (``next_action``; for MA-REDQ the shared
+      user actor over K x G x batch rows); ``draw_one_pass`` (eager CPU modes): the same in one pass instead of
+      cache-sized blocks of rows;
+    - ``critics``: the G critic updates given those (``critic_updates``); ``actor``: the actor and entropy step
+      (``actor_alpha_update``); ``step``: the whole ``update``, timed on its own.
+    ``ma_extra_ms``: MA-REDQ's time minus REDQ's, part by part; ``ma_cost_ratio``: its step over REDQ's.
+    ``modes``: precisions, each optionally ``+compile`` (``bfloat16+compile``); default: the precision ``auto``
+    resolves to on ``device`` (a training run's default).
+    """
+    import torch
+
+    from marl_mec.algos.precision import resolve_precision
+
+    flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
+    modes = tuple(modes or (resolve_precision("auto", torch.device(device)),))
+    learners = {(kind, mode, P): _learner(kind, P, mode, num_users, device)
+                for kind in ("redq", "ma-redq") for mode in modes for P in populations}  # fmt: skip
+
+    def parts(learner: Any, buffer: Any, mode: str) -> dict[str, Callable[[], object]]:
+        draws = learner.sample_draws(buffer)
+        nxt = learner._next_action(draws.next_obs)
+        last = learner.critic_updates(draws, nxt)[1]
+        fns: dict[str, Callable[[], object]] = {
+            "gather": lambda: learner.sample_draws(buffer), "draw": lambda: learner._next_action(draws.next_obs),
+            "critics": lambda: learner.critic_updates(draws, nxt), "actor": lambda: learner.actor_alpha_update(last),
+            "step": lambda: learner.update(buffer)}  # fmt: skip
+        if device == "cpu" and not _mode(mode)[1]:
+            def one_pass() -> object:
+                with _one_pass_draws():
+                    return learner._next_action(draws.next_obs)
+
+            fns["draw_one_pass"] = one_pass
+        return fns
+
+    for learner, buffer in learners.values():  # the first update compiles (compile modes) and allocates
+        learner.update(buffer)
+    timed = {key: parts(*pair, key[1]) for key, pair in learners.items()}
+    raw: dict[tuple[str, str, int, int, str], list[float]] = {}
+    for _ in range(repeats):
+        for th in threads:
+            torch.set_num_threads(th)
+            for (kind, mode, P), fns in timed.items():
+                for part, fn in fns.items():
+                    raw.setdefault((kind, mode, th, P, part), []).append(1000.0 / _rate(fn, calls, device))
+    if flush:
+        torch.set_flush_denormal(False)
+    ms = {kind: {mode: {str(th): {str(P): {part: float(statistics.median(raw[kind, mode, th, P, part]))
+                                          for part in timed[kind, mode, P]} for P in populations} for th in threads}
+                 for mode in modes} for kind in ("redq", "ma-redq")}  # fmt: skip
+    extra = {mode: {th: {P: {part: v - ms["redq"][mode][th][P][part] for part, v in row.items() if part in PARTS}
+                         for P, row in rows.items()} for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
+    ratio = {mode: {th: {P: row["step"] / ms["redq"][mode][th][P]["step"] for P, row in rows.items()}
+                    for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
+    solo = learners[("redq", modes[0], populations[0])][0]
+    ma = learners[("ma-redq", modes[0], populations[0])][0]
+    return {"machine": machine(), "device": device, "repeats": repeats, "calls": calls, "threads": list(threads),
+            "populations": list(populations),
+            "sizes": {"utd": solo.cfg.utd_ratio, "batch": solo.cfg.batch_size, "critics": solo.cfg.num_critics,
+                      "hidden": [solo.cfg.hidden_sizes] * solo.cfg.num_hidden_layers, "num_users": num_users,
+                      "redq_obs": solo.obs_dim, "ma_redq_obs": ma.obs_dim, "act": solo.act_dim},
+            "parts_ms": ms, "ma_extra_ms": extra, "ma_cost_ratio": ratio}  # fmt: skip

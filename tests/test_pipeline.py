@@ -86,6 +86,21 @@ def test_bench_redq_json(capsys, tmp_path):
     assert out["machine"]["cores"] >= 1 and out["machine"]["torch"] and out["best"]["population"] in (1, 2)
 
 
+def test_bench_parts_json(capsys, tmp_path):
+    out_file = tmp_path / "parts.json"
+    assert main(["bench", "parts", "--repeats", "1", "--calls", "1", "--num-users", "2", "--population", "1",
+                 "--modes", "float32", "--json", "--out", str(out_file)]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert json.loads(out_file.read_text()) == out
+    redq, ma = out["parts_ms"]["redq"]["float32"]["1"]["1"], out["parts_ms"]["ma-redq"]["float32"]["1"]["1"]
+    assert set(redq) == set(ma) == {"gather", "draw", "draw_one_pass", "critics", "actor", "step"}
+    assert all(v > 0 for v in (*redq.values(), *ma.values()))
+    extra = out["ma_extra_ms"]["float32"]["1"]["1"]
+    assert extra == pytest.approx({k: ma[k] - redq[k] for k in extra}) and "draw_one_pass" not in extra
+    assert out["ma_cost_ratio"]["float32"]["1"]["1"] == pytest.approx(ma["step"] / redq["step"])
+    assert out["sizes"]["redq_obs"] == 8 and out["sizes"]["ma_redq_obs"] > out["sizes"]["redq_obs"]
+
+
 def test_same_seed_same_numbers(tmp_path):
     a = train(tiny(1000, **{"run.eval_every": 500}), tmp_path / "a")
     b = train(tiny(1000, **{"run.eval_every": 500}), tmp_path / "b")

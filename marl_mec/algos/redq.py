@@ -198,18 +198,15 @@ class REDQ:
             stats[f"losses/log_prob{tag}"] = lp[..., i].mean(dim=1)
         return stats
 
-    def update(self, buffer: ReplayBuffer) -> dict[str, Tensor]:
-        """One environment step's worth of learning for every member: G critic updates, one actor and one alpha
-        update.
+    def sample_draws(self, buffer: ReplayBuffer) -> Batch:
+        """The G minibatches of one step, drawn at once: [P, G x batch, ...] (member p's from its own generator)."""
+        return buffer.sample(self.cfg.utd_ratio * self.cfg.batch_size, self.generators)
 
-        Returns named statistics (``losses/...``, ``charts/...``) as [P] tensors, one value per member; the loop
-        logs them as they come and reads them only when it logs.
-        """
+    def critic_updates(self, draws: Batch, next_action: tuple[Tensor, Tensor]) -> tuple[Tensor, Batch]:
+        """The G critic updates of one step on ``draws`` (``sample_draws``) with their next actions drawn already;
+        each member's mean critic loss over the G, [P], and the last minibatch (the actor's)."""
         g, n = self.cfg.utd_ratio, self.cfg.batch_size
-        # The actor and alpha stay fixed through the G critic updates, so the G minibatches and their next
-        # actions are drawn at once: one index and one actor pass over G x batch rows instead of G of each.
-        draws = buffer.sample(g * n, self.generators)
-        next_a, next_logp = self._next_action(draws.next_obs)
+        next_a, next_logp = next_action
         total = None
         for i in range(g):
             rows = slice(i * n, (i + 1) * n)
@@ -217,7 +214,20 @@ class REDQ:
             loss = self.critic_update(batch, (next_a[:, rows], next_logp[:, rows]))
             total = loss if total is None else total + loss
         assert total is not None
-        return {"losses/critic": total / g} | self.actor_alpha_update(batch)
+        return total / g, batch
+
+    def update(self, buffer: ReplayBuffer) -> dict[str, Tensor]:
+        """One environment step's worth of learning for every member: G critic updates, one actor and one alpha
+        update.
+
+        Returns named statistics (``losses/...``, ``charts/...``) as [P] tensors, one value per member; the loop
+        logs them as they come and reads them only when it logs.
+        """
+        # The actor and alpha stay fixed through the G critic updates, so the G minibatches and their next
+        # actions are drawn at once: one index and one actor pass over G x batch rows instead of G of each.
+        draws = self.sample_draws(buffer)
+        critic_loss, batch = self.critic_updates(draws, self._next_action(draws.next_obs))
+        return {"losses/critic": critic_loss} | self.actor_alpha_update(batch)
 
     # ---------------------------------------------------------------------------------------- acting
     @torch.no_grad()

@@ -1,4 +1,4 @@
-"""``marl-mec bench {env | redq}``: the benchmarks, printing their figures and saving them with the machine as
+"""``marl-mec bench {env | redq | parts}``: the benchmarks, printing their figures and saving them with the machine as
 JSON under ``reports/bench/`` (``marl_mec.bench`` measures)."""
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from marl_mec.cli.verbs import ensure_dir, int_at_least
+
+MODES = [f"{p}{c}" for p in ("float32", "bfloat16") for c in ("", "+compile")]  # precision, optionally compiled
 
 
 def _cmd_bench_env(args: argparse.Namespace) -> int:
@@ -37,7 +39,7 @@ def _cmd_bench_redq(args: argparse.Namespace) -> int:
     ensure_dir(out.parent, "--out")
     result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, populations=args.population,
                         device=args.device, num_users=args.num_users, splits=not args.no_splits,
-                        compiled=args.compile)  # fmt: skip
+                        compiled=args.compile, modes=args.modes)  # fmt: skip
     out.write_text(json.dumps(result, indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
@@ -45,6 +47,43 @@ def _cmd_bench_redq(args: argparse.Namespace) -> int:
         print(bench_redq_table(result))
     print(f"written to {out}", file=sys.stderr)
     return 0
+
+
+def _cmd_bench_parts(args: argparse.Namespace) -> int:
+    from marl_mec.bench import bench_parts
+
+    out = Path(args.out) if args.out else Path("reports") / "bench" / f"parts_{time.strftime('%Y%m%d-%H%M%S')}.json"
+    ensure_dir(out.parent, "--out")
+    result = bench_parts(repeats=args.repeats, calls=args.calls, threads=args.threads, populations=args.population,
+                         device=args.device, num_users=args.num_users, modes=args.modes)  # fmt: skip
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result) if args.json else bench_parts_table(result))
+    print(f"written to {out}", file=sys.stderr)
+    return 0
+
+
+def bench_parts_table(result: dict[str, Any]) -> str:
+    """``bench parts``' figures as a text table: ms per step of each part, REDQ beside MA-REDQ."""
+    from marl_mec.bench import PARTS
+
+    m, sz = result["machine"], result["sizes"]
+    lines = [f"{m['cpu']} ({', '.join(m['flags'])}), {m['cores']} cores, torch {m['torch']}; G = {sz['utd']}, "
+             f"batch {sz['batch']}, K = {sz['num_users']}; ms per step of the whole population",
+             f"{'mode':<16} {'threads':>7} {'P':>3} {'learner':<8} " + " ".join(f"{p:>9}" for p in PARTS)
+             + f" {'one-pass draw':>14}"]  # fmt: skip
+    for kind, modes in result["parts_ms"].items():
+        for mode, rows in modes.items():
+            for th, row in rows.items():
+                for P, parts in row.items():
+                    one = parts.get("draw_one_pass")
+                    lines.append(f"{mode:<16} {th:>7} {P:>3} {kind:<8} " + " ".join(f"{parts[p]:9.1f}" for p in PARTS)
+                                 + (f" {one:14.1f}" if one is not None else ""))  # fmt: skip
+    for mode, rows in result["ma_extra_ms"].items():
+        for th, row in rows.items():
+            for P, parts in row.items():
+                lines.append(f"{mode:<16} {th:>7} {P:>3} {'MA extra':<8} " + " ".join(f"{parts[p]:9.1f}" for p in PARTS)
+                             + f"   ({result['ma_cost_ratio'][mode][th][P]:.2f}x REDQ's step)")  # fmt: skip
+    return "\n".join(lines)
 
 
 def bench_redq_table(result: dict[str, Any]) -> str:
@@ -99,6 +138,22 @@ def add_bench_verbs(verbs: Any) -> None:
     br.add_argument("--no-splits", action="store_true", help="skip the processes x threads splits of the cores")
     br.add_argument("--compile", action="store_true",
                     help="also time the modes float32+compile and bfloat16+compile (run.redq.compile: true)")
+    br.add_argument("--modes", nargs="+", choices=MODES, help="the modes to time instead (default: float32 and "
+                    "bfloat16, and their +compile with --compile)")
     br.add_argument("--out", help="the JSON file (default: reports/bench/redq_<time>.json)")
     br.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     br.set_defaults(func=_cmd_bench_redq)
+    bp = bench_verbs.add_parser("parts", help="where a REDQ and an MA-REDQ step's time goes: ms per step of the "
+                                "minibatch gather, the targets' next-action draw, the G critic updates and the actor step")
+    bp.add_argument("--repeats", type=int_at_least("--repeats", 1), default=3)
+    bp.add_argument("--calls", type=int_at_least("--calls", 1), default=3, help="calls of each part per repeat")
+    bp.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1])
+    bp.add_argument("--population", type=int_at_least("--population", 1), nargs="+", default=[1, 8],
+                    help="population sizes P (members trained in one process)")
+    bp.add_argument("--modes", nargs="+", choices=MODES,
+                    help="precisions, each optionally compiled (default: what run.redq.precision: auto gives here)")
+    bp.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    bp.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
+    bp.add_argument("--out", help="the JSON file (default: reports/bench/parts_<time>.json)")
+    bp.add_argument("--json", action="store_true", help="print the JSON instead of the table")
+    bp.set_defaults(func=_cmd_bench_parts)

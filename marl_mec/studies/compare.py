@@ -23,8 +23,9 @@ import numpy as np
 from marl_mec.config import Config, load_config
 from marl_mec.evaluation.evaluate import random_reference
 from marl_mec.studies import files
-from marl_mec.studies.jobs import Job, job_config, relevant, run_jobs
+from marl_mec.studies.jobs import Job, run_jobs
 from marl_mec.studies.tables import over_seeds, per_seed, reference_row, summaries, write_csv
+from marl_mec.studies.units import job_config, relevant
 
 RANDOM_LABEL = "uniform random"
 
