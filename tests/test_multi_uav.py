@@ -1,7 +1,8 @@
 """Several UAVs (docs/formulations.md): association, per-UAV CPU split and relays, separation, agents and flattening; and
 M = 1 exactly the single-UAV model."""
 
-import hashlib
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,40 +13,58 @@ from marl_mec.config import ConfigError, load_config
 from marl_mec.envs import Decisions, MecCore, MecEnv, parallel_env
 from marl_mec.envs.parallel import episode_info, slot_info
 
+# The single-UAV model before the multi-UAV extension, recorded by ``record`` on commit 0c2ec08's code: from a
+# worktree of that commit, ``PYTHONPATH=<worktree> python tests/test_multi_uav.py tests/data/single_uav_model_0c2ec08.npz``.
+FIXTURE = Path(__file__).parent / "data" / "single_uav_model_0c2ec08.npz"
+CASES = {"k6": {"num_users": 6}, "k4_sampled_projection": {"num_users": 4, "fading": "sampled", "scheme": "projection", "num_slots": 20}}
 
-def digest(**cfg):
-    """SHA-256 over 50 slots of observations, rewards and every slot quantity (docs/info.md), and the episode: the
-    model's own quantities (float64 observations, decisions in [0, 1]), as the envs produced them before they
-    moved to float32 spaces and [-1, 1] actions."""
-    h = hashlib.sha256()
+
+def record(**cfg):
+    """50 slots (``num_slots``) of the state, the reward and every slot quantity (docs/info.md) under uniform random
+    decisions, the episode's totals, and every agent's first observation: the model's own quantities (float64,
+    decisions in [0, 1]), as the envs produced them before they moved to float32 spaces and [-1, 1] actions. Reads
+    0c2ec08's API too (``observe_state``, ``_observations``), so that the same function recorded the fixture."""
     par = parallel_env(**cfg)
     par.reset(seed=0)
     core = par.core
     rng = np.random.default_rng(0)
+    rows = {}
     for _ in range(cfg.get("num_slots", 50)):
         result = core.step(core.split_flat_actions(rng.random((1, core.action_dim))))
-        h.update(core.observe("state")[0].tobytes())
-        h.update(np.float64(result.reward[0]).tobytes())
-        slot = slot_info(result, 0)
-        for k in sorted(slot):
+        state = core.observe("state") if hasattr(core, "observe") else core.observe_state(with_slot=False)
+        rows.setdefault("state", []).append(np.asarray(state[0], dtype=np.float64))
+        rows.setdefault("reward", []).append(np.float64(result.reward[0]))
+        for k, v in slot_info(result, 0).items():
             if k not in ("penalty_separation", "min_separation_m"):  # the two keys the extension added
-                h.update(np.ascontiguousarray(slot[k]).tobytes())
-    totals = episode_info(core.episode_stats(), 0) | {"clipped_actions": 0}
-    for k in sorted(totals):
-        h.update(repr(totals[k]).encode())
+                rows.setdefault(f"slot/{k}", []).append(np.asarray(v, dtype=np.float64))
+    out = {k: np.stack(v) for k, v in rows.items()}
+    out |= {f"episode/{k}": np.float64(v) for k, v in episode_info(core.episode_stats(), 0).items()}
     fresh = parallel_env(**cfg)
     fresh.reset(seed=0)
-    uavs, users = fresh.core.observe_groups()
-    o = dict(zip(fresh.uav_agents, uavs[0], strict=True)) | dict(zip(fresh.user_agents, users[0], strict=True))
-    for a in sorted(o):
-        h.update(o[a].tobytes())
-    return h.hexdigest()[:16]
+    if hasattr(fresh.core, "observe_groups"):
+        uavs, users = fresh.core.observe_groups()
+        first = dict(zip(fresh.uav_agents, uavs[0], strict=True)) | dict(zip(fresh.user_agents, users[0], strict=True))
+    else:
+        first = fresh._observations()
+    return out | {f"first_obs/{a}": np.asarray(o, dtype=np.float64) for a, o in first.items()}
+
+
+def differences(case, got, expected):
+    """The quantities of ``got`` that differ from the fixture's ``case``, and any missing or extra one. Within
+    1e-10 relative: one machine gives the same bits as 0c2ec08's code did (checked when recorded), but numpy's
+    vectorised exp and log round their last bit differently on other CPUs (AVX-512 against AVX2)."""
+    theirs = {k.split("/", 1)[1]: expected[k] for k in expected.files if k.startswith(case + "/")}
+    bad = sorted(set(got) ^ set(theirs))
+    return bad + [k for k in sorted(set(got) & set(theirs))
+                  if not np.allclose(got[k], theirs[k], rtol=1e-10, atol=1e-12, equal_nan=True)]  # fmt: skip
 
 
 def test_one_uav_is_exactly_the_single_uav_model():
-    """The digests were taken on the code before the multi-UAV extension (commit 0c2ec08's model)."""
-    assert digest(num_users=6) == "ea6f19ebd15f4e95"
-    assert digest(num_users=4, fading="sampled", scheme="projection", num_slots=20) == "58ca801b044caf3f"
+    expected = np.load(FIXTURE)
+    for case, cfg in CASES.items():
+        assert differences(case, record(**cfg), expected) == [], case
+    # the check can fail: another scheme than the fixture's
+    assert "slot/gamma" in differences("k6", record(num_users=6, scheme="no_compression"), expected)
     e = MecEnv(num_users=3)
     e.reset(seed=0)
     info = e.step(e.action_space.sample())[-1]
@@ -231,3 +250,7 @@ def test_reproduce_uavs_smoke(tmp_path):
                                                            for u in (1, 2, 3)}  # fmt: skip
     assert all(float(r["energy_J_mean"]) > 0 for r in rows)
     assert (out / "uavs.png").stat().st_size > 5000 and (out / "uavs.pdf").stat().st_size > 1000
+
+
+if __name__ == "__main__":  # records the fixture (see FIXTURE)
+    np.savez_compressed(sys.argv[1], **{f"{c}/{k}": v for c, cfg in CASES.items() for k, v in record(**cfg).items()})

@@ -13,6 +13,9 @@
 - Units (a solo run or a population) run as separate processes, at most ``workers`` at once, one torch thread
   each, or as Ray Tune trials; a unit that fails (an exception, or its process killed) is retried once, resuming
   from its checkpoint; the jobs that failed twice are returned, and the callers exit non-zero naming them.
+
+The first four are planned in ``marl_mec.studies.units``; this module runs the units (the last) and is the batch's
+interface.
 """
 
 from __future__ import annotations
