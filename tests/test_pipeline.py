@@ -73,12 +73,13 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
 
 def test_bench_redq_json(capsys, tmp_path):
     out_file = tmp_path / "bench.json"
+    # float32 alone (--modes): bfloat16 is emulated, many times slower, on a CPU without it
     assert main(["bench", "redq", "--repeats", "1", "--updates", "20", "--threads", "1", "--num-users", "2", "--json",
-                 "--population", "1", "2", "--no-splits", "--out", str(out_file)]) == 0  # fmt: skip
+                 "--population", "1", "2", "--no-splits", "--modes", "float32", "--out", str(out_file)]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
     assert json.loads(out_file.read_text()) == out
     for table in ("redq_run_steps_per_s", "critic_run_updates_per_s", "ma_redq_run_steps_per_s"):
-        assert set(out[table]) == {"float32", "bfloat16"} and set(out[table]["float32"]["1"]) == {"1", "2"}
+        assert set(out[table]) == {"float32"} and set(out[table]["float32"]["1"]) == {"1", "2"}
         assert all(v > 0 for rows in out[table].values() for row in rows.values() for v in row.values())
     assert out["reference_critic_updates_per_s"]["1"] > 0 and out["speedup"]["float32"]["1"]["2"] > 0
     assert all(v > 0 for rows in out["critic_products_run_updates_per_s"].values() for row in rows.values() for v in row.values())
