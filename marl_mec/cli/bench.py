@@ -15,51 +15,49 @@ from marl_mec.cli.verbs import ensure_dir, int_at_least
 MODES = [f"{p}{c}" for p in ("float32", "bfloat16") for c in ("", "+compile")]  # precision, optionally compiled
 
 
+def _out(args: argparse.Namespace, what: str) -> Path:
+    """Where a benchmark's JSON goes: ``--out``, default ``reports/bench/<what>_<time>.json``; its folder made before
+    anything is measured, so that a bad ``--out`` costs no benchmark."""
+    out = Path(args.out) if args.out else Path("reports") / "bench" / f"{what}_{time.strftime('%Y%m%d-%H%M%S')}.json"
+    ensure_dir(out.parent, "--out")
+    return out
+
+
+def _save(args: argparse.Namespace, out: Path, result: dict[str, Any], table: str) -> int:
+    """``result`` written to ``out`` as JSON and printed as ``table`` (or as the JSON, with ``--json``)."""
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result) if args.json else table)
+    print(f"written to {out}", file=sys.stderr)
+    return 0
+
+
 def _cmd_bench_env(args: argparse.Namespace) -> int:
     from marl_mec.bench import bench_env, machine
 
-    out = Path(args.out) if args.out else Path("reports") / "bench" / f"env_{time.strftime('%Y%m%d-%H%M%S')}.json"
-    ensure_dir(out.parent, "--out")
+    out = _out(args, "env")
     result = bench_env(num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps,
-                       num_uavs=args.num_uavs)  # fmt: skip
-    out.write_text(json.dumps(result | {"machine": machine()}, indent=2) + "\n")
-    print(f"written to {out}", file=sys.stderr)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for k, v in result.items():
-            print(f"{k:<28} {v:,.0f}" if isinstance(v, float) else f"{k:<28} {v}")
-    return 0
+                       num_uavs=args.num_uavs) | {"machine": machine()}  # fmt: skip
+    table = "\n".join(f"{k:<28} {v:,.0f}" if isinstance(v, float) else f"{k:<28} {v}" for k, v in result.items() if k != "machine")
+    return _save(args, out, result, table)
 
 
 def _cmd_bench_redq(args: argparse.Namespace) -> int:
     from marl_mec.bench import bench_redq
 
-    out = Path(args.out) if args.out else Path("reports") / "bench" / f"redq_{time.strftime('%Y%m%d-%H%M%S')}.json"
-    ensure_dir(out.parent, "--out")
+    out = _out(args, "redq")
     result = bench_redq(repeats=args.repeats, updates=args.updates, threads=args.threads, populations=args.population,
                         device=args.device, num_users=args.num_users, splits=not args.no_splits,
                         compiled=args.compile, modes=args.modes)  # fmt: skip
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(bench_redq_table(result))
-    print(f"written to {out}", file=sys.stderr)
-    return 0
+    return _save(args, out, result, bench_redq_table(result))
 
 
 def _cmd_bench_parts(args: argparse.Namespace) -> int:
     from marl_mec.bench import bench_parts
 
-    out = Path(args.out) if args.out else Path("reports") / "bench" / f"parts_{time.strftime('%Y%m%d-%H%M%S')}.json"
-    ensure_dir(out.parent, "--out")
+    out = _out(args, "parts")
     result = bench_parts(repeats=args.repeats, calls=args.calls, threads=args.threads, populations=args.population,
                          device=args.device, num_users=args.num_users, modes=args.modes)  # fmt: skip
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result) if args.json else bench_parts_table(result))
-    print(f"written to {out}", file=sys.stderr)
-    return 0
+    return _save(args, out, result, bench_parts_table(result))
 
 
 def bench_parts_table(result: dict[str, Any]) -> str:
@@ -113,6 +111,18 @@ def bench_redq_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _learner_bench_arguments(parser: argparse.ArgumentParser, what: str, threads: list[int], populations: list[int]) -> None:
+    """The arguments ``bench redq`` and ``bench parts`` share."""
+    parser.add_argument("--repeats", type=int_at_least("--repeats", 1), default=3)
+    parser.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=threads)
+    parser.add_argument("--population", type=int_at_least("--population", 1), nargs="+", default=populations,
+                        help="population sizes P (members trained in one process)")
+    parser.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    parser.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
+    parser.add_argument("--out", help=f"the JSON file (default: reports/bench/{what}_<time>.json)")
+    parser.add_argument("--json", action="store_true", help="print the JSON instead of the table")
+
+
 def add_bench_verbs(verbs: Any) -> None:
     bench = verbs.add_parser("bench", help="benchmarks that print their figures")
     bench_verbs = bench.add_subparsers(dest="what", metavar="WHAT")
@@ -128,32 +138,18 @@ def add_bench_verbs(verbs: Any) -> None:
     be.set_defaults(func=_cmd_bench_env)
     br = bench_verbs.add_parser("redq", help="critic run-updates/s and REDQ/MA-REDQ run-steps/s of populations, float32 "
                                 "and bfloat16, threads and processes x threads, against a per-module reference")
-    br.add_argument("--repeats", type=int_at_least("--repeats", 1), default=3)
+    _learner_bench_arguments(br, "redq", threads=[1, 2], populations=[1, 2, 4, 8])
     br.add_argument("--updates", type=int_at_least("--updates", 1), default=100, help="critic updates per repeat")
-    br.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1, 2])
-    br.add_argument("--population", type=int_at_least("--population", 1), nargs="+", default=[1, 2, 4, 8],
-                    help="population sizes P (members trained in one process)")
-    br.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
-    br.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
     br.add_argument("--no-splits", action="store_true", help="skip the processes x threads splits of the cores")
     br.add_argument("--compile", action="store_true",
                     help="also time the modes float32+compile and bfloat16+compile (run.redq.compile: true)")
     br.add_argument("--modes", nargs="+", choices=MODES, help="the modes to time instead (default: float32 and "
                     "bfloat16, and their +compile with --compile)")
-    br.add_argument("--out", help="the JSON file (default: reports/bench/redq_<time>.json)")
-    br.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     br.set_defaults(func=_cmd_bench_redq)
     bp = bench_verbs.add_parser("parts", help="where a REDQ and an MA-REDQ step's time goes: ms per step of the "
                                 "minibatch gather, the targets' next-action draw, the G critic updates and the actor step")
-    bp.add_argument("--repeats", type=int_at_least("--repeats", 1), default=3)
+    _learner_bench_arguments(bp, "parts", threads=[1], populations=[1, 8])
     bp.add_argument("--calls", type=int_at_least("--calls", 1), default=3, help="calls of each part per repeat")
-    bp.add_argument("--threads", type=int_at_least("--threads", 1), nargs="+", default=[1])
-    bp.add_argument("--population", type=int_at_least("--population", 1), nargs="+", default=[1, 8],
-                    help="population sizes P (members trained in one process)")
     bp.add_argument("--modes", nargs="+", choices=MODES,
                     help="precisions, each optionally compiled (default: what run.redq.precision: auto gives here)")
-    bp.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
-    bp.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
-    bp.add_argument("--out", help="the JSON file (default: reports/bench/parts_<time>.json)")
-    bp.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     bp.set_defaults(func=_cmd_bench_parts)
