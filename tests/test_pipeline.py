@@ -69,6 +69,14 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     assert rnd["summary"]["policy"] == "random"
     assert main(["plot", str(run)]) == 0
     assert (run / "eval_curve.png").stat().st_size > 5000 and (run / "eval_curve.pdf").stat().st_size > 1000
+    # the curve's lines: train's baselines on the same seeds (not the run itself), then every evaluate_*.json
+    from marl_mec.studies.plots import reference_lines
+
+    baselines = json.loads((run / "baselines.json").read_text())
+    lines = dict(reference_lines(run))
+    assert [name for name in lines][:2] == ["uniform random", "reference (optimisation)"] and "redq" not in lines
+    assert lines["uniform random"] == baselines["uniform random"]["energy_J_mean"] and len(lines) == 4
+    assert rnd["summary"]["energy_J_mean"] in [v for k, v in lines.items() if k.startswith("random policy, scheme robust")]
 
 
 def test_bench_redq_json(capsys, tmp_path):

@@ -9,9 +9,23 @@ from typing import Any
 from marl_mec.training.recorder import read_eval_csv
 
 
+def reference_lines(run_dir: Path) -> list[tuple[str, float]]:
+    """The horizontal lines of a run's curve, (label, energy in J): the baselines ``train`` evaluated on the same
+    seeds (``baselines.json``: uniform random, the optimisation reference), then every ``evaluate_*.json`` beside
+    it (e.g. the random policy, or the actor under ``no_compression``)."""
+    lines = []
+    path = run_dir / "baselines.json"
+    if path.is_file():
+        algo = _algo(run_dir)
+        lines += [(name, float(row["energy_J_mean"])) for name, row in json.loads(path.read_text()).items() if name != algo]
+    for path in sorted(run_dir.glob("evaluate_*.json")):
+        s = json.loads(path.read_text())["summary"]
+        lines.append((f"{s.get('policy', 'actor')} policy, scheme {s['scheme']}, eps0 {s['jitter_std_m']:g} m", s["energy_J_mean"]))
+    return lines
+
+
 def plot_run(run_dir: str | Path) -> list[Path]:
-    """Write ``eval_curve.png`` and ``eval_curve.pdf`` into the run dir; reference lines from any
-    ``evaluate_*.json`` beside it (e.g. the random policy, or the actor under ``no_compression``)."""
+    """Write ``eval_curve.png`` and ``eval_curve.pdf`` into the run dir, with ``reference_lines``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,10 +41,8 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         ax.plot(steps, energy, "o-", label=f"{_algo(run_dir)} (deterministic eval)")
         ax.fill_between(steps, [e - h for e, h in zip(energy, half)], [e + h for e, h in zip(energy, half)], alpha=0.25)
         ax.set_ylabel("total user energy per episode (J)")
-        for i, path in enumerate(sorted(run_dir.glob("evaluate_*.json"))):
-            s = json.loads(path.read_text())["summary"]
-            label = f"{s.get('policy', 'actor')} policy, scheme {s['scheme']}, eps0 {s['jitter_std_m']:g} m"
-            ax.axhline(s["energy_J_mean"], ls="--", lw=1, label=label, color=f"C{i + 1}")
+        for i, (label, value) in enumerate(reference_lines(run_dir)):
+            ax.axhline(value, ls="--", lw=1, label=label, color=f"C{i + 1}")
     else:
         ax.plot(steps, [r["return_mean"] for r in rows], "o-", label="deterministic eval")
         ax.set_ylabel("episode return")
