@@ -143,6 +143,10 @@ def machine() -> dict[str, Any]:
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None}  # fmt: skip
 
 
+EAGER_MODES = ("float32", "bfloat16")  # the precisions a run can ask for by name
+MODES = EAGER_MODES + tuple(f"{p}+compile" for p in EAGER_MODES)  # each also with the critic loss compiled
+
+
 def _mode(name: str) -> tuple[str, bool]:
     """A benchmark mode's precision and whether the critic loss is compiled: ``bfloat16`` or ``bfloat16+compile``."""
     precision, _, compiled = name.partition("+")
@@ -270,7 +274,7 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     G = 20
     steps = max(1, updates // G)
     flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
-    precisions = tuple(modes) if modes else ("float32", "bfloat16") + (("float32+compile", "bfloat16+compile") if compiled else ())
+    precisions = tuple(modes) if modes else MODES if compiled else EAGER_MODES
     eager = tuple(m for m in precisions if not _mode(m)[1])
     learners = {(kind, prec, P): _learner(kind, P, prec, num_users, device)
                 for kind in ("redq", "ma-redq") for prec in precisions for P in populations}  # fmt: skip

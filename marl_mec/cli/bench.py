@@ -10,9 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from marl_mec.bench import MODES
 from marl_mec.cli.verbs import ensure_dir, int_at_least
-
-MODES = [f"{p}{c}" for p in ("float32", "bfloat16") for c in ("", "+compile")]  # precision, optionally compiled
 
 
 def _out(args: argparse.Namespace, what: str) -> Path:
@@ -143,13 +142,13 @@ def add_bench_verbs(verbs: Any) -> None:
     br.add_argument("--no-splits", action="store_true", help="skip the processes x threads splits of the cores")
     br.add_argument("--compile", action="store_true",
                     help="also time the modes float32+compile and bfloat16+compile (run.redq.compile: true)")
-    br.add_argument("--modes", nargs="+", choices=MODES, help="the modes to time instead (default: float32 and "
+    br.add_argument("--modes", nargs="+", choices=list(MODES), help="the modes to time instead (default: float32 and "
                     "bfloat16, and their +compile with --compile)")
     br.set_defaults(func=_cmd_bench_redq)
     bp = bench_verbs.add_parser("parts", help="where a REDQ and an MA-REDQ step's time goes: ms per step of the "
                                 "minibatch gather, the targets' next-action draw, the G critic updates and the actor step")
     _learner_bench_arguments(bp, "parts", threads=[1], populations=[1, 8])
     bp.add_argument("--calls", type=int_at_least("--calls", 1), default=3, help="calls of each part per repeat")
-    bp.add_argument("--modes", nargs="+", choices=MODES,
+    bp.add_argument("--modes", nargs="+", choices=list(MODES),
                     help="precisions, each optionally compiled (default: what run.redq.precision: auto gives here)")
     bp.set_defaults(func=_cmd_bench_parts)
