@@ -68,8 +68,23 @@ def probability_of_improvement(a: Sequence[float], b: Sequence[float]) -> float:
     x, y = _clean(a), _clean(b)
     if x.size == 0 or y.size == 0:
         return math.nan
-    # U of (b, a) counts the pairs with b_j > a_i, plus one half per tie.
-    return float(stats.mannwhitneyu(y, x, alternative="two-sided").statistic / (x.size * y.size))
+    return float(_improvement(x, y))
+
+
+def _improvement(u: np.ndarray, v: np.ndarray, axis: int = -1) -> np.ndarray:
+    """P(U < V) along ``axis``, for every resample at once: the Mann-Whitney U of (v, u), which counts the pairs
+    with v_j > u_i plus one half per tie, over the number of pairs."""
+    return stats.mannwhitneyu(v, u, axis=axis, alternative="two-sided").statistic / (u.shape[axis] * v.shape[axis])
+
+
+def _mean_difference(u: np.ndarray, v: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(u, axis=axis) - np.mean(v, axis=axis)
+
+
+def _beside(fixed: np.ndarray, resampled: np.ndarray, axis: int) -> np.ndarray:
+    """The held sample as a batch like ``resampled``'s: its values along ``axis``, the other axes broadcast."""
+    shape = list(np.moveaxis(resampled, axis, -1).shape[:-1]) + [fixed.size]
+    return np.moveaxis(np.broadcast_to(fixed, shape), -1, axis)
 
 
 def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: float) -> tuple[float, float]:
@@ -80,12 +95,13 @@ def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: flo
         v = float(statistic(a, b))
         return v, v
     rng = np.random.default_rng(SEED)
+    # vectorized: ``statistic`` takes ``axis`` and sees all resamples at once (the held sample broadcast to them)
     kw = {"confidence_level": confidence, "n_resamples": RESAMPLES, "method": "percentile", "random_state": rng,
-          "vectorized": False}  # fmt: skip
+          "vectorized": True}  # fmt: skip
     if fixed_a:
-        res = stats.bootstrap((b,), lambda v: statistic(a, v), **kw)
+        res = stats.bootstrap((b,), lambda v, axis=-1: statistic(_beside(a, v, axis), v, axis=axis), **kw)
     elif fixed_b:
-        res = stats.bootstrap((a,), lambda u: statistic(u, b), **kw)
+        res = stats.bootstrap((a,), lambda u, axis=-1: statistic(u, _beside(b, u, axis), axis=axis), **kw)
     else:
         res = stats.bootstrap((a, b), statistic, paired=False, **kw)
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
@@ -102,9 +118,9 @@ def ordering(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDE
         return {"diff": nan, "diff_lo": nan, "diff_hi": nan, "saving_pct": nan, "poi": nan, "poi_lo": nan,
                 "poi_hi": nan, "holds": None, "significant": False, "seeds_a": int(x.size), "seeds_b": int(y.size)}  # fmt: skip
     diff = float(x.mean() - y.mean())
-    lo, hi = _two_sample_ci(x, y, lambda u, v: np.mean(u) - np.mean(v), confidence)
+    lo, hi = _two_sample_ci(x, y, _mean_difference, confidence)
     poi = probability_of_improvement(x, y)
-    p_lo, p_hi = _two_sample_ci(x, y, probability_of_improvement, confidence)
+    p_lo, p_hi = _two_sample_ci(x, y, _improvement, confidence)
     return {"diff": diff, "diff_lo": lo, "diff_hi": hi, "saving_pct": 100.0 * (1.0 - x.mean() / y.mean()),
             "poi": poi, "poi_lo": p_lo, "poi_hi": p_hi, "holds": bool(diff < 0),
             "significant": bool(hi < 0 and min(x.size, y.size) >= SIGNIFICANCE_MIN_SEEDS),
