@@ -104,14 +104,26 @@ def test_a_batch_killed_with_sigkill_resumes_and_equals_the_uninterrupted_one(tm
 def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, uninterrupted):
     proc = subprocess.Popen(batch_script(tmp_path), env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     wait_until(lambda: len(steps := checkpoint_steps(tmp_path)) == 2 and min(steps) >= 600, proc)
-    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
-    workers = [int(c) for c in children if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    workers = worker_pids(proc.pid)
     assert len(workers) == 2
     os.kill(workers[0], signal.SIGKILL)
     err, _ = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert "status -9" in err and "retrying (resuming from its checkpoint)" in err
     assert results(tmp_path) == uninterrupted
+
+
+def worker_pids(batch: int) -> list[int]:
+    """The batch's worker processes: the children of its fork server (or its own spawned children)."""
+    def children(pid: int) -> list[int]:
+        found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+        return [int(c) for c in found]
+
+    def cmdline(pid: int) -> str:
+        return Path(f"/proc/{pid}/cmdline").read_text()
+
+    servers = [c for c in children(batch) if "forkserver" in cmdline(c)]
+    return [w for s in servers for w in children(s)] or [c for c in children(batch) if "spawn_main" in cmdline(c)]
 
 
 def tree_bytes(root: Path) -> dict[str, str]:

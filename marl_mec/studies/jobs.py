@@ -21,7 +21,10 @@ interface.
 from __future__ import annotations
 
 import os
+import select
+import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Sequence
@@ -47,21 +50,39 @@ from marl_mec.studies.units import (
 __all__ = ["BACKENDS", "MAX_POPULATION", "BatchConflict", "Job", "finished", "run_jobs"]
 
 
-def _die_with_parent() -> None:
-    """Linux: SIGTERM this worker when the batch's process dies (even by SIGKILL), so no orphan trains on; the
-    worker then checkpoints and exits (the loop's signal handler)."""
-    import ctypes
-    import signal
+def _die_with_batch(batch_pid: int) -> None:
+    """SIGTERM this worker when the batch's process dies (even by SIGKILL), so no orphan trains on; the worker then
+    checkpoints and exits (the loop's signal handler). A daemon thread watches the batch's process itself, not the
+    worker's parent (with ``forkserver`` that is the fork server, which outlives the batch while it has workers):
+    through a pidfd, readable once the process has ended (Linux), else by polling its pid (other POSIX systems)."""
+    if os.name != "posix":  # (os.kill with signal 0 would terminate the process on Windows)
+        return
 
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    def alive() -> bool:
+        try:
+            os.kill(batch_pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+    def watch() -> None:
+        try:
+            fd = os.pidfd_open(batch_pid)
+        except (AttributeError, OSError):  # no pidfd here, or the batch has ended already
+            while alive():
+                time.sleep(1.0)
+        else:
+            select.select([fd], [], [])
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="die-with-batch", daemon=True).start()
 
 
-def _unit_main(unit: Unit, err_file: str) -> None:
+def _unit_main(unit: Unit, err_file: str, batch_pid: int) -> None:
     """A worker process: one unit; on failure its error goes to ``err_file`` and the exit status is 1."""
-    _die_with_parent()
+    _die_with_batch(batch_pid)
     try:
         run_unit(unit)
     except BaseException as exc:  # noqa: BLE001 - reported by the parent, which retries
@@ -70,6 +91,26 @@ def _unit_main(unit: Unit, err_file: str) -> None:
 
 
 BACKENDS = ("local", "ray")
+
+# What a worker imports to train any unit, imported once by the server its processes are forked from.
+WORKER_PRELOAD = ["marl_mec.studies.units", "marl_mec.training.run", "marl_mec.algos.sb3", "stable_baselines3",
+                  "supersuit"]  # fmt: skip
+
+
+def _worker_context() -> Any:
+    """Where the OS has it, workers forked from a server process that has imported the training stack once
+    (``forkserver``): a worker starts in a fraction of a second instead of importing torch, TensorBoard and SB3
+    again (about 4 s of CPU a unit, most of a smoke-sized unit's time). Each unit still gets a fresh process of
+    its own, forked from one that has imported modules and run nothing (no torch thread pool started yet).
+    Elsewhere (Windows) spawned, each importing afresh. Workers watch the batch's process themselves
+    (``_die_with_batch``); the server ends when the batch and the last worker have."""
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(WORKER_PRELOAD)
+    return ctx
 
 
 def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs", backend: str = "local",
@@ -116,13 +157,12 @@ def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs"
 
 
 def _run_local(units: list[Unit], workers: int, total: int, done: int, desc: str, root: Path) -> list[Job]:
-    """The units as worker processes (spawned), at most ``workers`` at once; each failure retried once."""
-    import multiprocessing
+    """The units as worker processes (``_worker_context``), at most ``workers`` at once; each failure retried once."""
     from multiprocessing.connection import wait
 
     from tqdm import tqdm
 
-    ctx = multiprocessing.get_context("spawn")
+    ctx = _worker_context()
     errors = root / ".batch"
     errors.mkdir(parents=True, exist_ok=True)
     queue = list(units)
@@ -135,7 +175,7 @@ def _run_local(units: list[Unit], workers: int, total: int, done: int, desc: str
                 u = queue.pop(0)
                 err = errors / f"unit-{abs(hash(u)) % 10**10}.err"
                 err.unlink(missing_ok=True)
-                proc = ctx.Process(target=_unit_main, args=(u, str(err)), daemon=False)
+                proc = ctx.Process(target=_unit_main, args=(u, str(err), os.getpid()), daemon=False)
                 proc.start()
                 running[proc.sentinel] = (u, err, proc)
             for s in wait(list(running)):
