@@ -120,12 +120,14 @@ class _ReferenceEnsemble:
 
 
 def machine() -> dict[str, Any]:
-    """What a benchmark ran on: CPU model and the flags that decide the kernels, cores, torch and numpy."""
+    """What a benchmark ran on: CPU model and the flags that decide the kernels, cores, the last-level cache (which
+    sizes the actors' gradient-free blocks), torch and numpy."""
     import os
     import platform
 
     import torch
 
+    from marl_mec.algos.networks import last_level_cache_bytes
     from marl_mec.algos.precision import cpu_flags
 
     model = platform.processor() or platform.machine()
@@ -139,7 +141,7 @@ def machine() -> dict[str, Any]:
     wanted = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile", "avx512_vnni")
     return {"cpu": model, "flags": [f for f in wanted if f in cpu_flags()], "cores": os.cpu_count(),
             "torch": torch.__version__, "numpy": np.__version__, "python": platform.python_version(),
-            "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
+            "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"), "last_level_cache_bytes": last_level_cache_bytes(),
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None}  # fmt: skip
 
 
@@ -357,12 +359,12 @@ def _one_pass_draws() -> Iterator[None]:
     """Gradient-free actor forwards in one pass instead of cache-sized blocks (the draw before 0.4.3)."""
     from marl_mec.algos import networks
 
-    blocks = networks.CHUNK_ELEMENTS
-    networks.CHUNK_ELEMENTS = 2**62
+    blocks = networks.CHUNK_BYTES
+    networks.CHUNK_BYTES = 2**62
     try:
         yield
     finally:
-        networks.CHUNK_ELEMENTS = blocks
+        networks.CHUNK_BYTES = blocks
 
 
 def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,), populations: Sequence[int] = (1, 8),

@@ -125,16 +125,37 @@ def test_a_gradient_free_draw_in_blocks_of_rows_equals_one_pass(monkeypatch, sha
 
     with torch.enable_grad():  # a forward that records a gradient is never blocked
         whole = draw()
-    monkeypatch.setattr(networks, "CHUNK_ELEMENTS", 16 * 7 * 3)
+    monkeypatch.setattr(networks, "CHUNK_BYTES", 4 * 16 * 7 * 3)
     user = learner.actor.groups["user"].net
     agents = lay["groups"]["user"]["n_agents"]
     members, rows = (1, 101 * agents) if share else (agents, 101)
-    assert user.chunk_rows(members, agents if share else 0) < rows  # blocks, several of them
+    assert user.chunk_rows(members, agents if share else 0, itemsize=2 if precision == "bfloat16" else 4) < rows  # blocks
     with torch.no_grad():
         blocked = draw()
     tol = {"atol": 1e-5, "rtol": 1e-5} if precision == "float32" else {"atol": 3e-2, "rtol": 1e-2}
     torch.testing.assert_close(blocked[0], whole[0], **tol)
     torch.testing.assert_close(blocked[1], whole[1], **tol)
+
+
+def test_blocks_are_an_eighth_of_the_last_level_cache(tmp_path, monkeypatch):
+    for index, (level, kind, size) in enumerate([(1, "Data", "32K"), (2, "Unified", "512K"), (3, "Unified", "16384K")]):
+        d = tmp_path / f"index{index}"
+        d.mkdir()
+        (d / "level").write_text(f"{level}\n")
+        (d / "type").write_text(kind)
+        (d / "size").write_text(f"{size}\n")
+    assert networks.last_level_cache_bytes(str(tmp_path)) == 16 * 2**20
+    assert networks.last_level_cache_bytes(str(tmp_path / "none")) is None
+    assert networks.block_bytes(16 * 2**20) == 2 * 2**20  # 16 MiB / 8
+    assert networks.block_bytes(105 * 2**20) == 8 * 2**20 and networks.block_bytes(None) == 8 * 2**20  # at most 8 MiB
+    assert networks.block_bytes(2 * 2**20) == 2**20  # at least 1 MiB
+    monkeypatch.setattr(networks, "CHUNK_BYTES", 2 * 2**20)
+    net = networks.EnsembleSquashedGaussianActor(1, 4, 2, 128, 2)
+    # 2 MiB over 128 units and 15 agents a row group: 2^21 / (4 * 128 * 15) = 273.07 -> 273 * 15 rows of float32,
+    # 546 * 15 of bfloat16, 34 * 15 for 8 members
+    assert net.chunk_rows(1, 15, itemsize=4) == 4095 and net.chunk_rows(1, 15, itemsize=2) == 8190
+    assert net.chunk_rows(8, 15, itemsize=4) == 510
+    assert net.chunk_rows(1, 15, total=6000, itemsize=4) == 3000  # two equal blocks, not 4095 + 1905
 
 
 MA = ["run.algo=ma-redq", "scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=2", "run.log_every=20",

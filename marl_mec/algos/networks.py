@@ -10,15 +10,40 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
-# Hidden activations per block of a gradient-free actor forward (members x rows x units; 8 MiB in bfloat16): 2^21
-# and 2^22 timed best of 2^20 ... 2^24 for the multi-agent targets' draw at P = 1 ... 8, eager and compiled.
-CHUNK_ELEMENTS = 2**22
+
+
+def last_level_cache_bytes(root: str = "/sys/devices/system/cpu/cpu0/cache") -> int | None:
+    """The size of CPU 0's last-level cache as Linux's sysfs describes it (``index*/level``, ``index*/size``,
+    e.g. ``16384K``); None where it says nothing (another OS, a container without sysfs)."""
+    best: tuple[int, int] | None = None
+    for index in Path(root).glob("index*"):
+        try:
+            level, size = int((index / "level").read_text()), (index / "size").read_text().strip()
+            value = int(size[:-1]) * {"K": 2**10, "M": 2**20, "G": 2**30}[size[-1]] if size[-1] in "KMG" else int(size)
+        except (OSError, ValueError, IndexError):
+            continue
+        best = max(best or (level, value), (level, value))
+    return None if best is None else best[1]
+
+
+def block_bytes(cache: int | None) -> int:
+    """Bytes of hidden activations per block of a gradient-free actor forward: an eighth of the last-level cache
+    (a layer's input and output blocks live together, beside the weights and the other cores' share), within 1 to
+    8 MiB; 8 MiB where the cache is unknown. Timed for the multi-agent targets' draw at P = 1 ... 8: 4-8 MiB
+    (2^21-2^22 bfloat16 values) best on an Intel Xeon with AMX, 1-2 MiB (2^18-2^19 float32 values) on an AMD EPYC
+    with a 16 MiB L3, where 16 MiB blocks streamed through memory (134 against 85 ms at P = 1)."""
+    return 8 * 2**20 if cache is None else min(8 * 2**20, max(2**20, cache // 8))
+
+
+# Set by hand to override (the benchmark's one-pass draw, the tests' small blocks).
+CHUNK_BYTES = block_bytes(last_level_cache_bytes())
 
 
 def _bf16_relu_values_(x: Tensor) -> Tensor:
@@ -253,7 +278,8 @@ class EnsembleSquashedGaussianActor(nn.Module):
         shared user actor on K x G x batch rows: 1.5x faster in blocks at P = 4 and 8).
         """
         total = obs.shape[1]
-        rows = self.chunk_rows(obs.shape[0], agents, total)
+        cpu_bf16 = torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") == torch.bfloat16
+        rows = self.chunk_rows(obs.shape[0], agents, total, 2 if cpu_bf16 else obs.element_size())
         # compiled: both heads in one product, one read of the last hidden layer instead of two, their weights
         # joined once for all blocks (eager keeps two: oneDNN may pick another kernel for the wider product, and
         # eager runs stay bit-exact across versions)
@@ -268,11 +294,12 @@ class EnsembleSquashedGaussianActor(nn.Module):
             log_std = None if deterministic else torch.cat([ls for _, ls in blocks], dim=1)  # type: ignore[misc]
         return squash(mu, log_std, deterministic, with_log_prob, generators)
 
-    def chunk_rows(self, members: int, agents: int, total: int | None = None) -> int:
-        """Rows per block of a gradient-free forward: ``CHUNK_ELEMENTS`` hidden activations over the members, a
-        whole number of agents' rows; with ``total`` rows to cover, blocks of equal size (none left small)."""
+    def chunk_rows(self, members: int, agents: int, total: int | None = None, itemsize: int = 4) -> int:
+        """Rows per block of a gradient-free forward: ``CHUNK_BYTES`` of hidden activations (of ``itemsize`` bytes)
+        over the members, a whole number of agents' rows; with ``total`` rows to cover, blocks of equal size (none
+        left small)."""
         unit = max(agents, 1)
-        rows = max(1, CHUNK_ELEMENTS // (members * self.mu.weight.shape[1] * unit)) * unit
+        rows = max(1, CHUNK_BYTES // (itemsize * members * self.mu.weight.shape[1] * unit)) * unit
         if total is None or rows >= total:
             return rows
         count = -(-total // rows)

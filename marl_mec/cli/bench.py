@@ -59,12 +59,19 @@ def _cmd_bench_parts(args: argparse.Namespace) -> int:
     return _save(args, out, result, bench_parts_table(result))
 
 
+def machine_line(m: dict[str, Any]) -> str:
+    """A benchmark's machine in a few words: CPU, its kernel-deciding flags, cores, last-level cache, torch."""
+    cache = m.get("last_level_cache_bytes")
+    return (f"{m['cpu']} ({', '.join(m['flags'])}), {m['cores']} cores"
+            + (f", {cache / 2**20:g} MiB last-level cache" if cache else "") + f", torch {m['torch']}")  # fmt: skip
+
+
 def bench_parts_table(result: dict[str, Any]) -> str:
     """``bench parts``' figures as a text table: ms per step of each part, REDQ beside MA-REDQ."""
     from marl_mec.bench import PARTS
 
     m, sz = result["machine"], result["sizes"]
-    lines = [f"{m['cpu']} ({', '.join(m['flags'])}), {m['cores']} cores, torch {m['torch']}; G = {sz['utd']}, "
+    lines = [f"{machine_line(m)}; G = {sz['utd']}, "
              f"batch {sz['batch']}, K = {sz['num_users']}; ms per step of the whole population",
              f"{'mode':<16} {'threads':>7} {'P':>3} {'learner':<8} " + " ".join(f"{p:>9}" for p in PARTS)
              + f" {'one-pass draw':>14}"]  # fmt: skip
@@ -85,8 +92,7 @@ def bench_parts_table(result: dict[str, Any]) -> str:
 
 def bench_redq_table(result: dict[str, Any]) -> str:
     """``bench redq``'s figures as a text table: run-steps/s and critic run-updates/s per precision, threads, P."""
-    lines = [f"{result['machine']['cpu']} ({', '.join(result['machine']['flags'])}), {result['machine']['cores']} cores, "
-             f"torch {result['machine']['torch']}; G = {result['sizes']['utd']}, X = {result['sizes']['critics']}, "
+    lines = [f"{machine_line(result['machine'])}; G = {result['sizes']['utd']}, X = {result['sizes']['critics']}, "
              f"batch {result['sizes']['batch']}",
              f"{'mode':<16} {'split':<6} {'P':>3} {'REDQ run-steps/s':>17} {'MA-REDQ':>8} {'MA cost':>8} {'critic run-updates/s':>21} {'bare products':>14}",
              "(MA cost: MA-REDQ's time per step over REDQ's, same P, precision and threads; bare products: the critic "
