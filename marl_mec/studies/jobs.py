@@ -103,7 +103,9 @@ def _worker_context() -> Any:
     again (about 4 s of CPU a unit, most of a smoke-sized unit's time). Each unit still gets a fresh process of
     its own, forked from one that has imported modules and run nothing (no torch thread pool started yet).
     Elsewhere (Windows) spawned, each importing afresh. Workers watch the batch's process themselves
-    (``_die_with_batch``); the server ends when the batch and the last worker have."""
+    (``_die_with_batch``); the server ends when the batch and the last worker have. The server lives as long as
+    the process that started it and keeps the modules it imported then: in a long Python session (a notebook),
+    batches run after editing the package's code run the code as it was at the first batch."""
     import multiprocessing
 
     if "forkserver" not in multiprocessing.get_all_start_methods():
