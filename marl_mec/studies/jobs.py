@@ -63,8 +63,8 @@ def _die_with_batch(batch_pid: int) -> None:
             os.kill(batch_pid, 0)
         except ProcessLookupError:
             return False
-        except PermissionError:
-            return True
+        except PermissionError:  # it exists, under another user
+            pass
         return True
 
     def watch() -> None:
