@@ -367,6 +367,19 @@ def _one_pass_draws() -> Iterator[None]:
         networks.CHUNK_BYTES = blocks
 
 
+@contextlib.contextmanager
+def _plain_products() -> Iterator[None]:
+    """Every layer's product through ``baddbmm``, the narrow ones too (the products before 0.4.6)."""
+    from marl_mec.algos import networks
+
+    narrow = networks.NARROW
+    networks.NARROW = 0
+    try:
+        yield
+    finally:
+        networks.NARROW = narrow
+
+
 def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,), populations: Sequence[int] = (1, 8),
                 device: str = "cpu", num_users: int = 15, modes: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
     """Where one step's time goes, REDQ beside MA-REDQ, at the paper's sizes: milliseconds per step of a population
@@ -377,8 +390,11 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
       user actor over K x G x batch rows); ``draw_one_pass`` (eager CPU modes): the same in one pass instead of
       cache-sized blocks of rows;
     - ``critics``: the G critic updates given those (``critic_updates``); ``actor``: the actor and entropy step
-      (``actor_alpha_update``); ``step``: the whole ``update``, timed on its own.
-    ``ma_extra_ms``: MA-REDQ's time minus REDQ's, part by part; ``ma_cost_ratio``: its step over REDQ's.
+      (``actor_alpha_update``); ``step``: the whole ``update``, timed on its own; ``step_plain_products`` (eager
+      CPU modes): the same with the narrow layers' products through ``baddbmm`` too (``networks.NARROW``).
+    ``ma_extra_ms``: MA-REDQ's time minus REDQ's, part by part; ``ma_cost_ratio``: its step over REDQ's;
+    ``plain_products_over_step``: the plain-products step over the step, per learner (what the narrow layers' route
+    buys); ``ma_cost_ratio_plain_products``: MA-REDQ's cost over REDQ's with plain products.
     ``modes``: precisions, each optionally ``+compile`` (``bfloat16+compile``); default: the precision ``auto``
     resolves to on ``device`` (a training run's default).
     """
@@ -404,7 +420,11 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
                 with _one_pass_draws():
                     return learner._next_action(draws.next_obs)
 
-            fns["draw_one_pass"] = one_pass
+            def plain_step() -> object:
+                with _plain_products():
+                    return learner.update(buffer)
+
+            fns["draw_one_pass"], fns["step_plain_products"] = one_pass, plain_step
         return fns
 
     for learner, buffer in learners.values():  # the first update compiles (compile modes) and allocates
@@ -426,6 +446,12 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
                          for P, row in rows.items()} for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
     ratio = {mode: {th: {P: row["step"] / ms["redq"][mode][th][P]["step"] for P, row in rows.items()}
                     for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
+    # the narrow layers' route (``networks.affine``) against every product through ``baddbmm``, in the same process
+    plain = {kind: {mode: {th: {P: row["step_plain_products"] / row["step"] for P, row in rows.items() if "step_plain_products" in row}
+                           for th, rows in by_mode.items()} for mode, by_mode in by_kind.items()} for kind, by_kind in ms.items()}  # fmt: skip
+    ma_plain = {mode: {th: {P: row["step_plain_products"] / ms["redq"][mode][th][P]["step_plain_products"]
+                            for P, row in rows.items() if "step_plain_products" in row}
+                       for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
     solo = learners[("redq", modes[0], populations[0])][0]
     ma = learners[("ma-redq", modes[0], populations[0])][0]
     return {"machine": machine(), "device": device, "repeats": repeats, "calls": calls, "threads": list(threads),
@@ -433,4 +459,5 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
             "sizes": {"utd": solo.cfg.utd_ratio, "batch": solo.cfg.batch_size, "critics": solo.cfg.num_critics,
                       "hidden": [solo.cfg.hidden_sizes] * solo.cfg.num_hidden_layers, "num_users": num_users,
                       "redq_obs": solo.obs_dim, "ma_redq_obs": ma.obs_dim, "act": solo.act_dim},
-            "parts_ms": ms, "ma_extra_ms": extra, "ma_cost_ratio": ratio}  # fmt: skip
+            "parts_ms": ms, "ma_extra_ms": extra, "ma_cost_ratio": ratio,
+            "plain_products_over_step": plain, "ma_cost_ratio_plain_products": ma_plain}  # fmt: skip

@@ -102,10 +102,10 @@ def test_bench_parts_json(capsys, tmp_path):
     out = json.loads(capsys.readouterr().out)
     assert json.loads(out_file.read_text()) == out
     redq, ma = out["parts_ms"]["redq"]["float32"]["1"]["1"], out["parts_ms"]["ma-redq"]["float32"]["1"]["1"]
-    assert set(redq) == set(ma) == {"gather", "draw", "draw_one_pass", "critics", "actor", "step"}
+    assert set(redq) == set(ma) == {"gather", "draw", "draw_one_pass", "critics", "actor", "step", "step_plain_products"}
     assert all(v > 0 for v in (*redq.values(), *ma.values()))
     extra = out["ma_extra_ms"]["float32"]["1"]["1"]
-    assert extra == pytest.approx({k: ma[k] - redq[k] for k in extra}) and "draw_one_pass" not in extra
+    assert extra == pytest.approx({k: ma[k] - redq[k] for k in extra}) and "draw_one_pass" not in extra and "step_plain_products" not in extra
     assert out["ma_cost_ratio"]["float32"]["1"]["1"] == pytest.approx(ma["step"] / redq["step"])
     assert out["sizes"]["redq_obs"] == 8 and out["sizes"]["ma_redq_obs"] > out["sizes"]["redq_obs"]
 

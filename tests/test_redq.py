@@ -61,6 +61,33 @@ def test_stacked_ensemble_equals_separate_mlps():
     assert torch.allclose(q2, ref2, atol=1e-6)
 
 
+@pytest.mark.parametrize("width", [1, 2, 5, 16, 48])
+@pytest.mark.parametrize("members", [1, 3])
+def test_narrow_products_equal_the_batched_product(width, members):
+    """``affine`` routes float32 CPU layers of fewer than ``NARROW`` outputs around ``baddbmm`` (a critic's output
+    as products and sums, an actor's heads with their weights' columns contiguous): the same values and gradients,
+    against the product in float64, an input shared by all members (expanded) included."""
+    from marl_mec.algos.networks import NARROW, EnsembleLinear
+
+    torch.manual_seed(width)
+    layer = EnsembleLinear(members, 128, width)
+    for shared in (False, True):
+        x = torch.randn(300, 128) if shared else torch.randn(members, 300, 128)
+        x.requires_grad_(True)
+        out = layer(x)
+        g = torch.randn_like(out)
+        out.backward(g)
+        w, b = layer.weight.detach().double().requires_grad_(), layer.bias.detach().double().requires_grad_()
+        x64 = x.detach().double().requires_grad_()
+        ref = torch.baddbmm(b, x64.expand(members, -1, -1) if shared else x64, w)
+        ref.backward(g.double())
+        assert out.shape == (members, 300, width) and (width < NARROW) == (width in (1, 2, 5))
+        torch.testing.assert_close(out.double(), ref.detach(), atol=1e-5, rtol=1e-5)
+        for got, want in ((x.grad, x64.grad), (layer.weight.grad, w.grad), (layer.bias.grad, b.grad)):
+            torch.testing.assert_close(got.double(), want, atol=1e-4, rtol=1e-5)
+        layer.zero_grad()
+
+
 def test_ensemble_init_like_nn_linear():
     torch.manual_seed(0)
     ens = EnsembleCritic(30, 20, members=10, hidden=128, layers=2)

@@ -126,6 +126,11 @@ class EnsembleLinear(nn.Module):
         return affine(x, w, b)
 
 
+NARROW = 16
+"""Output widths below this take another route in eager float32 on a CPU (``affine``): the batched products of torch's
+CPU BLAS path ran 3 to 4 times slower for 2 to 8 output columns than for 16 (an AMD EPYC with AVX2, torch 2.13)."""
+
+
 def affine(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
     """x @ w + b over stacked members, [m, rows, in] x [m, in, out] + [m, 1, out] -> [m, rows, out].
 
@@ -136,6 +141,14 @@ def affine(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
     if torch.compiler.is_compiling():
         out = torch.bmm(x, w)
         return out + b.to(out.dtype)  # in the product's precision (bfloat16 under autocast), as baddbmm's
+    width = w.shape[-1]
+    if width < NARROW and x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu"):
+        if width == 1:  # a critic's output: products and sums, where the batched product with one column runs ~1 GFLOP/s
+            return (x * w.transpose(-1, -2)).sum(-1, keepdim=True) + b
+        # an actor's heads: the weights' columns made contiguous first (a copy of out x in values); with the
+        # factor in its own row-major layout the BLAS kernel reached ran 4x slower (0.69 against 0.15 ms for
+        # 4,050 rows x 128 -> 2), with no copy of the input in the profile
+        w = w.transpose(-1, -2).contiguous().transpose(-1, -2)
     return torch.baddbmm(b, x, w)
 
 

@@ -74,19 +74,24 @@ def bench_parts_table(result: dict[str, Any]) -> str:
     lines = [f"{machine_line(m)}; G = {sz['utd']}, "
              f"batch {sz['batch']}, K = {sz['num_users']}; ms per step of the whole population",
              f"{'mode':<16} {'threads':>7} {'P':>3} {'learner':<8} " + " ".join(f"{p:>9}" for p in PARTS)
-             + f" {'one-pass draw':>14}"]  # fmt: skip
+             + f" {'one-pass draw':>14} {'plain-products step':>20}"]  # fmt: skip
     for kind, modes in result["parts_ms"].items():
         for mode, rows in modes.items():
             for th, row in rows.items():
                 for P, parts in row.items():
-                    one = parts.get("draw_one_pass")
+                    one, plain = parts.get("draw_one_pass"), parts.get("step_plain_products")
                     lines.append(f"{mode:<16} {th:>7} {P:>3} {kind:<8} " + " ".join(f"{parts[p]:9.1f}" for p in PARTS)
-                                 + (f" {one:14.1f}" if one is not None else ""))  # fmt: skip
+                                 + (f" {one:14.1f}" if one is not None else "")
+                                 + (f" {plain:20.1f}" if plain is not None else ""))  # fmt: skip
+    plain_ratio = result.get("ma_cost_ratio_plain_products", {})  # (files of 0.4.5 and before have none)
     for mode, rows in result["ma_extra_ms"].items():
         for th, row in rows.items():
             for P, parts in row.items():
+                with_plain = plain_ratio.get(mode, {}).get(th, {}).get(P)
+                note = f"{result['ma_cost_ratio'][mode][th][P]:.2f}x REDQ's step" + (
+                    f"; {with_plain:.2f}x with plain products" if with_plain else "")
                 lines.append(f"{mode:<16} {th:>7} {P:>3} {'MA extra':<8} " + " ".join(f"{parts[p]:9.1f}" for p in PARTS)
-                             + f"   ({result['ma_cost_ratio'][mode][th][P]:.2f}x REDQ's step)")  # fmt: skip
+                             + f"   ({note})")  # fmt: skip
     return "\n".join(lines)
 
 
