@@ -127,8 +127,9 @@ class EnsembleLinear(nn.Module):
 
 
 NARROW = 16
-"""Output widths below this take another route in eager float32 on a CPU (``affine``): the batched products of torch's
-CPU BLAS path ran 3 to 4 times slower for 2 to 8 output columns than for 16 (an AMD EPYC with AVX2, torch 2.13)."""
+"""Output widths below this take another route in eager float32 on a CPU (``affine``): on an AMD EPYC with AVX2 (torch
+2.13) the batched product with 2 to 8 output columns ran 3 to 4 times slower than the same product with the weights'
+columns contiguous (the two were even from 16 columns on), and with one column at about 1 GFLOP/s."""
 
 
 def affine(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
