@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import statistics
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
+from unittest import mock
 
 from marl_mec.bench.learners import calls_per_s, paper_learner, split_mode
 from marl_mec.bench.machine import machine
@@ -13,30 +14,18 @@ from marl_mec.bench.machine import machine
 PARTS = ("gather", "draw", "critics", "actor", "step")
 
 
-@contextlib.contextmanager
-def _one_pass_draws() -> Iterator[None]:
+def _one_pass_draws() -> contextlib.AbstractContextManager[object]:
     """Gradient-free actor forwards in one pass instead of cache-sized blocks (the draw before 0.4.3)."""
     from marl_mec.algos import networks
 
-    blocks = networks.CHUNK_BYTES
-    networks.CHUNK_BYTES = 2**62
-    try:
-        yield
-    finally:
-        networks.CHUNK_BYTES = blocks
+    return mock.patch.object(networks, "CHUNK_BYTES", 2**62)
 
 
-@contextlib.contextmanager
-def _plain_products() -> Iterator[None]:
+def _plain_products() -> contextlib.AbstractContextManager[object]:
     """Every layer's product through ``baddbmm``, the narrow ones too (the products before 0.4.6)."""
     from marl_mec.algos import networks
 
-    narrow = networks.NARROW
-    networks.NARROW = 0
-    try:
-        yield
-    finally:
-        networks.NARROW = narrow
+    return mock.patch.object(networks, "NARROW", 0)
 
 
 def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,), populations: Sequence[int] = (1, 8),
