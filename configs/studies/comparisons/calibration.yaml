@@ -1,0 +1,32 @@
+# `marl-mec compare calibration --profile converged`: cheaper REDQ recipes against the converged study's REDQ
+# (G = 20 critic updates a step, 20,000 steps; its five runs are the ones committed in reports/converged, trained
+# in bfloat16, so that variant pins the precision they were made with and is reused, not trained again). The
+# candidates run at the learner's default precision (auto). Its report: reports/calibration/.
+description: "REDQ recipes cheaper than G = 20 x 20,000 steps against the converged runs"
+title: cheaper REDQ recipes against the converged one
+variants:
+  g2_20k:
+    label: REDQ, G = 2, 20k steps
+    algo: redq
+    settings: [redq.utd_ratio=2]
+  g5_12k:
+    label: REDQ, G = 5, 12k steps
+    algo: redq
+    settings: [redq.utd_ratio=5, run.total_steps=12000]
+  g5_20k:
+    label: REDQ, G = 5, 20k steps
+    algo: redq
+    settings: [redq.utd_ratio=5]
+  g10_12k:
+    label: REDQ, G = 10, 12k steps
+    algo: redq
+    settings: [redq.utd_ratio=10, run.total_steps=12000]
+  g20_20k:
+    label: REDQ, G = 20, 20k steps (converged)
+    algo: redq
+    settings: [redq.utd_ratio=20, redq.precision=bfloat16]
+claims:
+- {better: g20_20k, worse: g2_20k, paper: ''}
+- {better: g20_20k, worse: g5_12k, paper: ''}
+- {better: g20_20k, worse: g5_20k, paper: ''}
+- {better: g20_20k, worse: g10_12k, paper: ''}
