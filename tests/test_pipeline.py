@@ -93,6 +93,22 @@ def test_bench_redq_json(capsys, tmp_path):
     assert all(v > 0 for rows in out["critic_products_run_updates_per_s"].values() for row in rows.values() for v in row.values())
     assert out["sizes"]["obs"] == 8 and out["sizes"]["utd"] == 20
     assert out["machine"]["cores"] >= 1 and out["machine"]["torch"] and out["best"]["population"] in (1, 2)
+    # the limit: the machine's product peak and the update's share of it (FLOPs x rate / peak)
+    peak = out["matmul_peak_gflops"]["float32"]["1"]
+    assert peak > 0 and out["critic_fraction_of_peak"]["float32"]["1"]["2"] == pytest.approx(
+        out["critic_run_updates_per_s"]["float32"]["1"]["2"] * out["critic_update_gflop"] / peak)
+
+
+def test_critic_update_flop_at_the_paper_sizes():
+    from marl_mec.bench.learners import paper_learner
+    from marl_mec.bench.redq import critic_update_flop
+
+    learner, _ = paper_learner("redq", 1, "float32", 15, "cpu")
+    # by hand: 256 rows; critic layers 82x128, 128x128, 128x1 (obs 34 + action 48); X = 10 online forward + weight
+    # and input gradients (not the first layer's input), Y = 2 target forward; the actor 34x128, 128x128, 128x96
+    critic = 2 * 256 * (82 * 128 * (12 + 10) + 128 * 128 * (12 + 10 + 10) + 128 * 1 * (12 + 10 + 10))
+    actor = 2 * 256 * (34 * 128 + 128 * 128 + 128 * 96)
+    assert critic_update_flop(learner) == critic + actor == 405_667_840
 
 
 def test_bench_parts_json(capsys, tmp_path):

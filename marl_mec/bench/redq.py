@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import statistics
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -55,6 +56,46 @@ class _ReferenceEnsemble:
         return float(loss.detach())
 
 
+def _critic_layers(learner: Any) -> list[tuple[int, int]]:
+    """(inputs, outputs) of each layer of one critic."""
+    cfg = learner.cfg
+    dims = [learner.critic_obs_dim + learner.act_dim] + [cfg.hidden_sizes] * cfg.num_hidden_layers + [1]
+    return list(zip(dims[:-1], dims[1:], strict=True))
+
+
+def critic_update_flop(learner: Any) -> float:
+    """Floating-point operations of the matrix products of one member's critic update (what ``_bare_products``
+    runs, plus the actor's forward that draws the next actions): 2 x rows x inputs x outputs per product."""
+    cfg = learner.cfg
+    n, X, Y = cfg.batch_size, cfg.num_critics, cfg.num_target_min
+    critic = sum(2 * n * i * o * ((X + Y) + X + (X if k else 0)) for k, (i, o) in enumerate(_critic_layers(learner)))
+    dims = [learner.obs_dim] + [cfg.hidden_sizes] * cfg.num_hidden_layers + [2 * learner.act_dim]
+    actor = sum(2 * n * i * o for i, o in zip(dims[:-1], dims[1:], strict=True))
+    return float(critic + actor)
+
+
+def matmul_peak_gflops(dtype_name: str, threads: int, size: int = 2048, repeats: int = 5) -> float:
+    """The machine's large-product rate on ``threads`` threads: GFLOP/s of a ``size`` x ``size`` matrix product in
+    ``dtype_name`` (float32 or bfloat16), median of ``repeats``: the ceiling the update's products are held to."""
+    import torch
+
+    dtype = torch.bfloat16 if dtype_name == "bfloat16" else torch.float32
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        gen = torch.Generator().manual_seed(0)
+        a, b = (torch.randn(size, size, generator=gen).to(dtype) for _ in range(2))
+        torch.mm(a, b)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            torch.mm(a, b)
+            times.append(time.perf_counter() - t0)
+    finally:
+        torch.set_num_threads(old)
+    return 2 * size**3 / statistics.median(times) / 1e9
+
+
 def _bare_products(learner: Any) -> Callable[[], None]:
     """The matrix products of one critic update of ``learner``'s shapes and nothing else, in its precision: the
     forward of its X online and Y target critics per member, the weight gradients of every layer and the input
@@ -64,8 +105,7 @@ def _bare_products(learner: Any) -> Callable[[], None]:
 
     cfg, P = learner.cfg, learner.population
     dtype = torch.bfloat16 if learner.precision == "bfloat16" else torch.float32
-    dims = [learner.critic_obs_dim + learner.act_dim] + [cfg.hidden_sizes] * cfg.num_hidden_layers + [1]
-    layers, n, dev = list(zip(dims[:-1], dims[1:], strict=True)), cfg.batch_size, learner.device
+    layers, n, dev = _critic_layers(learner), cfg.batch_size, learner.device
 
     def operands(rows: int) -> list[tuple[Any, Any, Any, Any]]:  # (input, weight, bias, output gradient) per layer
         return [(torch.randn(rows, n, i, dtype=dtype, device=dev), torch.randn(rows, i, o, dtype=dtype, device=dev),
@@ -172,6 +212,19 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
         "ma_redq_run_steps_per_s": table("ma-redq"),
         "reference_critic_updates_per_s": {str(th): med[f"reference|{th}"] for th in threads},
     }
+    # The limit: the machine's large-product rate on the same threads, in float32 and (where the hardware has it)
+    # bfloat16, and the critic update's rate as a fraction of it.
+    from marl_mec.algos.precision import native_bf16
+
+    flop = critic_update_flop(solo)
+    peaks = ("float32", "bfloat16") if device == "cpu" and native_bf16(torch.device("cpu")) else ("float32",)
+    if device == "cpu":
+        out["critic_update_gflop"] = flop / 1e9
+        out["matmul_peak_gflops"] = {d: {str(th): matmul_peak_gflops(d, th) for th in threads} for d in peaks}
+        out["critic_fraction_of_peak"] = {
+            prec: {th: {P: v * flop / 1e9 / out["matmul_peak_gflops"][split_mode(prec)[0]][th] for P, v in row.items()}
+                   for th, row in rows.items()}
+            for prec, rows in out["critic_run_updates_per_s"].items() if split_mode(prec)[0] in peaks}  # fmt: skip
     out["ma_redq_cost_ratio"] = {prec: {th: {P: out["redq_run_steps_per_s"][prec][th][P] / v for P, v in row.items()}
                                         for th, row in rows.items()} for prec, rows in out["ma_redq_run_steps_per_s"].items()}  # fmt: skip
     out["speedup"] = {prec: {th: {P: v / out["reference_critic_updates_per_s"][th] for P, v in row.items()}

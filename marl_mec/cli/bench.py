@@ -113,6 +113,15 @@ def bench_redq_table(result: dict[str, Any]) -> str:
         for prec, row in precs.items():
             for P, v in row.items():
                 lines.append(f"{prec:<16} {split:<6} {P:>3} {v:17.2f}")
+    if "matmul_peak_gflops" in result:
+        gflop = result["critic_update_gflop"]
+        lines.append(f"the limit: one critic update's products are {gflop:.3f} GFLOP; the machine's large-product peak")
+        for dtype, row in result["matmul_peak_gflops"].items():
+            for th, peak in row.items():
+                measured = {prec: rows[th] for prec, rows in result["critic_fraction_of_peak"].items() if prec.startswith(dtype)}
+                shares = "; ".join(f"{prec} P = {P}: {100 * f:.0f}%" for prec, row2 in measured.items() for P, f in row2.items())
+                lines.append(f"  {dtype} on {th} thread(s): {peak:.1f} GFLOP/s, a ceiling of {peak / gflop:.0f} critic "
+                             f"updates/s; the update reaches {shares}")  # fmt: skip
     ref = ", ".join(f"{th} thread(s) {v:.1f}" for th, v in result["reference_critic_updates_per_s"].items())
     best = result["best"]
     lines.append(f"per-module reference (float32, one run): {ref} critic updates/s")

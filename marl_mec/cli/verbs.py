@@ -203,7 +203,11 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def add_batch_args(p: argparse.ArgumentParser) -> None:
-    """The options of every batch of runs (``compare``, ``reproduce``): populations and superseding."""
+    """The options of every batch of runs (``compare``, ``reproduce``): populations, superseding and the plan."""
+    p.add_argument("--plan", action="store_true",
+                   help="train nothing: print every run the batch would train, reuse or resume, how they would be "
+                        "packed into populations, and the projected core-hours from a short measurement on this "
+                        "machine; exit 0")  # fmt: skip
     p.add_argument("--population", type=int_at_least("--population", 1), default=None,
                    help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
                         "worker busy, at most 8; 1: none)")  # fmt: skip
@@ -300,6 +304,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     files.section(files.profile(args.profile), "compare", args.profile)
     stems = [files.stem(w) for w in what]
     out = Path(args.out or f"runs/compare_{'_'.join(stems)}_{files.stem(args.profile)}")
+    if args.plan:
+        from marl_mec.studies.compare import compare_jobs
+
+        jobs, _ = compare_jobs(what, args.profile, args.seeds, out, args.config)
+        return _print_plan([(f"compare {' '.join(stems)} ({files.stem(args.profile)})", list(jobs.values()))], out, args)
     ensure_dir(out, "--out")
     result = compare(what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config,
                      population=args.population, supersede=args.supersede, train=args.train)  # fmt: skip
@@ -308,6 +317,21 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     where = "" if len(what) == 1 else " (one folder per comparison)"
     print(f"figures and tables in {out}{where}: curves.png/.pdf, table.csv, orderings.csv, table.md", file=sys.stderr)
     return _report_failed(result["failed"])
+
+
+def _print_plan(batches: list[tuple[str, list[Any]]], out: Path, args: argparse.Namespace) -> int:
+    """``--plan``: each batch's runs, units and projected cost (``marl_mec.studies.plan``); nothing is trained or
+    written."""
+    from marl_mec.studies.plan import format_plan, format_total, plan_batch
+
+    cache: dict[str, float] = {}
+    results = []
+    for title, jobs in batches:
+        result = plan_batch(jobs, out, args.workers, args.population, cache)
+        results.append(result)
+        print(format_plan(title, result, out))
+    print(format_total(results))
+    return 0
 
 
 def _report_failed(failed: list[str]) -> int:
@@ -329,6 +353,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.what not in ("uavs", "all"):
         files.figure(args.what)  # checked before anything is written
     out = Path(args.out or f"runs/reproduce_{files.stem(args.profile)}")
+    if args.plan:
+        if args.what == "uavs":
+            from marl_mec.studies.uavs import uav_jobs
+
+            batches = [("uavs", uav_jobs(args.profile, args.seeds, out))]
+        else:
+            from marl_mec.studies.paper import paper_plan_jobs
+
+            batches = paper_plan_jobs(args.what, args.profile, args.seeds, out)
+        return _print_plan([(f"reproduce {args.what} ({files.stem(args.profile)}): {name}", jobs) for name, jobs in batches],
+                           out, args)  # fmt: skip
     ensure_dir(out, "--out")
     batch = {"seeds": args.seeds, "out": out, "workers": args.workers, "backend": args.backend,
              "ray_address": args.ray_address, "population": args.population, "supersede": args.supersede}  # fmt: skip

@@ -52,6 +52,25 @@ def n_seeds_of(profile: str | Path, comparison: str | Path, seeds: int | None) -
     return seeds or p.seeds_by_comparison.get(files.stem(comparison), p.seeds)
 
 
+def compare_jobs(names: Sequence[str | Path], profile: str | Path, seeds: int | None, out: Path,
+                 base: str | Path | None) -> tuple[dict[str, Job], dict[tuple[str, int], Path]]:  # fmt: skip
+    """The batch's jobs by run directory, and each (variant, seed)'s run directory. A variant whose settings equal
+    another's (REDQ at G = 20 in "utd" and REDQ in "formulations") is one run."""
+    _profile(profile)  # validates the profile and every comparison file before any work
+    jobs: dict[str, Job] = {}
+    by_settings: dict[str, str] = {}
+    dirs: dict[tuple[str, int], Path] = {}
+    for name in names:
+        for m in files.comparison(name).variants:
+            for s in range(n_seeds_of(profile, name, seeds)):
+                job = Job(str(out / f"{m}_seed{s}"), tuple(run_overrides(profile, m, s, name)), None if base is None else str(base))
+                key = json.dumps(relevant(job_config(job)), sort_keys=True, default=str)
+                run_dir = by_settings.setdefault(key, job.run_dir)
+                jobs.setdefault(run_dir, job._replace(run_dir=run_dir))
+                dirs[(m, s)] = Path(run_dir)
+    return jobs, dirs
+
+
 def compare(comparison: str | Sequence[str] = "formulations", profile: str | Path = "smoke", seeds: int | None = None,
             out: str | Path = "runs/compare", workers: int | None = None, base: str | Path | None = None,
             population: int | None = None, supersede: bool = False, train: bool = True) -> dict[str, Any]:  # fmt: skip
@@ -61,21 +80,9 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str | Pat
     ``out`` for one comparison, into ``out/<comparison>/`` for several. Returns the table rows and the jobs that
     failed twice (their rows are marked missing)."""
     names = [comparison] if isinstance(comparison, str | Path) else list(comparison)
-    _profile(profile)  # validates the profile and every comparison file before any work
     specs = {files.stem(n): files.comparison(n) for n in names}
     out = Path(out)
-    # A variant whose settings equal another's (REDQ at G = 20 in "utd" and REDQ in "formulations") is one run.
-    jobs: dict[str, Job] = {}
-    by_settings: dict[str, str] = {}
-    dirs: dict[tuple[str, int], Path] = {}
-    for name in names:
-        for m in specs[files.stem(name)].variants:
-            for s in range(n_seeds_of(profile, name, seeds)):
-                job = Job(str(out / f"{m}_seed{s}"), tuple(run_overrides(profile, m, s, name)), None if base is None else str(base))
-                key = json.dumps(relevant(job_config(job)), sort_keys=True, default=str)
-                run_dir = by_settings.setdefault(key, job.run_dir)
-                jobs.setdefault(run_dir, job._replace(run_dir=run_dir))
-                dirs[(m, s)] = Path(run_dir)
+    jobs, dirs = compare_jobs(names, profile, seeds, out, base)
     failed: list[Job] = []
     if train:
         failed = run_jobs(list(jobs.values()), workers, desc=f"compare {' '.join(specs)} ({files.stem(profile)})",
@@ -86,6 +93,10 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str | Pat
         where.mkdir(parents=True, exist_ok=True)
         n = n_seeds_of(profile, name, seeds)
         rows[name] = table(dirs, n, profile, base, name, where)
+        if specs[files.stem(name)].calibrate is not None:
+            from marl_mec.studies.calibration import calibration_report
+
+            calibration_report(specs[files.stem(name)], dirs, n, where)
         curves(dirs, n, name, where, [r for r in rows[name] if r["method"] in ("random", "reference")])
     return {"profile": files.stem(profile), "rows": {files.stem(k): v for k, v in rows.items()},
             "failed": [j.run_dir for j in failed]}

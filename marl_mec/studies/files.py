@@ -155,15 +155,27 @@ class Claim:
 
 
 @dataclass(frozen=True)
+class Calibrate:
+    """Cheaper recipes judged against one variant (``marl_mec.studies.calibration``)."""
+
+    against: str = param("", doc="the variant the others are judged against (the expensive recipe)")
+    tolerance: float = param(0.02, lo=0.0, hi=1.0, doc="the largest admitted excess energy, a share of its mean")
+
+
+@dataclass(frozen=True)
 class Comparison:
     description: str = param("", doc="one line for --help")
     title: str = param("", doc="the figure's title")
     variants: dict[str, Variant] = param({}, doc="the variants by name")
     claims: tuple[Claim, ...] = param((), doc="claimed orderings")
+    calibrate: Calibrate | None = param(None, doc="judge the variants as cheaper recipes of one of them")
 
     def _validate(self, prefix: str) -> None:
         if not self.variants:
             raise ConfigError(f"{prefix}variants: a comparison needs at least one variant")
+        if self.calibrate is not None and self.calibrate.against not in self.variants:
+            raise ConfigError(f"{prefix}calibrate.against: {self.calibrate.against!r} is not one of its variants "
+                              f"{list(self.variants)}")  # fmt: skip
         for i, c in enumerate(self.claims):
             for side in (c.better, c.worse):
                 if side not in self.variants:

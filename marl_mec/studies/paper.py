@@ -31,36 +31,41 @@ SWEEP_SEED_OFFSET = 100
 
 
 # ----------------------------------------------------------------------------------------------- sweep
-def sweep(profile: str | Path, out: Path, workers: int | None, backend: str, ray_address: str | None,
-          supersede: bool = False, swept: Sequence[str] | None = None) -> dict[str, list[str]]:  # fmt: skip
-    """The swept learners' (PPO's and A2C's) learning rate x rollout length at the profile's budget and default scenario, on
-    validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (highest mean return).
-    ``swept``: the learners to sweep (default: every learner of the profile's ``sweep_grid``)."""
+def sweep_trials(profile: str | Path, out: Path, swept: Sequence[str] | None = None
+                 ) -> tuple[Batch, list[tuple[str, dict[str, Any], list[str], list[Path]]], list[Job]]:  # fmt: skip
+    """The sweep's trials (learner, its settings as values and as --set items, the trial's run directories) and
+    its jobs. ``swept``: the learners to sweep (default: every learner of the profile's ``sweep_grid``)."""
     batch = Batch(profile, None, out / "sweep", {})
     p = batch.p
     batch.seeds = p.sweep_seeds
-    trials: list[tuple[str, dict[str, Any], Point, list[str]]] = []
     by_algo = {m.algo: name for name, m in files.methods().items() if m.scheme == "robust"}  # a method per learner
+    trials, jobs = [], []
     for algo, grid in p.sweep_grid.items():
         if swept is not None and algo not in swept:
             continue
         for lr in grid.learning_rate:
             for n in grid.n_steps:
+                hp = {"learning_rate": lr, "n_steps": n}
                 settings = [f"{algo}.learning_rate={lr!r}", f"{algo}.n_steps={n}"]
-                trials.append((algo, {"learning_rate": lr, "n_steps": n}, Point(by_algo[algo], p.default_users), settings))
-    def run_dir(algo: str, hp: dict[str, Any], s: int) -> Path:
-        return out / "sweep" / f"{algo}_lr{hp['learning_rate']:g}_n{hp['n_steps']}_seed{s}"
+                pt = Point(by_algo[algo], p.default_users)
+                dirs = [out / "sweep" / f"{algo}_lr{lr:g}_n{n}_seed{s}" for s in range(batch.seeds)]
+                trials.append((algo, hp, settings, dirs))
+                for s, d in enumerate(dirs):
+                    over = [*pt.overrides(p, SWEEP_SEED_OFFSET + s, {algo: settings}), f"run.eval_seed={SWEEP_EVAL_SEED}"]
+                    jobs.append(Job(str(d), tuple(over)))
+    return batch, trials, jobs
 
-    jobs = []
-    for algo, hp, pt, settings in trials:
-        for s in range(batch.seeds):
-            over = [*pt.overrides(p, SWEEP_SEED_OFFSET + s, {algo: settings}), f"run.eval_seed={SWEEP_EVAL_SEED}"]
-            jobs.append(Job(str(run_dir(algo, hp, s)), tuple(over)))
+
+def sweep(profile: str | Path, out: Path, workers: int | None, backend: str, ray_address: str | None,
+          supersede: bool = False, swept: Sequence[str] | None = None) -> dict[str, list[str]]:  # fmt: skip
+    """The swept learners' (PPO's and A2C's) learning rate x rollout length at the profile's budget and default scenario, on
+    validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (highest mean return).
+    ``swept``: the learners to sweep (default: every learner of the profile's ``sweep_grid``)."""
+    batch, trials, jobs = sweep_trials(profile, out, swept)
     run_jobs(jobs, workers, desc=f"sweep ({batch.profile})", backend=backend, ray_address=ray_address, supersede=supersede,
              root=out)  # fmt: skip
     rows, best = [], {}
-    for algo, hp, _, settings in trials:
-        dirs = [run_dir(algo, hp, s) for s in range(batch.seeds)]
+    for algo, hp, settings, dirs in trials:
         r = {"algo": algo} | hp | over_seeds(summaries(dirs), len(dirs))
         rows.append(r)
         # Ranked by the return, the penalised objective every learner maximises: energy bought with missed
@@ -74,20 +79,40 @@ def sweep(profile: str | Path, out: Path, workers: int | None, backend: str, ray
 
 
 # ------------------------------------------------------------------------------------------------ entry
+def paper_batch(figure: str | Path, profile: str | Path, seeds: int | None, out: Path
+                ) -> tuple[Batch, dict[str, files.Figure], list[Point], list[str]]:  # fmt: skip
+    """The reproduction's batch, its figures (``all``: every named figure, in their ``order``), their points and
+    the learners its sweep tunes; validates the profile and every figure before any work."""
+    batch = Batch(profile, seeds, out, {})
+    names = files.all_figures() if str(figure) == "all" else [figure]
+    figures = {files.stem(f): files.figure(f) for f in names}
+    points = [pt for spec in figures.values() for pt in figure_points(spec, batch.p)]
+    algos = {files.methods()[pt.method].algo for pt in points}
+    return batch, figures, points, [a for a in batch.p.sweep_grid if a in algos]
+
+
+def paper_plan_jobs(figure: str | Path, profile: str | Path, seeds: int | None, out: Path) -> list[tuple[str, list[Job]]]:
+    """The reproduction's jobs as its batches run them: the sweep's, then the figures' (their PPO and A2C
+    settings from ``out/tuned.json`` where the sweep has run, else the grid's first point: the same cost)."""
+    batch, _, points, swept = paper_batch(figure, profile, seeds, out)
+    _, trials, sweep_jobs = sweep_trials(profile, out, swept) if swept else (batch, [], [])
+    tuned_file = out / "tuned.json"
+    if tuned_file.is_file():
+        batch.tuned = json.loads(tuned_file.read_text())
+    else:
+        batch.tuned = {algo: settings for algo, _, settings, _ in reversed(trials)}
+    return [("sweep", sweep_jobs), ("figures", batch.jobs(with_references(points)))]
+
+
 def reproduce_paper(figure: str | Path, profile: str | Path = "smoke", seeds: int | None = None,
                     out: str | Path = "runs/reproduce", workers: int | None = None, backend: str = "local",
                     ray_address: str | None = None, population: int | None = None,
                     supersede: bool = False) -> dict[str, Any]:  # fmt: skip
     """Sweep the swept baselines, train (or reuse) every run of ``figure`` (a name, a path to a figure file, or
     ``all``: every named figure, in their ``order``), then write the figures, their CSVs and ``headline.md`` into ``out``."""
-    batch = Batch(profile, seeds, Path(out), {})  # validates the profile
-    names = files.all_figures() if str(figure) == "all" else [figure]
-    figures = {files.stem(f): files.figure(f) for f in names}  # validates every figure before any work
+    batch, figures, points, swept = paper_batch(figure, profile, seeds, Path(out))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    points = [pt for spec in figures.values() for pt in figure_points(spec, batch.p)]
-    algos = {files.methods()[pt.method].algo for pt in points}
-    swept = [a for a in batch.p.sweep_grid if a in algos]
     tuned = sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {}
     batch.tuned = tuned
     jobs = batch.jobs(with_references(points))

@@ -32,6 +32,13 @@ def uav_overrides(profile: str | Path, method: str, uavs: int, seed: int) -> lis
             *(f"{section}.{kv}" for kv in p.learner), f"run.algo={method}", f"run.seed={seed}"]  # fmt: skip
 
 
+def uav_jobs(profile: str | Path, seeds: int | None, out: Path) -> list[Job]:
+    """Every run of ``reproduce uavs``: each method at each number of UAVs, for each seed."""
+    p = _profile(profile)
+    return [Job(str(out / "uavs" / f"{m}_M{u}_seed{s}"), tuple(uav_overrides(profile, m, u, s)))
+            for u in p.uav_counts for m in p.methods for s in range(seeds or p.seeds)]  # fmt: skip
+
+
 def reproduce_uavs(profile: str | Path = "smoke", seeds: int | None = None, out: str | Path = "runs/reproduce",
                    workers: int | None = None, backend: str = "local", ray_address: str | None = None,
                    population: int | None = None, supersede: bool = False) -> dict[str, Any]:  # fmt: skip
@@ -40,8 +47,7 @@ def reproduce_uavs(profile: str | Path = "smoke", seeds: int | None = None, out:
     out.mkdir(parents=True, exist_ok=True)
     p = _profile(profile)
     n = seeds or p.seeds
-    jobs = [Job(str(out / "uavs" / f"{m}_M{u}_seed{s}"), tuple(uav_overrides(profile, m, u, s)))
-            for u in p.uav_counts for m in p.methods for s in range(n)]  # fmt: skip
+    jobs = uav_jobs(profile, seeds, out)
     failed = run_jobs(jobs, workers, desc=f"reproduce uavs ({files.stem(profile)})", backend=backend, ray_address=ray_address,
                       population=population, supersede=supersede, root=out)  # fmt: skip
     rows = []

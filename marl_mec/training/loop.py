@@ -209,7 +209,7 @@ class Trainer:
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self._signal = signum
 
-    def _actions(self, obs: np.ndarray) -> np.ndarray:
+    def actions(self, obs: np.ndarray) -> np.ndarray:
         """Every member's actions for its B scenarios, in the env's box, (P x B, act_dim): uniform random during
         the warm-up (each member from its own generator), else its actor's samples."""
         P, B = self.P, self.B
@@ -261,7 +261,7 @@ class Trainer:
                     raise TrainingInterrupted(self._signal, st.step, path)
                 obs = self.obs
                 assert obs is not None
-                a_env = self._actions(obs)
+                a_env = self.actions(obs)
                 out = collector.step(a_env)
                 buffer.add_batch(obs.reshape(P, B, -1), self.scaling.from_env(a_env).reshape(P, B, -1),
                                  out.reward.reshape(P, B), out.next_obs.reshape(P, B, -1), out.terminated.reshape(P, B))  # fmt: skip

@@ -30,3 +30,4 @@ claims:
 - {better: g20_20k, worse: g5_12k, paper: ''}
 - {better: g20_20k, worse: g5_20k, paper: ''}
 - {better: g20_20k, worse: g10_12k, paper: ''}
+calibrate: {against: g20_20k, tolerance: 0.02}

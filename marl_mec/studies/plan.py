@@ -1,0 +1,219 @@
+"""``--plan``: what a batch would do and what it would cost, before it trains anything.
+
+Every job is classified as its batch would classify it (``marl_mec.studies.units``): reused (finished with the
+job's settings), resumed (its unit has a checkpoint), trained from step 0, or in conflict (made with other
+settings: the batch would refuse, or move it aside with ``--supersede``). Jobs are packed into units exactly as
+the batch packs them. The cost of each job still to run is its remaining environment steps times a cost per step
+measured on the spot on this machine, one torch thread, once per shape of run:
+
+- off-policy learners (REDQ, MA-REDQ): the run's own loop is built (collector, learner, buffer) and one step of it
+  timed (the collector's step and the learner's update, median of a few), with the buffer filled with random
+  transitions; the warm-up's random steps, evaluation and checkpointing are left out (seconds a run);
+- the SB3 learners: a short run of the job's configuration (a few thousand steps, one evaluation episode) timed
+  whole and scaled to the job's steps (startup and evaluation included, so the projection errs high);
+- the reference: one evaluation episode timed and scaled to the job's episodes.
+
+A population of P members is costed as P solo runs (on CPUs whose update is bound by arithmetic, packing buys
+little, ``marl-mec bench redq``). The projected wall time schedules the units in the batch's order on
+``workers`` processes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from marl_mec.studies.units import Job, Unit, finished, job_config, plan, relevant, resumable, settings_diff
+
+STATUSES = ("reuse", "resume", "train", "conflict")
+MEASURE_STEPS = 2048  # the SB3 learners' timed run
+MEASURE_UPDATES = 5  # the off-policy learners' timed steps (after one warm-up)
+
+
+@dataclass
+class PlannedJob:
+    job: Job
+    status: str
+    steps_left: int
+    unit: str
+    cost_s: float
+
+
+def _steps_done(run_dir: Path) -> int:
+    """The last evaluated step of an interrupted run (its checkpoint is at or near it: the profiles checkpoint
+    where they evaluate)."""
+    from marl_mec.training.recorder import read_eval_csv
+
+    try:
+        rows = read_eval_csv(run_dir / "eval.csv")
+    except (OSError, ValueError, KeyError):
+        return 0
+    return int(rows[-1]["step"]) if rows else 0
+
+
+def _shape(cfg: Any) -> str:
+    """What decides a run's cost per step: its relevant settings less the seed, the budgets and cadences, and the
+    scenario's per-row values."""
+    from marl_mec.envs.core import ROW_FIELDS
+
+    drop = {"run.seed", "run.total_steps", "run.eval_every", "run.eval_episodes", "run.eval_seed", "run.checkpoint_every",
+            "run.log_every", "run.progress"}  # fmt: skip
+    return json.dumps({k: v for k, v in relevant(cfg).items() if k not in drop and k.removeprefix("scenario.") not in ROW_FIELDS},
+                      sort_keys=True, default=str)  # fmt: skip
+
+
+def _off_policy_step_s(cfg: Any) -> float:
+    import numpy as np
+    import torch
+
+    from marl_mec.training.loop import Trainer
+
+    with tempfile.TemporaryDirectory() as tmp:
+        loop = Trainer(cfg, tmp)
+        rng = np.random.default_rng(0)
+        n, P = max(2 * loop.hp.batch_size, 1000), loop.P
+        loop.buffer.add_batch(rng.random((P, n, loop.obs_dim)), rng.uniform(-1, 1, (P, n, loop.act_dim)), -rng.random((P, n)),
+                              rng.random((P, n, loop.obs_dim)), np.zeros((P, n)))  # fmt: skip
+        loop.state.step = loop.hp.random_steps  # past the warm-up: the actor acts and every step updates
+        obs = loop.collector.reset(seed=[cfg.run.seed])
+        flush = torch.set_flush_denormal(True)
+        times = []
+        try:
+            for i in range(MEASURE_UPDATES + 1):
+                t0 = time.perf_counter()
+                obs = loop.collector.step(loop.actions(obs)).obs
+                loop.learner.update(loop.buffer)
+                if i:
+                    times.append(time.perf_counter() - t0)
+        finally:
+            if flush:
+                torch.set_flush_denormal(False)
+    return statistics.median(times)
+
+
+def _run_s(job: Job, extra: Sequence[str]) -> float:
+    """Seconds of a short run of ``job`` changed by ``extra`` (--set items), in a temporary directory."""
+    from marl_mec.config import load_config
+    from marl_mec.training.run import train
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = load_config(job.base, [*job.overrides, "run.progress=false", "run.threads=1", *extra])
+        t0 = time.perf_counter()
+        train(cfg, Path(tmp) / "run")
+        return time.perf_counter() - t0
+
+
+def step_cost(job: Job, cache: dict[str, float]) -> tuple[str, float]:
+    """(unit, seconds): what one unit of ``job``'s work costs on this machine: an environment step of a learner,
+    or an evaluation episode of the reference. Measured once per shape of run (``cache``)."""
+    from marl_mec.algos.registry import algo_spec
+    from marl_mec.training.resolve import resolve_run
+
+    cfg = resolve_run(job_config(job))
+    kind = algo_spec(cfg.run.algo).kind
+    key = _shape(cfg)
+    if key not in cache:
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            if kind == "off_policy":
+                cache[key] = _off_policy_step_s(cfg)
+            elif kind == "planner":
+                cache[key] = _run_s(job, ["run.eval_episodes=1"])
+            else:
+                steps = min(cfg.run.total_steps, MEASURE_STEPS)
+                cache[key] = _run_s(job, [f"run.total_steps={steps}", f"run.eval_every={steps}", "run.eval_episodes=1"]) / steps
+        finally:
+            torch.set_num_threads(threads)
+    return ("episode" if kind == "planner" else "step"), cache[key]
+
+
+def _costed_steps(cfg: Any, left: int) -> int:
+    """The steps of the ``left`` still to run that update the learner (an off-policy learner's warm-up of
+    uniform random actions costs an env step only)."""
+    from marl_mec.algos.registry import algo_spec, hyperparameters
+
+    if algo_spec(cfg.run.algo).kind != "off_policy":
+        return left
+    done = cfg.run.total_steps - left
+    return max(0, left - max(0, hyperparameters(cfg.run).random_steps - done))
+
+
+def plan_batch(jobs: Sequence[Job], root: Path, workers: int | None, population: int | None,
+               cache: dict[str, float] | None = None) -> dict[str, Any]:  # fmt: skip
+    """The batch's jobs classified, packed into units and costed (see the module's description); trains nothing."""
+    cache = {} if cache is None else cache
+    workers = workers or max(1, os.cpu_count() or 1)
+    units = plan(jobs, root, workers, population)
+    unit_of = {j: u for u in units for j in u.jobs}
+    rows: list[PlannedJob] = []
+    for j in jobs:
+        cfg = job_config(j)
+        u = unit_of[j]
+        if finished(j):
+            status, left = "reuse", 0
+        elif settings_diff(j):
+            status, left = "conflict", cfg.run.total_steps
+        elif resumable(u) is not None:
+            status, left = "resume", max(0, cfg.run.total_steps - _steps_done(Path(j.run_dir)))
+        else:
+            status, left = "train", cfg.run.total_steps
+        cost = 0.0
+        if status != "reuse":
+            what, per = step_cost(j, cache)
+            cost = per * (cfg.run.eval_episodes if what == "episode" else _costed_steps(cfg, left))
+        rows.append(PlannedJob(j, status, left, _unit_name(u, root), cost))
+    return {"jobs": rows, "units": units, "workers": workers, "core_s": sum(r.cost_s for r in rows),
+            "wall_s": _schedule(units, {r.job: r.cost_s for r in rows}, workers)}  # fmt: skip
+
+
+def _unit_name(u: Unit, root: Path) -> str:
+    if u.population_dir is None:
+        return "solo"
+    return f"population {_rel(Path(u.population_dir), root)} ({len(u.jobs)} runs)"
+
+
+def _rel(p: Path, root: Path) -> str:
+    try:
+        return str(p.resolve().relative_to(root.resolve()))
+    except ValueError:
+        return str(p)
+
+
+def _schedule(units: Sequence[Unit], cost: dict[Job, float], workers: int) -> float:
+    """The batch's wall time: units started in order on the first free of ``workers`` processes."""
+    free = [0.0] * workers
+    for u in units:
+        c = sum(cost[j] for j in u.jobs)
+        if c > 0:
+            i = free.index(min(free))
+            free[i] += c
+    return max(free)
+
+
+def format_plan(title: str, result: dict[str, Any], root: Path) -> str:
+    """The plan as text: one line a job, then the counts and the projected core-hours."""
+    rows: list[PlannedJob] = result["jobs"]
+    lines = [f"{title}: {len(rows)} runs in {root}", f"  {'status':<8} {'steps left':>10} {'core-min':>8}  run  [unit]"]
+    for r in rows:
+        lines.append(f"  {r.status:<8} {r.steps_left:>10,} {r.cost_s / 60:>8.1f}  {_rel(Path(r.job.run_dir), root)}  [{r.unit}]")
+    counts = ", ".join(f"{sum(r.status == s for r in rows)} {s}" for s in STATUSES)
+    lines.append(f"  {counts}")
+    return "\n".join(lines)
+
+
+def format_total(results: Sequence[dict[str, Any]]) -> str:
+    core = sum(r["core_s"] for r in results)
+    wall = sum(r["wall_s"] for r in results)
+    workers = results[0]["workers"] if results else 1
+    return (f"projected: {core / 3600:.2f} core-hours, about {wall / 3600:.2f} h on {workers} worker(s) "
+            "(costs per step measured just now on this machine, one thread; nothing was trained)")

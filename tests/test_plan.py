@@ -1,0 +1,61 @@
+"""``--plan``: every run of a batch classified as the batch would (reuse, resume, train, conflict), packed as the
+batch packs it and costed from a measurement on this machine, with nothing trained or written."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from marl_mec.cli.main import main
+from marl_mec.studies.compare import compare_jobs
+from marl_mec.studies.plan import plan_batch
+from marl_mec.studies.units import job_config, plan
+from marl_mec.training.run import train
+
+
+def _status(result, run_dir: Path) -> str:
+    return next(r.status for r in result["jobs"] if Path(r.job.run_dir) == run_dir)
+
+
+def test_plan_of_compare_smoke_trains_nothing_and_costs_every_run(tmp_path, capsys):
+    out = tmp_path / "batch"
+    assert main(["compare", "formulations", "algorithms", "--profile", "smoke", "--out", str(out), "--workers", "2", "--plan"]) == 0
+    text = capsys.readouterr().out
+    assert not out.exists()  # nothing trained, nothing written
+    jobs, _ = compare_jobs(["formulations", "algorithms"], "smoke", None, out, None)
+    assert len(jobs) == 10  # REDQ is shared by the two comparisons: 5 learners x 2 seeds
+    for d in jobs:
+        assert str(Path(d).relative_to(out)) in text
+    assert "0 reuse, 0 resume, 10 train, 0 conflict" in text
+    assert "projected:" in text and "core-hours" in text
+    # the two REDQ seeds (and the two MA-REDQ seeds) are packed as the batch would pack them
+    units = plan(list(jobs.values()), out, 2, None)
+    assert text.count("[population ") == sum(len(u.jobs) for u in units if u.population_dir)
+
+
+def test_plan_classifies_finished_interrupted_and_conflicting_runs(tmp_path):
+    out = tmp_path / "batch"
+    jobs, dirs = compare_jobs(["algorithms"], "smoke", None, out, None)
+    redq0, redq1, ppo0 = (Path(dirs[k]) for k in (("redq", 0), ("redq", 1), ("ppo", 0)))
+    job = jobs[str(redq0)]
+    train(job_config(job), redq0)  # finished with the job's settings: reused
+    redq1.mkdir(parents=True)  # a run made with other settings (seed 0's config in seed 1's place): a conflict
+    shutil.copy(redq0 / "config.yaml", redq1 / "config.yaml")
+    result = plan_batch(list(jobs.values()), out, 1, 1)
+    assert _status(result, redq0) == "reuse"
+    assert _status(result, redq1) == "conflict"
+    assert _status(result, ppo0) == "train"
+    by_dir = {Path(r.job.run_dir): r for r in result["jobs"]}
+    assert by_dir[redq0].cost_s == 0 and by_dir[redq0].steps_left == 0
+    assert by_dir[ppo0].cost_s > 0 and by_dir[ppo0].steps_left == job_config(jobs[str(ppo0)]).run.total_steps
+    # one worker runs the units one after another: the wall time is the sum of the costs
+    assert abs(result["wall_s"] - result["core_s"]) < 1e-9 and result["core_s"] > 0
+
+
+def test_plan_of_reproduce_smoke_lists_the_sweep_and_the_figures(tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "users", "--profile", "smoke", "--out", str(out), "--plan"]) == 0
+    text = capsys.readouterr().out
+    assert not out.exists()
+    assert "reproduce users (smoke): sweep" in text and "reproduce users (smoke): figures" in text
+    assert "sweep/ppo_lr0.0003_n16_seed0" in text and "runs/reference_K4_eps2_Ddefault_seed0" in text
