@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from marl_mec.algos import networks
+from marl_mec.algos import kernels, networks
 from marl_mec.algos.redq import REDQ
 from marl_mec.algos.registry import ALGOS, ma_actor_spec
 from marl_mec.config import ALGOS as CONFIG_ALGOS
@@ -125,7 +125,7 @@ def test_a_gradient_free_draw_in_blocks_of_rows_equals_one_pass(monkeypatch, sha
 
     with torch.enable_grad():  # a forward that records a gradient is never blocked
         whole = draw()
-    monkeypatch.setattr(networks, "CHUNK_BYTES", 4 * 16 * 7 * 3)
+    monkeypatch.setattr(kernels, "CHUNK_BYTES", 4 * 16 * 7 * 3)
     user = learner.actor.groups["user"].net
     agents = lay["groups"]["user"]["n_agents"]
     members, rows = (1, 101 * agents) if share else (agents, 101)
@@ -144,12 +144,12 @@ def test_blocks_are_an_eighth_of_the_last_level_cache(tmp_path, monkeypatch):
         (d / "level").write_text(f"{level}\n")
         (d / "type").write_text(kind)
         (d / "size").write_text(f"{size}\n")
-    assert networks.last_level_cache_bytes(str(tmp_path)) == 16 * 2**20
-    assert networks.last_level_cache_bytes(str(tmp_path / "none")) is None
-    assert networks.block_bytes(16 * 2**20) == 2 * 2**20  # 16 MiB / 8
-    assert networks.block_bytes(105 * 2**20) == 8 * 2**20 and networks.block_bytes(None) == 8 * 2**20  # at most 8 MiB
-    assert networks.block_bytes(2 * 2**20) == 2**20  # at least 1 MiB
-    monkeypatch.setattr(networks, "CHUNK_BYTES", 2 * 2**20)
+    assert kernels.last_level_cache_bytes(str(tmp_path)) == 16 * 2**20
+    assert kernels.last_level_cache_bytes(str(tmp_path / "none")) is None
+    assert kernels.block_bytes(16 * 2**20) == 2 * 2**20  # 16 MiB / 8
+    assert kernels.block_bytes(105 * 2**20) == 8 * 2**20 and kernels.block_bytes(None) == 8 * 2**20  # at most 8 MiB
+    assert kernels.block_bytes(2 * 2**20) == 2**20  # at least 1 MiB
+    monkeypatch.setattr(kernels, "CHUNK_BYTES", 2 * 2**20)
     net = networks.EnsembleSquashedGaussianActor(1, 4, 2, 128, 2)
     # 2 MiB over 128 units and 15 agents a row group: 2^21 / (4 * 128 * 15) = 273.07 -> 273 * 15 rows of float32,
     # 546 * 15 of bfloat16, 34 * 15 for 8 members

@@ -116,7 +116,7 @@ def test_a_tiny_cuda_run_trains_and_records_its_device(tmp_path):
 
 
 def test_the_bfloat16_relu_is_relu_in_values_and_gradients():
-    from marl_mec.algos.networks import relu_
+    from marl_mec.algos.kernels import relu_
 
     x = torch.tensor([-3.0, -1e-30, -0.0, 0.0, 1e-30, 0.5, 7.0, -2.5] * 40, dtype=torch.bfloat16)
     x = x[torch.randperm(x.numel(), generator=torch.Generator().manual_seed(0))].reshape(4, 80)

@@ -67,7 +67,8 @@ def test_narrow_products_equal_the_batched_product(width, members):
     """``affine`` routes float32 CPU layers of fewer than ``NARROW`` outputs around ``baddbmm`` (a critic's output
     as products and sums, an actor's heads with their weights' columns contiguous): the same values and gradients,
     against the product in float64, an input shared by all members (expanded) included."""
-    from marl_mec.algos.networks import NARROW, EnsembleLinear
+    from marl_mec.algos.kernels import NARROW
+    from marl_mec.algos.networks import EnsembleLinear
 
     torch.manual_seed(width)
     layer = EnsembleLinear(members, 128, width)

@@ -3,87 +3,21 @@ Gaussian actors, and the helpers that stack P solo modules into one and take mem
 
 Every parameter of a stacked module has a leading axis of P x (members per population member), so stacking is
 a concatenation and a member's slice is a view; Adam and the polyak step are elementwise, so members stay
-independent through them.
+independent through them. How the products, ReLUs and blocks of rows run on a CPU is ``marl_mec.algos.kernels``.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from pathlib import Path
 
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from marl_mec.algos.kernels import affine, block_rows, relu_, sum_last
+
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
-
-
-def last_level_cache_bytes(root: str = "/sys/devices/system/cpu/cpu0/cache") -> int | None:
-    """The size of CPU 0's last-level cache as Linux's sysfs describes it (``index*/level``, ``index*/size``,
-    e.g. ``16384K``); None where it says nothing (another OS, a container without sysfs)."""
-    best: tuple[int, int] | None = None
-    for index in Path(root).glob("index*"):
-        try:
-            level, size = int((index / "level").read_text()), (index / "size").read_text().strip()
-            value = int(size[:-1]) * {"K": 2**10, "M": 2**20, "G": 2**30}[size[-1]] if size[-1] in "KMG" else int(size)
-        except (OSError, ValueError, IndexError):
-            continue
-        best = max(best or (level, value), (level, value))
-    return None if best is None else best[1]
-
-
-def block_bytes(cache: int | None) -> int:
-    """Bytes of hidden activations per block of a gradient-free actor forward: an eighth of the last-level cache
-    (a layer's input and output blocks live together, beside the weights and the other cores' share), within 1 to
-    8 MiB; 8 MiB where the cache is unknown. Timed for the multi-agent targets' draw at P = 1 ... 8: 4-8 MiB
-    (2^21-2^22 bfloat16 values) best on an Intel Xeon with AMX, 1-2 MiB (2^18-2^19 float32 values) on an AMD EPYC
-    with a 16 MiB L3, where 16 MiB blocks streamed through memory (134 against 85 ms at P = 1)."""
-    return 8 * 2**20 if cache is None else min(8 * 2**20, max(2**20, cache // 8))
-
-
-# Set by hand to override (the benchmark's one-pass draw, the tests' small blocks).
-CHUNK_BYTES = block_bytes(last_level_cache_bytes())
-
-
-def _bf16_relu_values_(x: Tensor) -> Tensor:
-    """max(x, 0) in place on a bfloat16 tensor: its int16 view clamped at 0 (the sign bits agree)."""
-    x.view(torch.int16).clamp_min_(0)
-    return x
-
-
-class _Bf16Relu(torch.autograd.Function):
-    """ReLU in place on a bfloat16 tensor through its int16 view, exactly ``F.relu_``'s values and gradients.
-
-    A bfloat16's sign is its int16's sign, so clamping the int16 view at 0 is the ReLU, and the backward's mask
-    is the output's int16 clamped to {0, 1}, multiplied into the gradient's int16. On CPU, torch's bfloat16
-    elementwise kernels run at about 1 GB/s here, and the ReLUs and their backward were about 15% of a bfloat16
-    critic update; the int16 kernels are several times faster. (One difference: a NaN with its sign bit set
-    becomes 0, where torch's ReLU keeps it.)
-    """
-
-    @staticmethod
-    def forward(ctx: torch.autograd.function.FunctionCtx, x: Tensor) -> Tensor:  # type: ignore[override]
-        _bf16_relu_values_(x)
-        ctx.mark_dirty(x)
-        ctx.save_for_backward(x)
-        return x
-
-    @staticmethod
-    def backward(ctx: torch.autograd.function.FunctionCtx, grad: Tensor) -> Tensor:  # type: ignore[override]
-        (out,) = ctx.saved_tensors  # type: ignore[attr-defined]
-        mask = out.view(torch.int16).clamp_max(1)  # 0 where out = 0, 1 where out > 0
-        return mask.mul_(grad.contiguous().view(torch.int16)).view(torch.bfloat16)  # the gradient's bits, or +0
-
-
-def relu_(x: Tensor) -> Tensor:
-    """``F.relu_`` (in place: the product it follows is not needed for the backward, its output is), through
-    ``_Bf16Relu`` for bfloat16 CPU tensors."""
-    if x.dtype == torch.bfloat16 and x.device.type == "cpu" and not torch.compiler.is_compiling():
-        if not (x.requires_grad and torch.is_grad_enabled()):  # no graph to record: skip autograd's overhead
-            return _bf16_relu_values_(x)
-        return _Bf16Relu.apply(x)  # type: ignore[no-any-return]
-    return F.relu_(x)
 
 
 def mlp(in_dim: int, out_dim: int, hidden: int, layers: int) -> nn.Sequential:
@@ -124,33 +58,6 @@ class EnsembleLinear(nn.Module):
         if x.dim() == 2:
             x = x.unsqueeze(0).expand(w.shape[0], -1, -1)
         return affine(x, w, b)
-
-
-NARROW = 16
-"""Output widths below this take another route in eager float32 on a CPU (``affine``): on an AMD EPYC with AVX2 (torch
-2.13) the batched product with 2 to 8 output columns ran 3 to 4 times slower than the same product with the weights'
-columns contiguous (the two were even from 16 columns on), and with one column at about 1 GFLOP/s."""
-
-
-def affine(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
-    """x @ w + b over stacked members, [m, rows, in] x [m, in, out] + [m, 1, out] -> [m, rows, out].
-
-    Eager: one ``baddbmm``. Under ``torch.compile``: the product alone, and the bias added in the pointwise kernel
-    inductor fuses after it (with the ReLU and the next cast), where ``baddbmm`` would first copy the bias over the
-    whole output and then accumulate into it: one pass over the activations fewer (1.05x a compiled REDQ step).
-    """
-    if torch.compiler.is_compiling():
-        out = torch.bmm(x, w)
-        return out + b.to(out.dtype)  # in the product's precision (bfloat16 under autocast), as baddbmm's
-    width = w.shape[-1]
-    if width < NARROW and x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu"):
-        if width == 1:  # a critic's output: products and sums, where the batched product with one column runs ~1 GFLOP/s
-            return (x * w.transpose(-1, -2)).sum(-1, keepdim=True) + b
-        # an actor's heads: the weights' columns made contiguous first (a copy of out x in values); with the
-        # factor in its own row-major layout the BLAS kernel reached ran 4x slower (0.69 against 0.15 ms for
-        # 4,050 rows x 128 -> 2), with no copy of the input in the profile
-        w = w.transpose(-1, -2).contiguous().transpose(-1, -2)
-    return torch.baddbmm(b, x, w)
 
 
 class EnsembleCritic(nn.Module):
@@ -243,17 +150,8 @@ def squash(
     gauss = -0.5 * ((u - mu) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
     jacobian = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
     if torch.compiler.is_compiling():
-        return a, _sum_last(gauss - jacobian)
+        return a, sum_last(gauss - jacobian)
     return a, gauss.sum(-1) - jacobian.sum(-1)
-
-
-def _sum_last(x: Tensor) -> Tensor:
-    """``x.sum(-1)`` in float32 as a product with a column of ones, for compiled code: inductor fuses a sum over a
-    short last axis (the users' 2 action components) into its producer as a scalar loop over rows (about 25 ns a
-    row), where the product keeps the producer a vectorised pointwise kernel (the users' log-densities in the
-    multi-agent targets' draw at P = 8: 4 ms instead of 31)."""
-    with torch.autocast(x.device.type, enabled=False):
-        return (x.float() @ torch.ones(x.shape[-1], 1, device=x.device)).squeeze(-1)
 
 
 class EnsembleSquashedGaussianActor(nn.Module):
@@ -286,10 +184,8 @@ class EnsembleSquashedGaussianActor(nn.Module):
         the batch, n fewer input columns).
 
         On the CPU, without a gradient to record, a large batch goes through the layers in blocks of rows
-        (``chunk_rows``): the same products row for row, so the same values (bit for bit at the paper's sizes
-        here; a BLAS may pick another kernel for a block's shape), but each block's activations stay in the cache
-        between one layer and the next instead of streaming through memory (the multi-agent targets' draw runs the
-        shared user actor on K x G x batch rows: 1.5x faster in blocks at P = 4 and 8).
+        (``chunk_rows``): the same products row for row, so the same values (a BLAS may pick another kernel for a
+        block's shape), with each block's activations kept in the cache from one layer to the next.
         """
         total = obs.shape[1]
         cpu_bf16 = torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") == torch.bfloat16
@@ -309,15 +205,8 @@ class EnsembleSquashedGaussianActor(nn.Module):
         return squash(mu, log_std, deterministic, with_log_prob, generators)
 
     def chunk_rows(self, members: int, agents: int, total: int | None = None, itemsize: int = 4) -> int:
-        """Rows per block of a gradient-free forward: ``CHUNK_BYTES`` of hidden activations (of ``itemsize`` bytes)
-        over the members, a whole number of agents' rows; with ``total`` rows to cover, blocks of equal size (none
-        left small)."""
-        unit = max(agents, 1)
-        rows = max(1, CHUNK_BYTES // (itemsize * members * self.mu.weight.shape[1] * unit)) * unit
-        if total is None or rows >= total:
-            return rows
-        count = -(-total // rows)
-        return -(-total // (count * unit)) * unit  # ceil(total / count), rounded up to whole agents
+        """Rows per block of a gradient-free forward of these actors (``kernels.block_rows`` at their width)."""
+        return block_rows(members, self.mu.weight.shape[1], agents, total, itemsize)
 
     def _heads(self, obs: Tensor, deterministic: bool, agents: int,
                joined: tuple[Tensor, Tensor] | None) -> tuple[Tensor, Tensor | None]:  # fmt: skip

@@ -15,7 +15,7 @@ def machine() -> dict[str, Any]:
 
     import torch
 
-    from marl_mec.algos.networks import last_level_cache_bytes
+    from marl_mec.algos.kernels import last_level_cache_bytes
     from marl_mec.algos.precision import cpu_flags
 
     model = platform.processor() or platform.machine()

@@ -16,16 +16,16 @@ PARTS = ("gather", "draw", "critics", "actor", "step")
 
 def _one_pass_draws() -> contextlib.AbstractContextManager[object]:
     """Gradient-free actor forwards in one pass instead of cache-sized blocks (the draw before 0.4.3)."""
-    from marl_mec.algos import networks
+    from marl_mec.algos import kernels
 
-    return mock.patch.object(networks, "CHUNK_BYTES", 2**62)
+    return mock.patch.object(kernels, "CHUNK_BYTES", 2**62)
 
 
 def _plain_products() -> contextlib.AbstractContextManager[object]:
     """Every layer's product through ``baddbmm``, the narrow ones too (the products before 0.4.6)."""
-    from marl_mec.algos import networks
+    from marl_mec.algos import kernels
 
-    return mock.patch.object(networks, "NARROW", 0)
+    return mock.patch.object(kernels, "NARROW", 0)
 
 
 def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,), populations: Sequence[int] = (1, 8),
@@ -39,7 +39,7 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
       cache-sized blocks of rows;
     - ``critics``: the G critic updates given those (``critic_updates``); ``actor``: the actor and entropy step
       (``actor_alpha_update``); ``step``: the whole ``update``, timed on its own; ``step_plain_products`` (eager
-      CPU modes): the same with the narrow layers' products through ``baddbmm`` too (``networks.NARROW``).
+      CPU modes): the same with the narrow layers' products through ``baddbmm`` too (``kernels.NARROW``).
     ``ma_extra_ms``: MA-REDQ's time minus REDQ's, part by part; ``ma_cost_ratio``: its step over REDQ's;
     ``plain_products_over_step``: the plain-products step over the step, per learner (what the narrow layers' route
     buys); ``ma_cost_ratio_plain_products``: MA-REDQ's cost over REDQ's with plain products.
@@ -94,7 +94,7 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
                          for P, row in rows.items()} for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
     ratio = {mode: {th: {P: row["step"] / ms["redq"][mode][th][P]["step"] for P, row in rows.items()}
                     for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
-    # the narrow layers' route (``networks.affine``) against every product through ``baddbmm``, in the same process
+    # the narrow layers' route (``kernels.affine``) against every product through ``baddbmm``, in the same process
     plain = {kind: {mode: {th: {P: row["step_plain_products"] / row["step"] for P, row in rows.items() if "step_plain_products" in row}
                            for th, rows in by_mode.items()} for mode, by_mode in by_kind.items()} for kind, by_kind in ms.items()}  # fmt: skip
     ma_plain = {mode: {th: {P: row["step_plain_products"] / ms["redq"][mode][th][P]["step_plain_products"]
