@@ -240,9 +240,8 @@ class Trainer:
         # Interrupts checkpoint and stop cleanly; Python delivers signals to the main thread only, so a run in a
         # worker thread (a Ray Tune trial) leaves them to its host.
         # Flush denormals to zero while training on a CPU: early in training Adam's second moments and some
-        # gradients fall into the denormal range, where x86 arithmetic is many times slower (fused Adam took
-        # 2.7 ms a step instead of 0.5 here; the whole update 1.3x longer). Values below 1e-38 change nothing a
-        # learner can see. The processor flag is per thread and global to it, so it is cleared again at the end.
+        # gradients fall into the denormal range, where x86 arithmetic is many times slower (measured on the
+        # performance page). Values below 1e-38 change nothing a learner can see. The processor flag is per thread and global to it, so it is cleared again at the end.
         flush = self.device.type == "cpu" and torch.set_flush_denormal(True)
         in_main = threading.current_thread() is threading.main_thread()
         old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}

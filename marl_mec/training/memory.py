@@ -1,14 +1,12 @@
 """How a training process holds its memory: torch's large tensors on transparent huge pages, and glibc's freed
 blocks kept for reuse instead of handed back to the kernel.
 
-Why: an update is memory-bound (the ensemble's activations, weights and Adam states stream through the cache
-every step), and with 4 KiB pages its working set misses the TLB; every large tensor torch frees goes back to
-the kernel (glibc serves blocks over its mmap threshold by ``mmap``) and the next one of the same size is
-page-faulted and zeroed afresh. Measured on the 2-core machine of ``reports/bench/`` (fresh processes, so
-inside that machine's spread between processes): a REDQ population of 8 (bfloat16, compiled, 1 thread) went from
-12.8-14.4 to 16.4-16.8 run-steps/s, MA-REDQ from 7.4-8.2 to 8.8-10.9, and the 8,000-13,000 minor page faults
-per step went to 0. The price: the process keeps its peak footprint until it exits, which a training run reaches in
-its first update anyway. The ``marl-mec`` process calls it; the workers it spawns inherit it through the environment.
+Why: an update streams the ensemble's activations, weights and Adam states through the cache every step; with
+4 KiB pages its working set misses the TLB, and every large tensor torch frees goes back to the kernel (glibc
+serves blocks over its mmap threshold by ``mmap``), so the next one of the same size is page-faulted and zeroed
+afresh. The price: the process keeps its peak footprint until it exits, which a training run reaches in its first
+update anyway. The ``marl-mec`` process calls it; the workers it spawns inherit it through the environment. (Its
+measurements are on the documentation's performance page.)
 
 ``hold_memory`` sets, unless the environment sets them already (so a user can opt out with
 ``THP_MEM_ALLOC_ENABLE=0`` or their own ``MALLOC_*`` values):
