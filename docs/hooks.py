@@ -16,7 +16,12 @@ def _config_reference() -> str:
     cfg = Config()
     out = []
     for section, obj in (("scenario", cfg.scenario), ("run", cfg.run)):
-        out += [f"## `{section}`", "", "| field | default | unit | allowed | meaning [source] |", "|---|---|---|---|---|"]
+        out += [
+            f"## `{section}`",
+            "",
+            "| field | default | unit | allowed | meaning [source] |",
+            "|---|---|---|---|---|",
+        ]
         for name, value, unit, allowed, doc in describe_fields(obj, f"{section}."):
             cell = str(value).replace("|", "\\|")
             out.append(f"| `{name}` | `{cell}` | {unit} | {allowed.replace('|', '/')} | {doc.replace('|', '/')} |")
@@ -31,7 +36,12 @@ def _learner_sections() -> str:
     run = RunConfig()
     out = []
     for spec in ALGOS.values():
-        out += [f"### `run.{spec.section}` ({spec.name})", "", "| field | default | allowed | meaning [source] |", "|---|---|---|---|"]
+        out += [
+            f"### `run.{spec.section}` ({spec.name})",
+            "",
+            "| field | default | allowed | meaning [source] |",
+            "|---|---|---|---|",
+        ]
         for name, value, _unit, allowed, doc in describe_fields(getattr(run, spec.section), f"run.{spec.section}."):
             out.append(f"| `{name}` | `{value}` | {allowed.replace('|', '/')} | {doc.replace('|', '/')} |")
         out.append("")
@@ -42,14 +52,18 @@ def _study_files() -> str:
     from marl_mec.config import describe_fields
     from marl_mec.studies import files
 
-    parts = [("`methods.yaml`: each entry", files.Method()), ("a figure (`figures/<name>.yaml`)", files.Figure()),
-             ("a figure's panel (`panels: [...]`)", files.Panel()),
-             ("a profile's `reproduce:` section (`profiles/<name>.yaml`)", files.ReproduceProfile()),
-             ("a `sweep_grid` entry", files.SweepGrid()), ("a profile's `compare:` section", files.CompareProfile()),
-             ("a profile's `uavs:` section", files.UavsProfile()),
-             ("a comparison (`comparisons/<name>.yaml`)", files.Comparison()),
-             ("a comparison's variant (`variants: {name: ...}`)", files.Variant()),
-             ("a comparison's claim (`claims: [...]`)", files.Claim())]  # fmt: skip
+    parts = [
+        ("`methods.yaml`: each entry", files.Method()),
+        ("a figure (`figures/<name>.yaml`)", files.Figure()),
+        ("a figure's panel (`panels: [...]`)", files.Panel()),
+        ("a profile's `reproduce:` section (`profiles/<name>.yaml`)", files.ReproduceProfile()),
+        ("a `sweep_grid` entry", files.SweepGrid()),
+        ("a profile's `compare:` section", files.CompareProfile()),
+        ("a profile's `uavs:` section", files.UavsProfile()),
+        ("a comparison (`comparisons/<name>.yaml`)", files.Comparison()),
+        ("a comparison's variant (`variants: {name: ...}`)", files.Variant()),
+        ("a comparison's claim (`claims: [...]`)", files.Claim()),
+    ]
     out = []
     for title, obj in parts:
         out += [f"### {title}", "", "| field | default | allowed | meaning |", "|---|---|---|---|"]

@@ -19,10 +19,22 @@ from marl_mec.studies.jobs import BatchConflict, Job, finished, run_jobs
 from marl_mec.training.recorder import read_eval_csv
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ("scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=2000", "run.eval_every=500",
-        "run.eval_episodes=2", "run.checkpoint_every=200", "run.log_every=100", "redq.random_steps=100",
-        "redq.utd_ratio=1", "redq.batch_size=32", "redq.hidden_sizes=32", "redq.num_critics=3", "redq.buffer_size=1000",
-        "redq.precision=float32")  # fmt: skip
+TINY = (
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.total_steps=2000",
+    "run.eval_every=500",
+    "run.eval_episodes=2",
+    "run.checkpoint_every=200",
+    "run.log_every=100",
+    "redq.random_steps=100",
+    "redq.utd_ratio=1",
+    "redq.batch_size=32",
+    "redq.hidden_sizes=32",
+    "redq.num_critics=3",
+    "redq.buffer_size=1000",
+    "redq.precision=float32",
+)
 
 
 def jobs_in(root: Path, seeds=(0, 1, 2), extra: tuple[str, ...] = ()) -> list[Job]:
@@ -32,9 +44,11 @@ def jobs_in(root: Path, seeds=(0, 1, 2), extra: tuple[str, ...] = ()) -> list[Jo
 def batch_script(root: Path) -> list[str]:
     """The batch as its own process (what a user's `marl-mec compare` is): 3 REDQ jobs on 2 workers, so one
     population of 2 and one solo run."""
-    code = (f"import sys\nfrom marl_mec.studies.jobs import Job, run_jobs\n"
-            f"jobs = [Job(*j) for j in {[tuple(j) for j in jobs_in(root)]!r}]\n"
-            "sys.exit(len(run_jobs(jobs, workers=2)))\n")  # fmt: skip
+    code = (
+        f"import sys\nfrom marl_mec.studies.jobs import Job, run_jobs\n"
+        f"jobs = [Job(*j) for j in {[tuple(j) for j in jobs_in(root)]!r}]\n"
+        "sys.exit(len(run_jobs(jobs, workers=2)))\n"
+    )
     return [sys.executable, "-c", code]
 
 
@@ -102,7 +116,9 @@ def test_a_batch_killed_with_sigkill_resumes_and_equals_the_uninterrupted_one(tm
 
 
 def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, uninterrupted):
-    proc = subprocess.Popen(batch_script(tmp_path), env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        batch_script(tmp_path), env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     wait_until(lambda: len(steps := checkpoint_steps(tmp_path)) == 2 and min(steps) >= 600, proc)
     workers = worker_pids(proc.pid)
     assert len(workers) == 2
@@ -115,6 +131,7 @@ def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, uninterrupted)
 
 def worker_pids(batch: int) -> list[int]:
     """The batch's worker processes: the children of its fork server (or its own spawned children)."""
+
     def children(pid: int) -> list[int]:
         found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
         return [int(c) for c in found]
@@ -127,7 +144,11 @@ def worker_pids(batch: int) -> list[int]:
 
 
 def tree_bytes(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def test_a_changed_setting_leaves_every_byte_of_the_old_runs(tmp_path):
@@ -156,15 +177,20 @@ def test_the_cli_refuses_a_conflict_with_exit_2_and_names_the_runs(tmp_path, cap
     capsys.readouterr()
     base = tmp_path / "tighter.yaml"
     base.write_text("scenario:\n  deadline_s: 1.2\n")
-    assert main(["compare", "precision", "--profile", "smoke", "--out", str(out), "--workers", "1", "--config", str(base)]) == 2
+    assert (
+        main(["compare", "precision", "--profile", "smoke", "--out", str(out), "--workers", "1", "--config", str(base)])
+        == 2
+    )
     err = capsys.readouterr().err
     assert "made with other settings" in err and "float32_seed0: scenario.deadline_s" in err and "--supersede" in err
     assert tree_bytes(out) == before
 
 
 def test_a_run_that_cannot_resume_restarts_and_says_so(tmp_path, capsys):
-    job = Job(str(tmp_path / "ref"), ("scenario.num_users=2", "scenario.num_slots=4", "run.algo=reference",
-                                      "run.eval_episodes=1"))  # fmt: skip
+    job = Job(
+        str(tmp_path / "ref"),
+        ("scenario.num_users=2", "scenario.num_slots=4", "run.algo=reference", "run.eval_episodes=1"),
+    )
     assert run_jobs([job], workers=1) == []
     (Path(job.run_dir) / "summary.json").unlink()  # as if interrupted before its end
     capsys.readouterr()
@@ -177,8 +203,20 @@ def test_a_run_that_cannot_resume_restarts_and_says_so(tmp_path, capsys):
 def test_train_refuses_a_directory_holding_a_run_of_any_learner(tmp_path, capsys):
     from marl_mec.cli import main
 
-    args = ["train", "--algo", "reference", "--set", "scenario.num_users=2", "--set", "scenario.num_slots=4",
-            "--set", "run.eval_episodes=1", "--run-dir", str(tmp_path / "run"), "--no-baselines"]  # fmt: skip
+    args = [
+        "train",
+        "--algo",
+        "reference",
+        "--set",
+        "scenario.num_users=2",
+        "--set",
+        "scenario.num_slots=4",
+        "--set",
+        "run.eval_episodes=1",
+        "--run-dir",
+        str(tmp_path / "run"),
+        "--no-baselines",
+    ]
     assert main(args) == 0
     before = tree_bytes(tmp_path)
     assert main(args) == 2
@@ -211,8 +249,11 @@ def test_an_out_that_cannot_be_created_is_a_one_line_error(tmp_path, capsys):
 
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-    for argv in (["compare", "formulations", "--out", str(blocker / "out")], ["reproduce", "users", "--out", str(blocker / "o")],
-                 ["train", "--run-dir", str(blocker / "run")]):  # fmt: skip
+    for argv in (
+        ["compare", "formulations", "--out", str(blocker / "out")],
+        ["reproduce", "users", "--out", str(blocker / "o")],
+        ["train", "--run-dir", str(blocker / "run")],
+    ):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("marl-mec: error: --") and "cannot create" in err and len(err.splitlines()) == 1

@@ -25,19 +25,31 @@ def test_last_mean_and_tail_slope_by_hand():
 
 
 def row(variant, final, last3, deadline, updates):
-    return {"variant": variant, "label": variant, "seeds": len(final), "missing": 0, "critic_updates": updates,
-            "final_mean": sum(final) / len(final), "final_per_seed": " ".join(map(str, final)),
-            "last3_mean": sum(last3) / len(last3), "last3_per_seed": " ".join(map(str, last3)),
-            "deadline_mean": sum(deadline) / len(deadline), "deadline_ci_lo": min(deadline), "deadline_ci_hi": max(deadline)}  # fmt: skip
+    return {
+        "variant": variant,
+        "label": variant,
+        "seeds": len(final),
+        "missing": 0,
+        "critic_updates": updates,
+        "final_mean": sum(final) / len(final),
+        "final_per_seed": " ".join(map(str, final)),
+        "last3_mean": sum(last3) / len(last3),
+        "last3_per_seed": " ".join(map(str, last3)),
+        "deadline_mean": sum(deadline) / len(deadline),
+        "deadline_ci_lo": min(deadline),
+        "deadline_ci_hi": max(deadline),
+    }
 
 
 REF = [10.0, 10.1, 9.9, 10.05, 9.95]
 
 
 def test_the_cheapest_qualifying_recipe_is_chosen():
-    rows = [row("ref", REF, REF, [0.002, 0.003, 0.004, 0.003, 0.003], 300_000),
-            row("close_cheap", [x + 0.05 for x in REF], [x + 0.05 for x in REF], [0.003] * 5, 30_000),
-            row("close_dear", [x + 0.01 for x in REF], [x + 0.01 for x in REF], [0.003] * 5, 75_000)]  # fmt: skip
+    rows = [
+        row("ref", REF, REF, [0.002, 0.003, 0.004, 0.003, 0.003], 300_000),
+        row("close_cheap", [x + 0.05 for x in REF], [x + 0.05 for x in REF], [0.003] * 5, 30_000),
+        row("close_dear", [x + 0.01 for x in REF], [x + 0.01 for x in REF], [0.003] * 5, 75_000),
+    ]
     out = judge(rows, "ref", 0.02)
     assert out == {"choice": "close_cheap", "qualified": True, "complete": True}
     assert rows[1]["final_diff"] == pytest.approx(0.05) and rows[1]["final_diff_hi"] <= 0.2
@@ -48,10 +60,12 @@ def test_a_recipe_that_misses_deadlines_or_whose_bound_is_too_high_does_not_qual
     far = [x + 0.5 for x in REF]
     # by the mean within 2% (+0.1 J) but with a spread whose upper bound passes 0.2 J
     wide = [9.5, 10.7, 9.6, 10.8, 10.15]
-    rows = [row("ref", REF, REF, [0.002, 0.003, 0.004, 0.003, 0.003], 300_000),
-            row("misses", REF, REF, [0.05] * 5, 10_000),  # as good, but 5% deadline violations
-            row("far", far, far, [0.003] * 5, 20_000),
-            row("wide", wide, wide, [0.003] * 5, 40_000)]  # fmt: skip
+    rows = [
+        row("ref", REF, REF, [0.002, 0.003, 0.004, 0.003, 0.003], 300_000),
+        row("misses", REF, REF, [0.05] * 5, 10_000),  # as good, but 5% deadline violations
+        row("far", far, far, [0.003] * 5, 20_000),
+        row("wide", wide, wide, [0.003] * 5, 40_000),
+    ]
     out = judge(rows, "ref", 0.02)
     assert rows[1]["qualifies"] is False and rows[1]["deadlines_ok"] is False
     assert rows[2]["qualifies"] is False and rows[2]["within_by_mean"] is False

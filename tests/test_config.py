@@ -31,7 +31,9 @@ def test_defaults_are_the_papers():
 
 
 def test_overrides_dotted_and_shorthand():
-    cfg = load_config(PAPER, ["scenario.num_users=9", "jitter_std_m=3", "run.redq.utd_ratio=5", "task_bits_range=[1e6, 1.25e6]"])
+    cfg = load_config(
+        PAPER, ["scenario.num_users=9", "jitter_std_m=3", "run.redq.utd_ratio=5", "task_bits_range=[1e6, 1.25e6]"]
+    )
     assert cfg.scenario.num_users == 9 and cfg.scenario.jitter_std_m == 3.0
     assert cfg.run.redq.utd_ratio == 5 and cfg.scenario.task_bits_range == (1e6, 1.25e6)
     assert cfg.with_overrides({"scenario.scheme": "untreated"}).scenario.scheme == "untreated"
@@ -83,8 +85,12 @@ def test_invalid_config_rejected_by_cli(tmp_path, capsys, text, needles):
 
 @pytest.mark.parametrize(
     "override,needle",
-    [("scenario.num_users=0", "scenario.num_users: 0 is out of range"), ("scenario.bogus=1", "scenario.bogus: unknown key"),
-     ("scenari.num_users=3", "scenari: unknown section"), ("num_users", "expected key=value")],
+    [
+        ("scenario.num_users=0", "scenario.num_users: 0 is out of range"),
+        ("scenario.bogus=1", "scenario.bogus: unknown key"),
+        ("scenari.num_users=3", "scenari: unknown section"),
+        ("num_users", "expected key=value"),
+    ],
 )
 def test_invalid_override_rejected(capsys, override, needle):
     assert main(["scenario", "show", str(PAPER), "--set", override]) == 2
@@ -99,9 +105,13 @@ def test_missing_file_is_a_user_error(capsys):
 def test_cli_subprocess_exit_codes(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("scenario:\n  gamma_min: 2\n")
-    p = subprocess.run([sys.executable, "-m", "marl_mec.cli", "scenario", "check", str(bad)], capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "marl_mec.cli", "scenario", "check", str(bad)], capture_output=True, text=True
+    )
     assert p.returncode == 2 and "scenario.gamma_min" in p.stderr and "Traceback" not in p.stderr
-    ok = subprocess.run([sys.executable, "-m", "marl_mec.cli", "scenario", "check", str(PAPER)], capture_output=True, text=True)
+    ok = subprocess.run(
+        [sys.executable, "-m", "marl_mec.cli", "scenario", "check", str(PAPER)], capture_output=True, text=True
+    )
     assert ok.returncode == 0
     v = subprocess.run([sys.executable, "-m", "marl_mec.cli", "--version"], capture_output=True, text=True)
     assert v.returncode == 0 and "marl-mec" in v.stdout

@@ -76,8 +76,16 @@ class InfoRecorder(BaseCallback):
 def test_sb3_ppo_learns_on_make_vec_env():
     vec = make_vec_env(ID, n_envs=2, seed=0, env_kwargs=SMALL)
     try:
-        model = PPO("MlpPolicy", vec, n_steps=256, batch_size=128, n_epochs=2, seed=0, device="cpu",
-                    policy_kwargs=dict(net_arch=[32, 32]))
+        model = PPO(
+            "MlpPolicy",
+            vec,
+            n_steps=256,
+            batch_size=128,
+            n_epochs=2,
+            seed=0,
+            device="cpu",
+            policy_kwargs=dict(net_arch=[32, 32]),
+        )
         rec = InfoRecorder()
         model.learn(total_timesteps=2048, callback=rec)
     finally:
@@ -95,8 +103,9 @@ def test_supersuit_shared_policy_ppo_on_the_parallel_env(monitor):
     try:
         assert vec.num_envs == 2 * 4  # SuperSuit counts agents x copies
         sb3_vec.venv.reset(seed=0)  # SB3's seed() fails on SuperSuit's ConcatVecEnv: seed its reset instead
-        model = PPO("MlpPolicy", vec, n_steps=16, batch_size=64, n_epochs=1, device="cpu",
-                    policy_kwargs=dict(net_arch=[32, 32]))
+        model = PPO(
+            "MlpPolicy", vec, n_steps=16, batch_size=64, n_epochs=1, device="cpu", policy_kwargs=dict(net_arch=[32, 32])
+        )
         rec = InfoRecorder()
         model.learn(total_timesteps=8 * 16 * 2, callback=rec)  # 32 env steps per copy: 3 episode ends
     finally:
@@ -155,4 +164,3 @@ def test_torchrl_gym_and_pettingzoo_wrappers():
     td = par.rollout(10)
     assert td["uav", "action"].shape == (10, 1, 6) and td["user", "action"].shape == (10, 3, 2)
     assert td["next", "user", "reward"].shape == (10, 3, 1)
-

@@ -137,12 +137,34 @@ def test_slot_info_contract():
     slot = infos["uav_0"]["slot"]
     K, M = 15, 1
     shapes = {
-        "n": (), "uav_planned": (M, 3), "uav_actual": (M, 3), "uav_next_planned": (M, 3), "user_positions": (K, 3),
-        "task_bits": (K,), "task_density": (K,), "gamma": (K,), "alpha": (K,), "cpu_hz": (K,), "association": (K,),
-        "rate_up": (K,), "rate_relay": (K,), "delay": (K,), "compression_energy": (K,), "offload_energy": (K,),
-        "user_energy": (K,), "flight_energy": (M,), "uav_energy": (M,), "uav_energy_cumulative": (M,),
-        "speed_ok_probability": (M,), "speed_violation": (M,), "penalty_delay": (), "penalty_energy": (),
-        "penalty_jitter": (), "penalty_separation": (), "min_separation_m": (), "energy_sum": (),
+        "n": (),
+        "uav_planned": (M, 3),
+        "uav_actual": (M, 3),
+        "uav_next_planned": (M, 3),
+        "user_positions": (K, 3),
+        "task_bits": (K,),
+        "task_density": (K,),
+        "gamma": (K,),
+        "alpha": (K,),
+        "cpu_hz": (K,),
+        "association": (K,),
+        "rate_up": (K,),
+        "rate_relay": (K,),
+        "delay": (K,),
+        "compression_energy": (K,),
+        "offload_energy": (K,),
+        "user_energy": (K,),
+        "flight_energy": (M,),
+        "uav_energy": (M,),
+        "uav_energy_cumulative": (M,),
+        "speed_ok_probability": (M,),
+        "speed_violation": (M,),
+        "penalty_delay": (),
+        "penalty_energy": (),
+        "penalty_jitter": (),
+        "penalty_separation": (),
+        "min_separation_m": (),
+        "energy_sum": (),
     }
     assert set(slot) == set(shapes) == set(SLOT_KEYS)
     for k, shape in shapes.items():
@@ -217,17 +239,22 @@ def test_vector_env_equals_single_envs_through_autoreset():
             for k in SLOT_KEYS:
                 np.testing.assert_array_equal(infos["slot"][k][i], info["slot"][k])
             if tr:
-                assert infos["_episode_totals"][i] and infos["episode_totals"]["energy_J"][i] == pytest.approx(info["episode_totals"]["energy_J"])
+                assert infos["_episode_totals"][i] and infos["episode_totals"]["energy_J"][i] == pytest.approx(
+                    info["episode_totals"]["energy_J"]
+                )
     assert autoresets == 2
     ve = gym.make_vec("marl_mec/UavMec-v0", num_envs=3, vectorization_mode="vector_entry_point", num_users=3)
     assert ve.observation_space.shape == (3, 10)
 
 
-@pytest.mark.parametrize("bad,match", [
-    ({"uav_0": np.full(7, np.nan)}, "uav_0: action has NaN"),
-    ({"uav_0": np.zeros(3)}, r"uav_0: action has shape \(3,\), expected \(7,\)"),
-    ({"user_2": "abc"}, "user_2: action 'abc' is not numeric"),
-])
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        ({"uav_0": np.full(7, np.nan)}, "uav_0: action has NaN"),
+        ({"uav_0": np.zeros(3)}, r"uav_0: action has shape \(3,\), expected \(7,\)"),
+        ({"user_2": "abc"}, "user_2: action 'abc' is not numeric"),
+    ],
+)
 def test_bad_parallel_actions_rejected_and_state_unchanged(bad, match):
     par = parallel_env(**SMALL)
     par.reset(seed=0)
@@ -435,8 +462,26 @@ def test_bench_env_cli_json(capsys, tmp_path):
     from marl_mec.cli import main
 
     saved = tmp_path / "env.json"
-    assert main(["bench", "env", "--num-users", "3", "--batch", "8", "--repeats", "1", "--steps", "60", "--json",
-                 "--out", str(saved)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "bench",
+                "env",
+                "--num-users",
+                "3",
+                "--batch",
+                "8",
+                "--repeats",
+                "1",
+                "--steps",
+                "60",
+                "--json",
+                "--out",
+                str(saved),
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert json.loads(saved.read_text())["machine"]["cores"] >= 1
     assert {"single_steps_per_s", "parallel_steps_per_s", "vector_env_steps_per_s"} <= out.keys()

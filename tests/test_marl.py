@@ -54,7 +54,11 @@ def test_batched_group_observations_equal_the_parallel_envs():
     rng = np.random.default_rng(1)
     for _ in range(4):
         uavs, users = core.observe_groups()  # the envs observe the core's float64 values as float32
-        uavs, users, joint = uavs.astype(np.float32), users.astype(np.float32), core.observe("agents").astype(np.float32)
+        uavs, users, joint = (
+            uavs.astype(np.float32),
+            users.astype(np.float32),
+            core.observe("agents").astype(np.float32),
+        )
         for i, p in enumerate(pars):
             np.testing.assert_array_equal(uavs[i, 0], obs[i]["uav_0"])
             for k in range(3):
@@ -64,8 +68,12 @@ def test_batched_group_observations_equal_the_parallel_envs():
         acts = rng.random((3, core.action_dim))  # in [0, 1]: valid actions of the envs and decisions of the core
         core.step(core.split_flat_actions(to_decisions(acts)))
         for i, p in enumerate(pars):
-            obs[i] = p.step({a: acts[i][core.action_index["uav" if a.startswith("uav") else "user"][int(a.split("_")[1])]]
-                             for a in p.agents})[0]
+            obs[i] = p.step(
+                {
+                    a: acts[i][core.action_index["uav" if a.startswith("uav") else "user"][int(a.split("_")[1])]]
+                    for a in p.agents
+                }
+            )[0]
 
 
 def ma_learner(share=True):
@@ -73,8 +81,18 @@ def ma_learner(share=True):
     lay = env.agent_layout()
     cfg = load_config(None, ["ma_redq.hidden_sizes=16", "ma_redq.num_critics=3", f"ma_redq.share_user_actor={share}"])
     spec = ma_actor_spec(lay, 16, 2, share)
-    return env, lay, REDQ(env.observation_space.shape[0], env.action_space.shape[0], cfg.run.ma_redq, seed=0,
-                          actor_spec=spec, critic_obs_dim=lay["state_dim"])
+    return (
+        env,
+        lay,
+        REDQ(
+            env.observation_space.shape[0],
+            env.action_space.shape[0],
+            cfg.run.ma_redq,
+            seed=0,
+            actor_spec=spec,
+            critic_obs_dim=lay["state_dim"],
+        ),
+    )
 
 
 @pytest.mark.parametrize("share", [True, False])
@@ -129,7 +147,9 @@ def test_a_gradient_free_draw_in_blocks_of_rows_equals_one_pass(monkeypatch, sha
     user = learner.actor.groups["user"].net
     agents = lay["groups"]["user"]["n_agents"]
     members, rows = (1, 101 * agents) if share else (agents, 101)
-    assert user.chunk_rows(members, agents if share else 0, itemsize=2 if precision == "bfloat16" else 4) < rows  # blocks
+    assert (
+        user.chunk_rows(members, agents if share else 0, itemsize=2 if precision == "bfloat16" else 4) < rows
+    )  # blocks
     with torch.no_grad():
         blocked = draw()
     tol = {"atol": 1e-5, "rtol": 1e-5} if precision == "float32" else {"atol": 3e-2, "rtol": 1e-2}
@@ -158,9 +178,20 @@ def test_blocks_are_an_eighth_of_the_last_level_cache(tmp_path, monkeypatch):
     assert net.chunk_rows(1, 15, total=6000, itemsize=4) == 3000  # two equal blocks, not 4095 + 1905
 
 
-MA = ["run.algo=ma-redq", "scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=2", "run.log_every=20",
-      "run.progress=false", "ma_redq.random_steps=60", "ma_redq.utd_ratio=2", "ma_redq.batch_size=32",
-      "ma_redq.hidden_sizes=32", "ma_redq.buffer_size=1000", "ma_redq.num_critics=4"]
+MA = [
+    "run.algo=ma-redq",
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.eval_episodes=2",
+    "run.log_every=20",
+    "run.progress=false",
+    "ma_redq.random_steps=60",
+    "ma_redq.utd_ratio=2",
+    "ma_redq.batch_size=32",
+    "ma_redq.hidden_sizes=32",
+    "ma_redq.buffer_size=1000",
+    "ma_redq.num_critics=4",
+]
 
 
 def ma(steps, **kw):
@@ -187,8 +218,14 @@ def test_ma_redq_is_deterministic_and_resumes_exactly(tmp_path):
     acc = EventAccumulator(str(tmp_path / "a"))
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
-    assert {"losses/actor_uav", "losses/actor_user", "charts/alpha_uav", "charts/alpha_user", "losses/critic",
-            "eval/energy_J"} <= tags
+    assert {
+        "losses/actor_uav",
+        "losses/actor_user",
+        "charts/alpha_uav",
+        "charts/alpha_user",
+        "losses/critic",
+        "eval/energy_J",
+    } <= tags
 
 
 def test_num_envs_collects_b_scenarios_a_step(tmp_path):
@@ -198,10 +235,21 @@ def test_num_envs_collects_b_scenarios_a_step(tmp_path):
     assert s["critic_updates"] == (400 - 60) * 2
 
 
-LEARN = ["run.algo=ma-redq", "scenario.num_users=3", "run.progress=false", "run.total_steps=3000",
-         "run.eval_every=3000", "run.eval_episodes=5", "run.checkpoint_every=100000", "ma_redq.random_steps=500",
-         "ma_redq.utd_ratio=2", "ma_redq.batch_size=128", "ma_redq.hidden_sizes=64", "ma_redq.num_critics=5",
-         "ma_redq.buffer_size=5000"]
+LEARN = [
+    "run.algo=ma-redq",
+    "scenario.num_users=3",
+    "run.progress=false",
+    "run.total_steps=3000",
+    "run.eval_every=3000",
+    "run.eval_episodes=5",
+    "run.checkpoint_every=100000",
+    "ma_redq.random_steps=500",
+    "ma_redq.utd_ratio=2",
+    "ma_redq.batch_size=128",
+    "ma_redq.hidden_sizes=64",
+    "ma_redq.num_critics=5",
+    "ma_redq.buffer_size=5000",
+]
 
 
 def test_ma_redq_learns_and_a_frozen_critic_does_not(tmp_path):
@@ -218,9 +266,20 @@ def test_ma_redq_learns_and_a_frozen_critic_does_not(tmp_path):
     assert learned["energy_J_mean"] < threshold < broken["energy_J_mean"]
 
 
-IPPO = ["run.algo=ippo", "scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=300", "run.eval_every=150",
-        "run.eval_episodes=2", "run.progress=false", "ippo.n_steps=16", "ippo.batch_size=64", "ippo.n_epochs=2",
-        "ippo.hidden_sizes=32", "ippo.copies=2"]
+IPPO = [
+    "run.algo=ippo",
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.total_steps=300",
+    "run.eval_every=150",
+    "run.eval_episodes=2",
+    "run.progress=false",
+    "ippo.n_steps=16",
+    "ippo.batch_size=64",
+    "ippo.n_epochs=2",
+    "ippo.hidden_sizes=32",
+    "ippo.copies=2",
+]
 
 
 def test_shared_agent_policy_sees_what_supersuit_builds():
@@ -243,9 +302,16 @@ def test_ippo_trains_on_environment_steps_and_evaluates_from_its_file(tmp_path, 
     from marl_mec.cli import main
 
     run = tmp_path / "ippo"
-    assert main(["train", "--algo", "ippo", "--run-dir", str(run), "--no-progress"] + sum((["--set", s] for s in IPPO), [])) == 0
+    assert (
+        main(
+            ["train", "--algo", "ippo", "--run-dir", str(run), "--no-progress"] + sum((["--set", s] for s in IPPO), [])
+        )
+        == 0
+    )
     s = json.loads((run / "summary.json").read_text())
-    assert s["steps"] == 300 and s["agent_steps"] == 300 * 4 and s["train_episodes"] == 300 // 10  # env steps summed over the copies
+    assert (
+        s["steps"] == 300 and s["agent_steps"] == 300 * 4 and s["train_episodes"] == 300 // 10
+    )  # env steps summed over the copies
     assert [r["step"] for r in read_eval_csv(run / "eval.csv")] == [150, 300]
     capsys.readouterr()
     assert main(["evaluate", str(run), "--episodes", "2"]) == 0
@@ -273,8 +339,9 @@ def test_group_policy_acts_on_the_cores_batched_group_observations():
     core = env.parallel.core
     env.reset(seed=3)
     uavs, users = core.observe_groups()
-    out = learner.actor.act_groups({"uav": torch.as_tensor(uavs, dtype=torch.float32),
-                                    "user": torch.as_tensor(users, dtype=torch.float32)})  # fmt: skip
+    out = learner.actor.act_groups(
+        {"uav": torch.as_tensor(uavs, dtype=torch.float32), "user": torch.as_tensor(users, dtype=torch.float32)}
+    )
     assert out["uav"].shape == (1, 1, 6) and out["user"].shape == (1, 3, 2)
     flat = learner.act(torch.as_tensor(core.observe("agents"), dtype=torch.float32)[None], deterministic=True)[0]
     idx = core.action_index

@@ -166,8 +166,19 @@ def test_batch_broadcasting():
     gamma = np.full((4, 15), 0.7)
     bits = np.full((4, 15), 2e6)
     c = model.task_costs(
-        task_bits=bits, task_density=bits * 0 + 800, gamma=gamma, alpha=gamma * 0 + 0.3, uav_cpu_hz=bits * 0 + 2e9,
-        rate_up=bits * 0 + 1e7, rate_relay=bits * 0 + 2e7, eps=2.5, user_cpu_hz=1.5e9, bs_cpu_hz=15e9,
-        kappa_user=1e-29, kappa_uav=1e-29, user_tx_power_w=0.1, uav_tx_power_w=0.5,
+        task_bits=bits,
+        task_density=bits * 0 + 800,
+        gamma=gamma,
+        alpha=gamma * 0 + 0.3,
+        uav_cpu_hz=bits * 0 + 2e9,
+        rate_up=bits * 0 + 1e7,
+        rate_relay=bits * 0 + 2e7,
+        eps=2.5,
+        user_cpu_hz=1.5e9,
+        bs_cpu_hz=15e9,
+        kappa_user=1e-29,
+        kappa_uav=1e-29,
+        user_tx_power_w=0.1,
+        uav_tx_power_w=0.5,
     )
     assert c.delay.shape == (4, 15) and np.all(np.isfinite(c.delay))

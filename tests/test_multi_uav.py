@@ -16,7 +16,10 @@ from marl_mec.envs.parallel import episode_info, slot_info
 # The single-UAV model before the multi-UAV extension, recorded by ``record`` on commit 0c2ec08's code: from a
 # worktree of that commit, ``PYTHONPATH=<worktree> python tests/test_multi_uav.py tests/data/single_uav_model_0c2ec08.npz``.
 FIXTURE = Path(__file__).parent / "data" / "single_uav_model_0c2ec08.npz"
-CASES = {"k6": {"num_users": 6}, "k4_sampled_projection": {"num_users": 4, "fading": "sampled", "scheme": "projection", "num_slots": 20}}
+CASES = {
+    "k6": {"num_users": 6},
+    "k4_sampled_projection": {"num_users": 4, "fading": "sampled", "scheme": "projection", "num_slots": 20},
+}
 
 
 def record(**cfg):
@@ -55,8 +58,11 @@ def differences(case, got, expected):
     vectorised exp and log round their last bit differently on other CPUs (AVX-512 against AVX2)."""
     theirs = {k.split("/", 1)[1]: expected[k] for k in expected.files if k.startswith(case + "/")}
     bad = sorted(set(got) ^ set(theirs))
-    return bad + [k for k in sorted(set(got) & set(theirs))
-                  if not np.allclose(got[k], theirs[k], rtol=1e-10, atol=1e-12, equal_nan=True)]  # fmt: skip
+    return bad + [
+        k
+        for k in sorted(set(got) & set(theirs))
+        if not np.allclose(got[k], theirs[k], rtol=1e-10, atol=1e-12, equal_nan=True)
+    ]
 
 
 def test_one_uav_is_exactly_the_single_uav_model():
@@ -82,9 +88,16 @@ def test_default_starts_spread_along_the_edge_and_bad_starts_are_refused():
 
 def core_with(users_xy, uavs_xyz, **kw):
     """A 2-user-or-more core with no jitter, users and UAVs where the test puts them."""
-    cfg = load_config(None, [f"scenario.num_users={len(users_xy)}", f"scenario.num_uavs={len(uavs_xyz)}",
-                             "scenario.jitter_std_m=0", f"scenario.uav_start_m={[list(u) for u in uavs_xyz]}"]
-                      + [f"scenario.{k}={v}" for k, v in kw.items()]).scenario  # fmt: skip
+    cfg = load_config(
+        None,
+        [
+            f"scenario.num_users={len(users_xy)}",
+            f"scenario.num_uavs={len(uavs_xyz)}",
+            "scenario.jitter_std_m=0",
+            f"scenario.uav_start_m={[list(u) for u in uavs_xyz]}",
+        ]
+        + [f"scenario.{k}={v}" for k, v in kw.items()],
+    ).scenario
     core = MecCore(cfg, batch_size=1)
     core.reset([np.random.default_rng(0)])
     core.nodes[0, : len(users_xy), :2] = users_xy
@@ -93,8 +106,12 @@ def core_with(users_xy, uavs_xyz, **kw):
 
 def decisions(core, weights, alpha=0.5, gamma=1.0):
     K, M = core.K, core.M
-    return Decisions(np.full((1, M, 3), 0.5), np.asarray(weights, float).reshape(1, M, K),
-                     np.full((1, K), alpha), np.full((1, K), gamma))  # fmt: skip
+    return Decisions(
+        np.full((1, M, 3), 0.5),
+        np.asarray(weights, float).reshape(1, M, K),
+        np.full((1, K), alpha),
+        np.full((1, K), gamma),
+    )
 
 
 def test_association_is_the_best_uplink_and_each_uav_relays_its_own_users():
@@ -106,14 +123,22 @@ def test_association_is_the_best_uplink_and_each_uav_relays_its_own_users():
     for k, m in enumerate([0, 1, 0]):
         u = np.array([*core.users[0, k, :2], 0.0])
         d = np.linalg.norm(res.uav_actual[0, m] - u)
-        rate = c.user_bandwidth_hz * np.log2(1 + c.channel_gain_ref * c.user_tx_power_w *
-                                             model.logistic_fading(150 / d, c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
-                                             / (c.user_bandwidth_hz * c.noise_psd_w_per_hz * d**2))  # fmt: skip
+        rate = c.user_bandwidth_hz * np.log2(
+            1
+            + c.channel_gain_ref
+            * c.user_tx_power_w
+            * model.logistic_fading(150 / d, c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
+            / (c.user_bandwidth_hz * c.noise_psd_w_per_hz * d**2)
+        )
         assert res.rate_up[0, k] == pytest.approx(rate, rel=1e-12)
         d_bs = np.linalg.norm(res.uav_actual[0, m] - np.array([500, 500, 0.0]))
-        relay = c.user_bandwidth_hz * np.log2(1 + c.channel_gain_ref * c.uav_tx_power_w *
-                                              model.logistic_fading(150 / d_bs, c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
-                                              / (c.user_bandwidth_hz * c.noise_psd_w_per_hz * d_bs**2))  # fmt: skip
+        relay = c.user_bandwidth_hz * np.log2(
+            1
+            + c.channel_gain_ref
+            * c.uav_tx_power_w
+            * model.logistic_fading(150 / d_bs, c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
+            / (c.user_bandwidth_hz * c.noise_psd_w_per_hz * d_bs**2)
+        )
         assert res.rate_relay[0, k] == pytest.approx(relay, rel=1e-12)
 
 
@@ -126,10 +151,22 @@ def test_each_uav_splits_its_own_cpu_over_the_users_it_serves():
     np.testing.assert_array_equal(res.association[0], [0, 1, 0, 1])
     np.testing.assert_allclose(res.cpu_hz[0], [7.5e9, 15e9, 22.5e9, 15e9])
     e = res.uav_energy[0] - res.flight_energy[0]  # each UAV pays for its own users' relaying and computing
-    costs = model.task_costs(task_bits=core.bits[0, 0], task_density=core.density[0, 0], gamma=res.gamma[0],
-                             alpha=res.alpha[0], uav_cpu_hz=res.cpu_hz[0], rate_up=res.rate_up[0],
-                             rate_relay=res.rate_relay[0], eps=2.5, user_cpu_hz=1.5e9, bs_cpu_hz=15e9,
-                             kappa_user=1e-29, kappa_uav=1e-29, user_tx_power_w=0.1, uav_tx_power_w=0.5)  # fmt: skip
+    costs = model.task_costs(
+        task_bits=core.bits[0, 0],
+        task_density=core.density[0, 0],
+        gamma=res.gamma[0],
+        alpha=res.alpha[0],
+        uav_cpu_hz=res.cpu_hz[0],
+        rate_up=res.rate_up[0],
+        rate_relay=res.rate_relay[0],
+        eps=2.5,
+        user_cpu_hz=1.5e9,
+        bs_cpu_hz=15e9,
+        kappa_user=1e-29,
+        kappa_uav=1e-29,
+        user_tx_power_w=0.1,
+        uav_tx_power_w=0.5,
+    )
     per_user = costs.e_relay + costs.e_uav
     np.testing.assert_allclose(e, [per_user[[0, 2]].sum(), per_user[[1, 3]].sum()], rtol=1e-12)
 
@@ -141,7 +178,9 @@ def test_separation_penalty_hand_computed(gap, expect):
     res = core.step(decisions(core, np.ones((2, 2))))
     assert res.min_separation_m[0] == pytest.approx(gap)
     assert res.penalty_separation[0] == pytest.approx(expect)
-    ratio = res.reward[0] / (-10 * res.energy_sum[0] * res.penalty_delay[0] * res.penalty_energy[0] * res.penalty_jitter[0])
+    ratio = res.reward[0] / (
+        -10 * res.energy_sum[0] * res.penalty_delay[0] * res.penalty_energy[0] * res.penalty_jitter[0]
+    )
     assert ratio == pytest.approx(expect)
 
 
@@ -210,8 +249,14 @@ def test_ma_redq_with_several_uavs_shares_one_uav_actor_and_stays_decentralised(
     env = MecEnv(observation="agents", num_users=3, num_uavs=2)
     lay = env.agent_layout()
     cfg = load_config(None, ["ma_redq.hidden_sizes=16", "ma_redq.num_critics=2"]).run.ma_redq
-    learner = REDQ(env.observation_space.shape[0], env.action_space.shape[0], cfg, seed=0, critic_obs_dim=lay["state_dim"],
-                   actor_spec=ma_actor_spec(lay, 16, 2, True))  # fmt: skip
+    learner = REDQ(
+        env.observation_space.shape[0],
+        env.action_space.shape[0],
+        cfg,
+        seed=0,
+        critic_obs_dim=lay["state_dim"],
+        actor_spec=ma_actor_spec(lay, 16, 2, True),
+    )
     uav = learner.actor.groups["uav"]
     assert uav.shared and not uav.with_index  # one actor; the index comes in the observation
     assert uav.net.trunk[0].weight.shape[1] == lay["groups"]["uav"]["obs_dim"] == 4 * 2 + 2 * 3 + 1 + 2
@@ -246,8 +291,9 @@ def test_reproduce_uavs_smoke(tmp_path):
     out = tmp_path / "rep"
     assert main(["reproduce", "uavs", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
     rows = list(csv.DictReader(open(out / "uavs.csv")))
-    assert {(r["method"], r["num_uavs"]) for r in rows} == {(m, str(u)) for m in ("ma-redq", "redq", "random")
-                                                           for u in (1, 2, 3)}  # fmt: skip
+    assert {(r["method"], r["num_uavs"]) for r in rows} == {
+        (m, str(u)) for m in ("ma-redq", "redq", "random") for u in (1, 2, 3)
+    }
     assert all(float(r["energy_J_mean"]) > 0 for r in rows)
     assert (out / "uavs.png").stat().st_size > 5000 and (out / "uavs.pdf").stat().st_size > 1000
 

@@ -19,9 +19,19 @@ from marl_mec.training.run import train
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.yaml"
 
-TINY = ["scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=2", "run.log_every=20", "run.progress=false",
-        "redq.random_steps=60", "redq.utd_ratio=2", "redq.batch_size=32", "redq.hidden_sizes=32", "redq.buffer_size=1000",
-        "redq.num_critics=4"]
+TINY = [
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.eval_episodes=2",
+    "run.log_every=20",
+    "run.progress=false",
+    "redq.random_steps=60",
+    "redq.utd_ratio=2",
+    "redq.batch_size=32",
+    "redq.hidden_sizes=32",
+    "redq.buffer_size=1000",
+    "redq.num_critics=4",
+]
 
 
 def eval_rows(run_dir):
@@ -50,8 +60,18 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     acc = EventAccumulator(str(run))
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
-    need = {"charts/episodic_energy_J", "charts/episodic_return", "charts/outage_rate", "charts/deadline_violation_rate",
-            "charts/SPS", "eval/energy_J", "losses/critic", "losses/actor", "losses/alpha", "charts/alpha"}
+    need = {
+        "charts/episodic_energy_J",
+        "charts/episodic_return",
+        "charts/outage_rate",
+        "charts/deadline_violation_rate",
+        "charts/SPS",
+        "eval/energy_J",
+        "losses/critic",
+        "losses/actor",
+        "losses/alpha",
+        "charts/alpha",
+    }
     assert need <= tags, need - tags
     assert [e.step for e in acc.Scalars("eval/energy_J")] == [200, 400]
     assert "hyperparameters/text_summary" in acc.Tags()["tensors"]
@@ -76,27 +96,59 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     lines = dict(reference_lines(run))
     assert [name for name in lines][:2] == ["uniform random", "reference (optimisation)"] and "redq" not in lines
     assert lines["uniform random"] == baselines["uniform random"]["energy_J_mean"] and len(lines) == 4
-    assert rnd["summary"]["energy_J_mean"] in [v for k, v in lines.items() if k.startswith("random policy, scheme robust")]
+    assert rnd["summary"]["energy_J_mean"] in [
+        v for k, v in lines.items() if k.startswith("random policy, scheme robust")
+    ]
 
 
 def test_bench_redq_json(capsys, tmp_path):
     out_file = tmp_path / "bench.json"
     # float32 alone (--modes): bfloat16 is emulated, many times slower, on a CPU without it
-    assert main(["bench", "redq", "--repeats", "1", "--updates", "20", "--threads", "1", "--num-users", "2", "--json",
-                 "--population", "1", "2", "--no-splits", "--modes", "float32", "--out", str(out_file)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "bench",
+                "redq",
+                "--repeats",
+                "1",
+                "--updates",
+                "20",
+                "--threads",
+                "1",
+                "--num-users",
+                "2",
+                "--json",
+                "--population",
+                "1",
+                "2",
+                "--no-splits",
+                "--modes",
+                "float32",
+                "--out",
+                str(out_file),
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert json.loads(out_file.read_text()) == out
     for table in ("redq_run_steps_per_s", "critic_run_updates_per_s", "ma_redq_run_steps_per_s"):
         assert set(out[table]) == {"float32"} and set(out[table]["float32"]["1"]) == {"1", "2"}
         assert all(v > 0 for rows in out[table].values() for row in rows.values() for v in row.values())
     assert out["reference_critic_updates_per_s"]["1"] > 0 and out["speedup"]["float32"]["1"]["2"] > 0
-    assert all(v > 0 for rows in out["critic_products_run_updates_per_s"].values() for row in rows.values() for v in row.values())
+    assert all(
+        v > 0
+        for rows in out["critic_products_run_updates_per_s"].values()
+        for row in rows.values()
+        for v in row.values()
+    )
     assert out["sizes"]["obs"] == 8 and out["sizes"]["utd"] == 20
     assert out["machine"]["cores"] >= 1 and out["machine"]["torch"] and out["best"]["population"] in (1, 2)
     # the limit: the machine's product peak and the update's share of it (FLOPs x rate / peak)
     peak = out["matmul_peak_gflops"]["float32"]["1"]
     assert peak > 0 and out["critic_fraction_of_peak"]["float32"]["1"]["2"] == pytest.approx(
-        out["critic_run_updates_per_s"]["float32"]["1"]["2"] * out["critic_update_gflop"] / peak)
+        out["critic_run_updates_per_s"]["float32"]["1"]["2"] * out["critic_update_gflop"] / peak
+    )
 
 
 def test_critic_update_flop_at_the_paper_sizes():
@@ -113,15 +165,41 @@ def test_critic_update_flop_at_the_paper_sizes():
 
 def test_bench_parts_json(capsys, tmp_path):
     out_file = tmp_path / "parts.json"
-    assert main(["bench", "parts", "--repeats", "1", "--calls", "1", "--num-users", "2", "--population", "1",
-                 "--modes", "float32", "--json", "--out", str(out_file)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "bench",
+                "parts",
+                "--repeats",
+                "1",
+                "--calls",
+                "1",
+                "--num-users",
+                "2",
+                "--population",
+                "1",
+                "--modes",
+                "float32",
+                "--json",
+                "--out",
+                str(out_file),
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert json.loads(out_file.read_text()) == out
     redq, ma = out["parts_ms"]["redq"]["float32"]["1"]["1"], out["parts_ms"]["ma-redq"]["float32"]["1"]["1"]
-    assert set(redq) == set(ma) == {"gather", "draw", "draw_one_pass", "critics", "actor", "step", "step_plain_products"}
+    assert (
+        set(redq) == set(ma) == {"gather", "draw", "draw_one_pass", "critics", "actor", "step", "step_plain_products"}
+    )
     assert all(v > 0 for v in (*redq.values(), *ma.values()))
     extra = out["ma_extra_ms"]["float32"]["1"]["1"]
-    assert extra == pytest.approx({k: ma[k] - redq[k] for k in extra}) and "draw_one_pass" not in extra and "step_plain_products" not in extra
+    assert (
+        extra == pytest.approx({k: ma[k] - redq[k] for k in extra})
+        and "draw_one_pass" not in extra
+        and "step_plain_products" not in extra
+    )
     assert out["ma_cost_ratio"]["float32"]["1"]["1"] == pytest.approx(ma["step"] / redq["step"])
     assert out["sizes"]["redq_obs"] == 8 and out["sizes"]["ma_redq_obs"] > out["sizes"]["redq_obs"]
 
@@ -147,8 +225,9 @@ def test_resume_equals_uninterrupted(tmp_path):
     full = train(tiny(300, **{"run.eval_every": 100, "run.checkpoint_every": 150}), tmp_path / "full")
     part = tiny(150, **{"run.eval_every": 100, "run.checkpoint_every": 150})
     train(part, tmp_path / "part")
-    resumed = train(tiny(300, **{"run.eval_every": 100, "run.checkpoint_every": 150}), tmp_path / "part",
-                    resume=tmp_path / "part")
+    resumed = train(
+        tiny(300, **{"run.eval_every": 100, "run.checkpoint_every": 150}), tmp_path / "part", resume=tmp_path / "part"
+    )
     assert resumed["steps"] == 300 and resumed["actor_checksum"] == full["actor_checksum"]
     # the interrupted run also evaluated at its own last step, 150
     assert [r for r in eval_rows(tmp_path / "part") if r["step"] != 150] == eval_rows(tmp_path / "full")
@@ -156,8 +235,22 @@ def test_resume_equals_uninterrupted(tmp_path):
 
 def test_sigkill_then_resume_finishes(tmp_path):
     run = tmp_path / "killed"
-    args = [sys.executable, "-m", "marl_mec.cli", "train", str(SMOKE), "--run-dir", str(run), "--no-progress",
-            "--total-steps", "3000", "--set", "run.checkpoint_every=100", "--set", "run.eval_every=1000"]
+    args = [
+        sys.executable,
+        "-m",
+        "marl_mec.cli",
+        "train",
+        str(SMOKE),
+        "--run-dir",
+        str(run),
+        "--no-progress",
+        "--total-steps",
+        "3000",
+        "--set",
+        "run.checkpoint_every=100",
+        "--set",
+        "run.eval_every=1000",
+    ]
     env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
     p = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ck = run / "checkpoints" / "latest.pt"
@@ -169,16 +262,35 @@ def test_sigkill_then_resume_finishes(tmp_path):
     assert ck.exists()
     step_at_kill = load_checkpoint(run)["loop"]["step"]
     assert 0 < step_at_kill < 3000
-    r = subprocess.run([sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(run), "--no-progress"],
-                       env=env, capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(run), "--no-progress"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads((run / "summary.json").read_text())["steps"] == 3000
 
 
 def test_sigterm_writes_checkpoint_and_exits_clearly(tmp_path):
     run = tmp_path / "term"
-    args = [sys.executable, "-m", "marl_mec.cli", "train", str(SMOKE), "--run-dir", str(run), "--no-progress",
-            "--total-steps", "100000", "--set", "run.checkpoint_every=200", "--set", "run.eval_every=100000"]
+    args = [
+        sys.executable,
+        "-m",
+        "marl_mec.cli",
+        "train",
+        str(SMOKE),
+        "--run-dir",
+        str(run),
+        "--no-progress",
+        "--total-steps",
+        "100000",
+        "--set",
+        "run.checkpoint_every=200",
+        "--set",
+        "run.eval_every=100000",
+    ]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120  # an event, not a fixed sleep: the first checkpoint (training is under way)
     while time.time() < deadline and not (run / "checkpoints" / "latest.pt").exists() and p.poll() is None:

@@ -19,7 +19,23 @@ def _status(result, run_dir: Path) -> str:
 
 def test_plan_of_compare_smoke_trains_nothing_and_costs_every_run(tmp_path, capsys):
     out = tmp_path / "batch"
-    assert main(["compare", "formulations", "algorithms", "--profile", "smoke", "--out", str(out), "--workers", "2", "--plan"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "formulations",
+                "algorithms",
+                "--profile",
+                "smoke",
+                "--out",
+                str(out),
+                "--workers",
+                "2",
+                "--plan",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert not out.exists()  # nothing trained, nothing written
     jobs, _ = compare_jobs(["formulations", "algorithms"], "smoke", None, out, None)

@@ -26,10 +26,23 @@ from marl_mec.training.loop import Trainer
 from marl_mec.training.recorder import read_eval_csv
 from marl_mec.training.run import train, train_population
 
-TINY = ["scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=300", "run.eval_every=150", "run.eval_episodes=2",
-        "run.checkpoint_every=100000", "run.log_every=50", "run.progress=false", "redq.random_steps=100",
-        "redq.utd_ratio=1", "redq.batch_size=32", "redq.hidden_sizes=32", "redq.num_critics=3", "redq.buffer_size=1000",
-        "redq.precision=float32"]  # fmt: skip
+TINY = [
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.total_steps=300",
+    "run.eval_every=150",
+    "run.eval_episodes=2",
+    "run.checkpoint_every=100000",
+    "run.log_every=50",
+    "run.progress=false",
+    "redq.random_steps=100",
+    "redq.utd_ratio=1",
+    "redq.batch_size=32",
+    "redq.hidden_sizes=32",
+    "redq.num_critics=3",
+    "redq.buffer_size=1000",
+    "redq.precision=float32",
+]
 
 
 def tiny(*extra: str):
@@ -45,11 +58,14 @@ def test_core_rows_each_equal_a_solo_core_of_their_scenario():
     """One batch whose rows differ in scheme, jitter, task ranges and layout steps every row exactly as a solo
     core of that row's scenario, step for step."""
     base = ScenarioConfig(num_users=4, num_slots=6)
-    rows = [base, ScenarioConfig(num_users=4, num_slots=6, scheme="untreated", jitter_std_m=4.0),
-            ScenarioConfig(num_users=4, num_slots=6, scheme="random_move", task_bits_range=(1.5e6, 1.75e6)),
-            ScenarioConfig(num_users=4, num_slots=6, scheme="projection", layout_seed=7),
-            ScenarioConfig(num_users=4, num_slots=6, scheme="no_compression", task_density_range=(800.0, 900.0)),
-            ScenarioConfig(num_users=4, num_slots=6, scheme="conventional")]  # fmt: skip
+    rows = [
+        base,
+        ScenarioConfig(num_users=4, num_slots=6, scheme="untreated", jitter_std_m=4.0),
+        ScenarioConfig(num_users=4, num_slots=6, scheme="random_move", task_bits_range=(1.5e6, 1.75e6)),
+        ScenarioConfig(num_users=4, num_slots=6, scheme="projection", layout_seed=7),
+        ScenarioConfig(num_users=4, num_slots=6, scheme="no_compression", task_density_range=(800.0, 900.0)),
+        ScenarioConfig(num_users=4, num_slots=6, scheme="conventional"),
+    ]
     batch = MecCore(base, len(rows), rows=rows)
     solos = [MecCore(r, 1) for r in rows]
     batch.reset([np.random.default_rng(10 + b) for b in range(len(rows))])
@@ -102,16 +118,23 @@ def _population(tmp_path: Path, name: str, cfgs, trainer=Trainer):
 def test_a_members_numbers_depend_on_its_own_seed_and_settings_alone(tmp_path):
     base = _population(tmp_path, "base", [tiny("run.seed=0"), tiny("run.seed=1"), tiny("run.seed=2")])
     seed_changed = _population(tmp_path, "seed", [tiny("run.seed=0"), tiny("run.seed=9"), tiny("run.seed=2")])
-    jitter_changed = _population(tmp_path, "jitter", [tiny("run.seed=0"), tiny("run.seed=1"),
-                                                      tiny("run.seed=2", "scenario.jitter_std_m=4.0")])  # fmt: skip
+    jitter_changed = _population(
+        tmp_path, "jitter", [tiny("run.seed=0"), tiny("run.seed=1"), tiny("run.seed=2", "scenario.jitter_std_m=4.0")]
+    )
     a, b, c = checksums(base), checksums(seed_changed), checksums(jitter_changed)
     assert b[0] == a[0] and b[2] == a[2] and b[1] != a[1]
     assert c[:2] == a[:2] and c[2] != a[2]
     # (Across P or positions a member is equal in distribution, not bit for bit: CPU kernels round a tensor's
     # vectorised body and its tail differently; one update agrees to float tolerance, the next test.)
     # The negative control: members that share one buffer are coupled, and the same check catches it.
-    coupled = checksums(_population(tmp_path, "coupled", [tiny("run.seed=0"), tiny("run.seed=1"), tiny("run.seed=2")], CoupledTrainer))
-    coupled_seed = checksums(_population(tmp_path, "coupled_seed", [tiny("run.seed=0"), tiny("run.seed=9"), tiny("run.seed=2")], CoupledTrainer))
+    coupled = checksums(
+        _population(tmp_path, "coupled", [tiny("run.seed=0"), tiny("run.seed=1"), tiny("run.seed=2")], CoupledTrainer)
+    )
+    coupled_seed = checksums(
+        _population(
+            tmp_path, "coupled_seed", [tiny("run.seed=0"), tiny("run.seed=9"), tiny("run.seed=2")], CoupledTrainer
+        )
+    )
     assert coupled_seed[0] != coupled[0]  # member 0 moved although only member 1's seed changed
 
 
@@ -119,8 +142,13 @@ def test_a_members_first_critic_update_equals_a_solo_learners_on_the_same_batch(
     cfg = RedqConfig(num_critics=4, num_target_min=2, hidden_sizes=32, batch_size=16, precision="float32")
     pop, solo = REDQ(5, 2, cfg, seed=[3, 7, 11]), REDQ(5, 2, cfg, seed=7)
     rng = np.random.default_rng(0)
-    data = [rng.random((3, 40, 5)), rng.uniform(-1, 1, (3, 40, 2)), -rng.random((3, 40)), rng.random((3, 40, 5)),
-            np.zeros((3, 40))]  # fmt: skip
+    data = [
+        rng.random((3, 40, 5)),
+        rng.uniform(-1, 1, (3, 40, 2)),
+        -rng.random((3, 40)),
+        rng.random((3, 40, 5)),
+        np.zeros((3, 40)),
+    ]
     pbuf, sbuf = ReplayBuffer(5, 2, 100, population=3), ReplayBuffer(5, 2, 100)
     pbuf.add_batch(*data)
     sbuf.add_batch(*(d[1:2] for d in data))  # the solo learner holds member 1's transitions
@@ -135,22 +163,42 @@ def test_a_members_first_critic_update_equals_a_solo_learners_on_the_same_batch(
 
 
 # --------------------------------------------------------------------------------- learning, spread
-LEARN = ["scenario.num_users=3", "scenario.num_slots=10", "run.total_steps=2000", "run.eval_every=1000",
-         "run.eval_episodes=5", "run.checkpoint_every=100000", "run.log_every=500", "run.progress=false",
-         "redq.random_steps=300", "redq.utd_ratio=1", "redq.batch_size=64", "redq.hidden_sizes=64", "redq.num_critics=4",
-         "redq.buffer_size=5000", "redq.actor_lr=1e-3", "redq.precision=float32"]  # fmt: skip
+LEARN = [
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.total_steps=2000",
+    "run.eval_every=1000",
+    "run.eval_episodes=5",
+    "run.checkpoint_every=100000",
+    "run.log_every=500",
+    "run.progress=false",
+    "redq.random_steps=300",
+    "redq.utd_ratio=1",
+    "redq.batch_size=64",
+    "redq.hidden_sizes=64",
+    "redq.num_critics=4",
+    "redq.buffer_size=5000",
+    "redq.actor_lr=1e-3",
+    "redq.precision=float32",
+]
 
 
 def test_members_land_inside_the_spread_of_solo_runs_and_a_no_learning_control_does_not(tmp_path):
     seeds = (0, 1, 2)
     solo = [train(load_config(None, [*LEARN, f"run.seed={s}"]), tmp_path / f"solo{s}")["energy_J_mean"] for s in seeds]
-    members = [s["energy_J_mean"] for s in _population(tmp_path, "pop", [load_config(None, [*LEARN, f"run.seed={s}"]) for s in seeds])]
+    members = [
+        s["energy_J_mean"]
+        for s in _population(tmp_path, "pop", [load_config(None, [*LEARN, f"run.seed={s}"]) for s in seeds])
+    ]
     # The spread of the solo runs, widened by a tenth of its width: a member is not its solo run bit for bit (the
     # batched kernels round differently), only the same learner on the same seed.
     lo, hi = min(solo) - 0.1 * (max(solo) - min(solo)), max(solo) + 0.1 * (max(solo) - min(solo))
     assert all(lo <= e <= hi for e in members), (members, solo)
     off = ["redq.actor_lr=1e-12", "redq.critic_lr=1e-12", "redq.alpha_lr=1e-12"]
-    control = [s["energy_J_mean"] for s in _population(tmp_path, "off", [load_config(None, [*LEARN, *off, f"run.seed={s}"]) for s in seeds])]
+    control = [
+        s["energy_J_mean"]
+        for s in _population(tmp_path, "off", [load_config(None, [*LEARN, *off, f"run.seed={s}"]) for s in seeds])
+    ]
     assert all(e > hi for e in control), (control, solo)
 
 
@@ -163,8 +211,12 @@ def test_train_seeds_writes_a_solo_run_directory_per_member(tmp_path):
     assert main(["train", *sets, "--seeds", "4", "5", "--run-dir", str(out), "--no-baselines"]) == 0
     for s in (4, 5):
         member = out / f"seed_{s}"
-        assert {p.name for p in member.iterdir() if not p.name.startswith("events")} == \
-            {"config.yaml", "eval.csv", "summary.json", "actor.pt"}
+        assert {p.name for p in member.iterdir() if not p.name.startswith("events")} == {
+            "config.yaml",
+            "eval.csv",
+            "summary.json",
+            "actor.pt",
+        }
         assert any(p.name.startswith("events.out.tfevents") for p in member.iterdir())
         assert json.loads((member / "summary.json").read_text())["seed"] == s
         assert main(["evaluate", str(member), "--episodes", "1"]) == 0  # read as any run is
@@ -194,23 +246,40 @@ def test_a_population_killed_with_sigkill_resumes_bit_for_bit(tmp_path, compiled
     if compiled and (why := compile_blocker(torch.device("cpu"))):
         pytest.skip(why)
     extra = ["redq.compile=true"] if compiled else []
-    sets = [x for kv in [*TINY, "run.total_steps=600", "run.checkpoint_every=100", "run.eval_every=200", *extra] for x in ("--set", kv)]
+    sets = [
+        x
+        for kv in [*TINY, "run.total_steps=600", "run.checkpoint_every=100", "run.eval_every=200", *extra]
+        for x in ("--set", kv)
+    ]
     cli = [sys.executable, "-m", "marl_mec.cli", "train", *sets, "--seeds", "0", "1", "--no-baselines", "--run-dir"]
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
     subprocess.run([*cli, str(tmp_path / "full")], check=True, capture_output=True, env=env)
-    proc = subprocess.Popen([*cli, str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    proc = subprocess.Popen(
+        [*cli, str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
+    )
     _wait_for(tmp_path / "killed" / "population" / "checkpoints" / "latest.pt", 300, proc)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (tmp_path / "killed" / "seed_0" / "summary.json").exists()
-    done = subprocess.run([sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(tmp_path / "killed"),
-                           "--no-baselines"], capture_output=True, env=env, text=True)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(tmp_path / "killed"), "--no-baselines"],
+        capture_output=True,
+        env=env,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     for s in (0, 1):
-        full, killed = (json.loads((tmp_path / d / f"seed_{s}" / "summary.json").read_text()) for d in ("full", "killed"))
+        full, killed = (
+            json.loads((tmp_path / d / f"seed_{s}" / "summary.json").read_text()) for d in ("full", "killed")
+        )
         assert full["actor_checksum"] == killed["actor_checksum"] and killed["steps_this_session"] < 600
-        rows = [[{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(tmp_path / d / f"seed_{s}" / "eval.csv")]
-                for d in ("full", "killed")]  # fmt: skip
+        rows = [
+            [
+                {k: v for k, v in r.items() if k != "wall_s"}
+                for r in read_eval_csv(tmp_path / d / f"seed_{s}" / "eval.csv")
+            ]
+            for d in ("full", "killed")
+        ]
         assert rows[0] == rows[1]
 
 

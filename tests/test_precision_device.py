@@ -62,8 +62,13 @@ def _filled(device: str, obs_dim: int = 6, act_dim: int = 3, n: int = 300, popul
     rng = np.random.default_rng(0)
     P = population
     buf = ReplayBuffer(obs_dim, act_dim, 1000, device, population=P)
-    buf.add_batch(rng.random((P, n, obs_dim)), rng.uniform(-1, 1, (P, n, act_dim)), -rng.random((P, n)),
-                  rng.random((P, n, obs_dim)), rng.random((P, n)) < 0.1)  # fmt: skip
+    buf.add_batch(
+        rng.random((P, n, obs_dim)),
+        rng.uniform(-1, 1, (P, n, act_dim)),
+        -rng.random((P, n)),
+        rng.random((P, n, obs_dim)),
+        rng.random((P, n)) < 0.1,
+    )
     return buf
 
 
@@ -130,8 +135,15 @@ def test_the_bfloat16_relu_is_relu_in_values_and_gradients():
 
 
 def _tiny_redq(compile_: bool, precision: str = "float32") -> REDQ:
-    cfg = RedqConfig(num_critics=3, num_target_min=2, hidden_sizes=16, batch_size=32, utd_ratio=2,
-                     precision=precision, compile=compile_)  # fmt: skip
+    cfg = RedqConfig(
+        num_critics=3,
+        num_target_min=2,
+        hidden_sizes=16,
+        batch_size=32,
+        utd_ratio=2,
+        precision=precision,
+        compile=compile_,
+    )
     return REDQ(6, 3, cfg, "cpu", seed=[0, 1])
 
 
@@ -147,7 +159,9 @@ def test_the_compiled_critic_update_equals_eager_and_repeats_itself():
         nets = (getattr(x, net).parameters() for x in (eager, comp, again))
         for a, b, c in zip(*nets, strict=True):
             assert torch.allclose(a, b, rtol=1e-4, atol=1e-6) and torch.equal(b, c), net
-    assert not all(torch.equal(a, b) for a, b in zip(_tiny_redq(False).critic.parameters(), comp.critic.parameters(), strict=True))
+    assert not all(
+        torch.equal(a, b) for a, b in zip(_tiny_redq(False).critic.parameters(), comp.critic.parameters(), strict=True)
+    )
 
 
 def test_compile_without_a_compiler_is_a_named_config_error(monkeypatch):
@@ -171,8 +185,19 @@ def test_compiling_after_supersuit_and_sb3_are_imported():
     if (why := prec.compile_blocker(torch.device("cpu"))) is not None:
         pytest.skip(why)
     here = Path(__file__).parent
-    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           f"{here / 'test_ecosystem.py'}::test_unknown_keyword_is_a_type_error_naming_it",
-                           f"{here / 'test_precision_device.py'}::test_the_compiled_critic_update_equals_eager_and_repeats_itself"],
-                          capture_output=True, text=True, cwd=here.parent)  # fmt: skip
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            f"{here / 'test_ecosystem.py'}::test_unknown_keyword_is_a_type_error_naming_it",
+            f"{here / 'test_precision_device.py'}::test_the_compiled_critic_update_equals_eager_and_repeats_itself",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=here.parent,
+    )
     assert done.returncode == 0, done.stdout[-3000:]

@@ -104,8 +104,15 @@ def filled_buffer(obs_dim=4, act_dim=2, n=500, seed=0, population=1):
     data = []
     for p in range(population):
         rng = np.random.default_rng(seed + p)
-        data.append((rng.random((n, obs_dim)), rng.uniform(-1, 1, (n, act_dim)), -rng.random(n), rng.random((n, obs_dim)),
-                     rng.random(n) < 0.1))
+        data.append(
+            (
+                rng.random((n, obs_dim)),
+                rng.uniform(-1, 1, (n, act_dim)),
+                -rng.random(n),
+                rng.random((n, obs_dim)),
+                rng.random(n) < 0.1,
+            )
+        )
     b.add_batch(*(np.stack([d[i] for d in data]) for i in range(5)))
     return b
 
@@ -176,7 +183,13 @@ def test_squashed_gaussian_log_prob_matches_change_of_variables():
 def test_replay_buffer_ring_and_state_roundtrip():
     b = ReplayBuffer(2, 1, 3)
     for i in range(5):
-        b.add_batch(np.full((1, 1, 2), i), np.full((1, 1, 1), i), np.full((1, 1), i), np.full((1, 1, 2), i + 1), np.zeros((1, 1)))
+        b.add_batch(
+            np.full((1, 1, 2), i),
+            np.full((1, 1, 1), i),
+            np.full((1, 1), i),
+            np.full((1, 1, 2), i + 1),
+            np.zeros((1, 1)),
+        )
     assert b.size == 3 and b.ptr == 2
     assert sorted(b.rew[0].tolist()) == [2.0, 3.0, 4.0]
     c = ReplayBuffer(2, 1, 3)
@@ -190,7 +203,9 @@ def test_replay_buffer_samples_each_members_own_rows_from_its_own_generator():
     P, n = 3, 50
     b = ReplayBuffer(2, 1, 40, population=P)
     rng = np.random.default_rng(0)
-    b.add_batch(rng.random((P, n, 2)), rng.random((P, n, 1)), rng.random((P, n)), rng.random((P, n, 2)), np.zeros((P, n)))
+    b.add_batch(
+        rng.random((P, n, 2)), rng.random((P, n, 1)), rng.random((P, n)), rng.random((P, n, 2)), np.zeros((P, n))
+    )
     gens = [torch.Generator().manual_seed(s) for s in (5, 6, 7)]
     mirror = [torch.Generator().manual_seed(s) for s in (5, 6, 7)]
     batch = b.sample(16, gens)
@@ -201,10 +216,21 @@ def test_replay_buffer_samples_each_members_own_rows_from_its_own_generator():
 
 
 def bandit_config(steps=1500, **extra):
-    sets = ["run.env=marl_mec/TargetBandit-v0", f"run.total_steps={steps}", "run.eval_every=500", "run.eval_episodes=20",
-            "run.checkpoint_every=100000", "run.progress=false", "redq.random_steps=200", "redq.utd_ratio=2",
-            "redq.hidden_sizes=64", "redq.batch_size=64", "redq.discount=0.0", "redq.actor_lr=1e-3",
-            "redq.buffer_size=2000"]
+    sets = [
+        "run.env=marl_mec/TargetBandit-v0",
+        f"run.total_steps={steps}",
+        "run.eval_every=500",
+        "run.eval_episodes=20",
+        "run.checkpoint_every=100000",
+        "run.progress=false",
+        "redq.random_steps=200",
+        "redq.utd_ratio=2",
+        "redq.hidden_sizes=64",
+        "redq.batch_size=64",
+        "redq.discount=0.0",
+        "redq.actor_lr=1e-3",
+        "redq.buffer_size=2000",
+    ]
     return load_config(None, sets + [f"{k}={v}" for k, v in extra.items()])
 
 

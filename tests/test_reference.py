@@ -15,8 +15,15 @@ from marl_mec.config import ConfigError, ReferenceConfig, ScenarioConfig, load_c
 from marl_mec.envs import MecEnv
 
 # Two users, a small UAV CPU and large tasks: the deadline binds, so the CPU split and alpha matter.
-TIGHT = dict(num_users=2, uav_cpu_hz=2.0e9, bs_cpu_hz=2.0e9, deadline_s=0.8, task_bits_range=(2.0e6, 2.5e6),
-             jitter_std_m=0.0, scheme="conventional")
+TIGHT = dict(
+    num_users=2,
+    uav_cpu_hz=2.0e9,
+    bs_cpu_hz=2.0e9,
+    deadline_s=0.8,
+    task_bits_range=(2.0e6, 2.5e6),
+    jitter_std_m=0.0,
+    scheme="conventional",
+)
 
 
 def test_allocation_is_the_exact_optimum_of_a_brute_force_enumeration():
@@ -28,8 +35,9 @@ def test_allocation_is_the_exact_optimum_of_a_brute_force_enumeration():
         units = allocate(value, S)
         assert units.sum() <= S
         got = value[np.arange(K), units].sum()
-        best = min(sum(value[k, s[k]] for k in range(K))
-                   for s in itertools.product(range(S + 1), repeat=K) if sum(s) <= S)  # fmt: skip
+        best = min(
+            sum(value[k, s[k]] for k in range(K)) for s in itertools.product(range(S + 1), repeat=K) if sum(s) <= S
+        )
         assert got == pytest.approx(best, abs=1e-12)
 
 
@@ -44,19 +52,31 @@ def brute_force(policy: ReferencePolicy, position, bits, density, n=81):
     G, A, F = np.meshgrid(gam, alp, share, indexing="ij")
     per_user = []
     for k, f in ((0, F), (1, 1.0 - F)):
-        costs = model.task_costs(task_bits=bits[k], task_density=density[k], gamma=G, alpha=A,
-                                 uav_cpu_hz=f * c.uav_cpu_hz, rate_up=up[0, k], rate_relay=relay[0, 0],
-                                 eps=c.compression_eps, user_cpu_hz=c.user_cpu_hz, bs_cpu_hz=c.bs_cpu_hz,
-                                 kappa_user=c.kappa_user, kappa_uav=c.kappa_uav, user_tx_power_w=c.user_tx_power_w,
-                                 uav_tx_power_w=c.uav_tx_power_w)  # fmt: skip
+        costs = model.task_costs(
+            task_bits=bits[k],
+            task_density=density[k],
+            gamma=G,
+            alpha=A,
+            uav_cpu_hz=f * c.uav_cpu_hz,
+            rate_up=up[0, k],
+            rate_relay=relay[0, 0],
+            eps=c.compression_eps,
+            user_cpu_hz=c.user_cpu_hz,
+            bs_cpu_hz=c.bs_cpu_hz,
+            kappa_user=c.kappa_user,
+            kappa_uav=c.kappa_uav,
+            user_tx_power_w=c.user_tx_power_w,
+            uav_tx_power_w=c.uav_tx_power_w,
+        )
         e = np.where(costs.delay <= c.deadline_s, costs.user_energy, np.inf)
         per_user.append(e.min(axis=(0, 1)))  # best (gamma, alpha) of user k for each share: (n,)
     total = per_user[0] + per_user[1]
     return float(total.min())
 
 
-@pytest.mark.parametrize(("where", "deadline"), [((250.0, 250.0, 150.0), 0.8), ((500.0, 0.0, 200.0), 0.8),
-                                               ((250.0, 250.0, 150.0), 0.79)])
+@pytest.mark.parametrize(
+    ("where", "deadline"), [((250.0, 250.0, 150.0), 0.8), ((500.0, 0.0, 200.0), 0.8), ((250.0, 250.0, 150.0), 0.79)]
+)
 def test_per_slot_optimum_matches_a_brute_force_grid(where, deadline):
     sc = ScenarioConfig(**(TIGHT | {"deadline_s": deadline}))
     policy = ReferencePolicy(sc)
@@ -72,17 +92,25 @@ def test_per_slot_optimum_matches_a_brute_force_grid(where, deadline):
     assert got <= best * (1 + 2e-3)
     assert got >= best * (1 - 2e-2)
     # The deadline binds here: the cheapest gamma with no deadline would miss it (else the CPU split is idle).
-    free = policy.costs(bits[:, None], density[:, None], policy.rates(position[None])[0][0][:, None],
-                        policy.rates(position[None])[1][0][:, None], np.full((1, 1), sc.uav_cpu_hz / 2))[0]  # fmt: skip
+    free = policy.costs(
+        bits[:, None],
+        density[:, None],
+        policy.rates(position[None])[0][0][:, None],
+        policy.rates(position[None])[1][0][:, None],
+        np.full((1, 1), sc.uav_cpu_hz / 2),
+    )[0]
     cheapest = free.user_energy.argmin(-1)
     assert (free.delay[np.arange(2), cheapest] > sc.deadline_s).any()
 
 
 def test_a_finer_grid_does_not_beat_the_reference_by_more_than_its_resolution():
     sc = ScenarioConfig(**TIGHT)
-    coarse = ReferencePolicy(sc).plan_slot(np.array([250.0, 250.0, 150.0]), np.array([2.3e6, 2.45e6]), np.array([950.0, 800.0]))
+    coarse = ReferencePolicy(sc).plan_slot(
+        np.array([250.0, 250.0, 150.0]), np.array([2.3e6, 2.45e6]), np.array([950.0, 800.0])
+    )
     fine = ReferencePolicy(sc, ReferenceConfig(gamma_points=2001, cpu_units=600)).plan_slot(
-        np.array([250.0, 250.0, 150.0]), np.array([2.3e6, 2.45e6]), np.array([950.0, 800.0]))
+        np.array([250.0, 250.0, 150.0]), np.array([2.3e6, 2.45e6]), np.array([950.0, 800.0])
+    )
     assert fine["energy"].sum() <= coarse["energy"].sum() + 1e-12
     assert coarse["energy"].sum() <= fine["energy"].sum() * (1 + 2e-3)
 
@@ -109,14 +137,21 @@ def test_the_env_applies_what_the_reference_planned():
 
 
 def test_infeasible_users_take_their_fastest_choice():
-    sc = ScenarioConfig(num_users=1, uav_cpu_hz=1e6, task_bits_range=(2.4e6, 2.5e6), deadline_s=0.01,
-                        jitter_std_m=0.0, scheme="conventional")  # fmt: skip
+    sc = ScenarioConfig(
+        num_users=1,
+        uav_cpu_hz=1e6,
+        task_bits_range=(2.4e6, 2.5e6),
+        deadline_s=0.01,
+        jitter_std_m=0.0,
+        scheme="conventional",
+    )
     policy = ReferencePolicy(sc)
     plan = policy.plan_slot(np.array([250.0, 250.0, 150.0]), np.array([2.45e6]), np.array([900.0]))
     assert plan["score"][0] > INFEASIBLE_J and plan["delay"][0] > sc.deadline_s
     up, relay = policy.rates(np.array([[250.0, 250.0, 150.0]]))
-    costs, _ = policy.costs(np.array([[2.45e6]]), np.array([[900.0]]), up[0][:, None], relay[0][:, None],
-                            np.full((1, 1), sc.uav_cpu_hz))  # fmt: skip
+    costs, _ = policy.costs(
+        np.array([[2.45e6]]), np.array([[900.0]]), up[0][:, None], relay[0][:, None], np.full((1, 1), sc.uav_cpu_hz)
+    )
     assert plan["delay"][0] == pytest.approx(costs.delay.min())
 
 
@@ -140,8 +175,20 @@ def test_reference_run_directory_evaluates_again_identically(tmp_path, capsys):
     from marl_mec.cli import main
 
     run = tmp_path / "ref"
-    args = ["train", "--algo", "reference", "--set", "scenario.num_users=4", "--set", "scenario.num_slots=8",
-            "--set", "run.eval_episodes=3", "--run-dir", str(run), "--no-progress"]  # fmt: skip
+    args = [
+        "train",
+        "--algo",
+        "reference",
+        "--set",
+        "scenario.num_users=4",
+        "--set",
+        "scenario.num_slots=8",
+        "--set",
+        "run.eval_episodes=3",
+        "--run-dir",
+        str(run),
+        "--no-progress",
+    ]
     assert main(args) == 0
     out = capsys.readouterr().out
     summary = json.loads((run / "summary.json").read_text())

@@ -26,10 +26,17 @@ def test_reproduce_all_smoke_writes_every_figure_and_resumes(tmp_path, capsys):
         assert (out / f"{name}.csv").is_file()
     head = (out / "headline.md").read_text()
     assert head == text.strip() + "\n" or head.strip() in text
-    for claim in ("REDQ uses less energy than PPO, K = 3 (paper: K = 15)", "than A2C, K = 4 (paper: K = 17)",
-                  "REDQ < PPO < A2C at every K", "random move is the worst", "compression saves more",
-                  "than random move, D in [1.5, 1.75] Mbit", "proposed outage < 10%", "untreated outage rises",
-                  "conventional (no jitter) slightly below"):  # fmt: skip
+    for claim in (
+        "REDQ uses less energy than PPO, K = 3 (paper: K = 15)",
+        "than A2C, K = 4 (paper: K = 17)",
+        "REDQ < PPO < A2C at every K",
+        "random move is the worst",
+        "compression saves more",
+        "than random move, D in [1.5, 1.75] Mbit",
+        "proposed outage < 10%",
+        "untreated outage rises",
+        "conventional (no jitter) slightly below",
+    ):
         assert claim in head, claim
     assert "ratio to reference" in head and "| users | PPO |" in head
     users = list(csv.DictReader((out / "users.csv").open()))
@@ -56,8 +63,10 @@ def test_reproduce_all_smoke_writes_every_figure_and_resumes(tmp_path, capsys):
 
 
 def test_a_failing_run_is_reported_retried_once_and_the_others_go_on(tmp_path, capsys):
-    ok = Job(str(tmp_path / "ok"), ("scenario.num_users=2", "scenario.num_slots=4", "run.algo=reference",
-                                     "run.eval_episodes=1"))  # fmt: skip
+    ok = Job(
+        str(tmp_path / "ok"),
+        ("scenario.num_users=2", "scenario.num_slots=4", "run.algo=reference", "run.eval_episodes=1"),
+    )
     bad = Job(str(tmp_path / "bad"), ("scenario.num_users=0",))
     failed = run_jobs([bad, ok], workers=2)
     assert failed == [bad] and finished(ok) and not Path(bad.run_dir).exists()
@@ -76,9 +85,19 @@ def test_bad_figure_and_address_without_ray_are_usage_errors(tmp_path, capsys):
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="the ray[tune] extra is not installed")
 def test_ray_backend_gives_the_local_results(tmp_path):
     """The same runs as Ray Tune trials write the same run directories with the same numbers."""
-    overrides = ("scenario.num_users=2", "scenario.num_slots=6", "run.total_steps=60", "run.eval_every=60",
-                 "run.eval_episodes=2", "redq.random_steps=20", "redq.utd_ratio=1", "redq.batch_size=16",
-                 "redq.hidden_sizes=16", "redq.num_critics=2", "redq.buffer_size=100")  # fmt: skip
+    overrides = (
+        "scenario.num_users=2",
+        "scenario.num_slots=6",
+        "run.total_steps=60",
+        "run.eval_every=60",
+        "run.eval_episodes=2",
+        "redq.random_steps=20",
+        "redq.utd_ratio=1",
+        "redq.batch_size=16",
+        "redq.hidden_sizes=16",
+        "redq.num_critics=2",
+        "redq.buffer_size=100",
+    )
     local = [Job(str(tmp_path / "local" / f"s{s}"), (*overrides, f"run.seed={s}")) for s in range(2)]
     ray = [Job(str(tmp_path / "ray" / f"s{s}"), (*overrides, f"run.seed={s}")) for s in range(2)]
     bad = Job(str(tmp_path / "ray" / "bad"), ("scenario.num_users=0",))
@@ -95,16 +114,19 @@ def test_ray_backend_gives_the_local_results(tmp_path):
     for a, b in zip(local, ray, strict=True):
         sa, sb = (json.loads((Path(j.run_dir) / "summary.json").read_text()) for j in (a, b))
         assert sa["energy_J_mean"] == sb["energy_J_mean"] and sa["actor_checksum"] == sb["actor_checksum"]
-        assert sorted(p.name for p in Path(a.run_dir).iterdir() if not p.name.startswith("events")) == \
-            sorted(p.name for p in Path(b.run_dir).iterdir() if not p.name.startswith("events"))
+        assert sorted(p.name for p in Path(a.run_dir).iterdir() if not p.name.startswith("events")) == sorted(
+            p.name for p in Path(b.run_dir).iterdir() if not p.name.startswith("events")
+        )
 
 
 def test_a_new_figure_is_a_yaml_file(tmp_path, capsys):
     """A figure written as a file in a temporary directory, reproduced at smoke size from the CLI."""
     fig = tmp_path / "outage-vs-users.yaml"
-    fig.write_text("description: outage against K\nplot: lines\nx: users\nmethods: [untreated]\n"
-                   "xlabel: number of users K\npanels:\n  - {name: outage_users, title: outage vs users, y: outage_rate,"
-                   " ylabel: outage probability, reference: false}\n")
+    fig.write_text(
+        "description: outage against K\nplot: lines\nx: users\nmethods: [untreated]\n"
+        "xlabel: number of users K\npanels:\n  - {name: outage_users, title: outage vs users, y: outage_rate,"
+        " ylabel: outage probability, reference: false}\n"
+    )
     out = tmp_path / "rep"
     assert main(["reproduce", str(fig), "--profile", "smoke", "--out", str(out), "--workers", "2"]) == 0
     for suffix in (".png", ".pdf"):
@@ -116,12 +138,15 @@ def test_a_new_figure_is_a_yaml_file(tmp_path, capsys):
     assert not (out / "sweep.csv").exists()  # no swept learner among its methods: no sweep
 
 
-@pytest.mark.parametrize(("text", "message"), [
-    ("plot: lines\nx: users\nmethods: [redq]\npanels: [{name: a}]\ncolour: red\n", "colour: unknown key"),
-    ("plot: lines\nx: users\nmethods: [redq]\npanels: [{name: a, y: energy}]\n", "y: 'energy' is not allowed"),
-    ("plot: lines\nx: none\nmethods: [redq]\npanels: [{name: a}]\n", "x: 'none' for plot 'lines'"),
-    ("plot: lines\nx: users\nmethods: [redq, sac]\npanels: [{name: a}]\n", "method 'sac' is not one of"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("plot: lines\nx: users\nmethods: [redq]\npanels: [{name: a}]\ncolour: red\n", "colour: unknown key"),
+        ("plot: lines\nx: users\nmethods: [redq]\npanels: [{name: a, y: energy}]\n", "y: 'energy' is not allowed"),
+        ("plot: lines\nx: none\nmethods: [redq]\npanels: [{name: a}]\n", "x: 'none' for plot 'lines'"),
+        ("plot: lines\nx: users\nmethods: [redq, sac]\npanels: [{name: a}]\n", "method 'sac' is not one of"),
+    ],
+)
 def test_a_bad_figure_file_is_a_named_error(tmp_path, capsys, text, message):
     fig = tmp_path / "bad.yaml"
     fig.write_text(text)

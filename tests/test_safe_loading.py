@@ -19,10 +19,21 @@ from marl_mec.training.checkpoint import CheckpointError, load_checkpoint, load_
 from marl_mec.training.env_state import EpisodeLog, env_state, restore_env
 from marl_mec.training.run import train
 
-TINY = ["scenario.num_users=3", "scenario.num_slots=10", "run.eval_episodes=1", "run.progress=false",
-        "redq.random_steps=30", "redq.utd_ratio=1", "redq.batch_size=16", "redq.hidden_sizes=16",
-        "redq.buffer_size=200", "redq.num_critics=2", "run.total_steps=45", "run.eval_every=45",
-        "run.checkpoint_every=45"]
+TINY = [
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.eval_episodes=1",
+    "run.progress=false",
+    "redq.random_steps=30",
+    "redq.utd_ratio=1",
+    "redq.batch_size=16",
+    "redq.hidden_sizes=16",
+    "redq.buffer_size=200",
+    "redq.num_critics=2",
+    "run.total_steps=45",
+    "run.eval_every=45",
+    "run.checkpoint_every=45",
+]
 
 
 class Payload:
@@ -114,11 +125,14 @@ def test_old_format_checkpoint_is_refused_with_a_message(tmp_path):
         load_checkpoint(old)
 
 
-@pytest.mark.parametrize("content,match", [
-    (b"not a torch file at all", "cannot be read as torch data"),
-    ({"weights": {}}, "not a marl-mec policy file"),
-    ({"actor": {"w": torch.zeros(2)}, "obs_dim": 10, "act_dim": 12}, "does not fit the run's config"),
-])
+@pytest.mark.parametrize(
+    "content,match",
+    [
+        (b"not a torch file at all", "cannot be read as torch data"),
+        ({"weights": {}}, "not a marl-mec policy file"),
+        ({"actor": {"w": torch.zeros(2)}, "obs_dim": 10, "act_dim": 12}, "does not fit the run's config"),
+    ],
+)
 def test_malformed_policy_file_gives_a_clear_error(finished_run, capsys, content, match):
     actor = finished_run / "actor.pt"
     good = actor.read_bytes()
@@ -142,8 +156,9 @@ def roundtrip(state):
     return to_arrays(torch.load(buf, weights_only=True))
 
 
-@pytest.mark.parametrize("cfg", [dict(num_users=3, num_slots=8), dict(num_users=3, num_slots=8, fading="sampled",
-                                                                      randomize_layout=True)])
+@pytest.mark.parametrize(
+    "cfg", [dict(num_users=3, num_slots=8), dict(num_users=3, num_slots=8, fading="sampled", randomize_layout=True)]
+)
 def test_env_state_continues_bit_for_bit(cfg):
     a = MecEnv(**cfg)
     a.reset(seed=3)
@@ -224,8 +239,27 @@ def test_config_option_on_every_verb_that_takes_one(tmp_path, capsys):
     assert main(["scenario", "check"]) == 2 and "CONFIG" in capsys.readouterr().err
     assert main(["scenario", "check", smoke, "--config", smoke]) == 2 and "once" in capsys.readouterr().err
     run = tmp_path / "r"
-    assert main(["train", "--algo", "redq", "--config", smoke, "--total-steps", "20", "--run-dir", str(run),
-                 "--no-progress", "--set", "run.eval_every=20", "--set", "run.eval_episodes=1"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "redq",
+                "--config",
+                smoke,
+                "--total-steps",
+                "20",
+                "--run-dir",
+                str(run),
+                "--no-progress",
+                "--set",
+                "run.eval_every=20",
+                "--set",
+                "run.eval_episodes=1",
+            ]
+        )
+        == 0
+    )
     assert json.loads((run / "summary.json").read_text())["steps"] == 20
 
 

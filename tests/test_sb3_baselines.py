@@ -65,9 +65,30 @@ def test_sb3_run_directory_and_weights_only_policy(tmp_path, capsys):
     from marl_mec.training.checkpoint import load_weights_only
 
     run = tmp_path / "ppo"
-    assert main(["train", "--algo", "ppo", "--total-steps", "400", "--no-progress", "--no-baselines", "--run-dir",
-                 str(run), "--set", "scenario.num_users=3", "--set", "scenario.num_slots=10", "--set",
-                 "run.eval_every=200", "--set", "run.eval_episodes=2"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--total-steps",
+                "400",
+                "--no-progress",
+                "--no-baselines",
+                "--run-dir",
+                str(run),
+                "--set",
+                "scenario.num_users=3",
+                "--set",
+                "scenario.num_slots=10",
+                "--set",
+                "run.eval_every=200",
+                "--set",
+                "run.eval_episodes=2",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["algo"] == "ppo" and summary["steps"] == 400
     rows = (run / "eval.csv").read_text().splitlines()

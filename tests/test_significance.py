@@ -67,8 +67,18 @@ def test_two_seeds_a_side_are_never_significant():
 
 
 def test_over_seeds_rows_carry_the_statistics_and_the_missing_seeds():
-    runs = [{"energy_J_mean": e, "outage_rate_mean": 0.01, "deadline_violation_rate_mean": 0.0, "return_mean": -e,
-             "wall_s": 10.0, "steps": 100, "critic_updates": 50} for e in (1.0, 2.0, 3.0, 4.0, 5.0)]  # fmt: skip
+    runs = [
+        {
+            "energy_J_mean": e,
+            "outage_rate_mean": 0.01,
+            "deadline_violation_rate_mean": 0.0,
+            "return_mean": -e,
+            "wall_s": 10.0,
+            "steps": 100,
+            "critic_updates": 50,
+        }
+        for e in (1.0, 2.0, 3.0, 4.0, 5.0)
+    ]
     row = over_seeds(runs, expected=6)
     assert row["seeds"] == 5 and row["missing"] == 1 and row["energy_J_mean"] == 3.0
     assert row["energy_J_ci_lo"] < 3.0 < row["energy_J_ci_hi"] and row["energy_J_iqm"] == pytest.approx(3.0)

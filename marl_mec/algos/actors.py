@@ -32,20 +32,44 @@ class ActorGroup(nn.Module):
     :param population: P.
     """
 
-    def __init__(self, n_agents: int, obs_dim: int, act_dim: int, hidden: int, layers: int, shared: bool = True,
-                 indexed: bool = False, population: int = 1) -> None:  # fmt: skip
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        act_dim: int,
+        hidden: int,
+        layers: int,
+        shared: bool = True,
+        indexed: bool = False,
+        population: int = 1,
+    ) -> None:
         super().__init__()
-        self.n, self.obs_dim, self.act_dim, self.shared, self.population = n_agents, obs_dim, act_dim, shared, population
+        self.n, self.obs_dim, self.act_dim, self.shared, self.population = (
+            n_agents,
+            obs_dim,
+            act_dim,
+            shared,
+            population,
+        )
         self.with_index = shared and n_agents > 1 and not indexed
         width = obs_dim + (n_agents if self.with_index else 0)
-        self.net = EnsembleSquashedGaussianActor(population * (1 if shared else n_agents), width, act_dim, hidden, layers)
+        self.net = EnsembleSquashedGaussianActor(
+            population * (1 if shared else n_agents), width, act_dim, hidden, layers
+        )
 
-    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
-                generators: Sequence[torch.Generator] | None = None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+    def forward(
+        self,
+        obs: Tensor,
+        deterministic: bool = False,
+        with_log_prob: bool = True,
+        generators: Sequence[torch.Generator] | None = None,
+    ) -> tuple[Tensor, Tensor | None]:
         """``obs`` [P, batch, n, obs_dim] -> (actions [P, batch, n, act_dim] in [-1, 1], group log-prob [P, batch])."""
         P, B, n = obs.shape[0], obs.shape[1], self.n
         if self.shared:  # the one-hot agent index enters the first layer as its weight rows (no concatenation)
-            a, logp = self.net(obs.reshape(P, B * n, -1), deterministic, with_log_prob, generators, n if self.with_index else 0)
+            a, logp = self.net(
+                obs.reshape(P, B * n, -1), deterministic, with_log_prob, generators, n if self.with_index else 0
+            )
             return a.reshape(P, B, n, self.act_dim), None if logp is None else logp.reshape(P, B, n).sum(-1)
         x = obs.transpose(1, 2).reshape(P * n, B, self.obs_dim)  # member p's agents are rows p*n ... p*n + n - 1
         a, logp = self.net(x, deterministic, with_log_prob, generators)
@@ -66,11 +90,21 @@ class JointActor(nn.Module):
     def __init__(self, spec: dict[str, Any], population: int = 1) -> None:
         super().__init__()
         self.spec, self.population = spec, population
-        self.groups = nn.ModuleDict({
-            name: ActorGroup(g["n_agents"], g["obs_dim"], g["act_dim"], spec["hidden"], spec["layers"], g["shared"],
-                             g.get("indexed", False), population)
-            for name, g in spec["groups"].items()
-        })  # fmt: skip
+        self.groups = nn.ModuleDict(
+            {
+                name: ActorGroup(
+                    g["n_agents"],
+                    g["obs_dim"],
+                    g["act_dim"],
+                    spec["hidden"],
+                    spec["layers"],
+                    g["shared"],
+                    g.get("indexed", False),
+                    population,
+                )
+                for name, g in spec["groups"].items()
+            }
+        )
         order = np.concatenate([np.asarray(g["act_index"], dtype=np.int64).ravel() for g in spec["groups"].values()])
         if sorted(order.tolist()) != list(range(spec["act_dim"])):
             raise ValueError(f"actor spec: the groups' action indices do not cover 0..{spec['act_dim'] - 1} once each")
@@ -79,15 +113,22 @@ class JointActor(nn.Module):
         self.names = list(spec["groups"])
         self.act_dim = spec["act_dim"]
 
-    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
-                generators: Sequence[torch.Generator] | None = None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+    def forward(
+        self,
+        obs: Tensor,
+        deterministic: bool = False,
+        with_log_prob: bool = True,
+        generators: Sequence[torch.Generator] | None = None,
+    ) -> tuple[Tensor, Tensor | None]:
         """``obs`` [P, batch, obs_dim] -> (flat joint action [P, batch, act_dim] in [-1, 1], log-probs
         [P, batch, groups]); sampling noise of member p from ``generators[p]`` (``None``: the global generator)."""
         P, B = obs.shape[0], obs.shape[1]
         parts, logps = [], []
         for name, group in self.groups.items():
             g = self.spec["groups"][name]
-            o = obs[..., g["obs_offset"] : g["obs_offset"] + g["n_agents"] * g["obs_dim"]].reshape(P, B, g["n_agents"], g["obs_dim"])
+            o = obs[..., g["obs_offset"] : g["obs_offset"] + g["n_agents"] * g["obs_dim"]].reshape(
+                P, B, g["n_agents"], g["obs_dim"]
+            )
             a, logp = group(o, deterministic, with_log_prob, generators)
             parts.append(a.reshape(P, B, -1))
             logps.append(logp)
@@ -105,8 +146,14 @@ class JointActor(nn.Module):
 
 def single_agent_spec(obs_dim: int, act_dim: int, hidden: int, layers: int) -> dict[str, Any]:
     """One agent seeing the whole observation and acting the whole flat action (the paper's MDP)."""
-    group = {"n_agents": 1, "obs_dim": obs_dim, "act_dim": act_dim, "shared": True, "obs_offset": 0,
-             "act_index": [list(range(act_dim))]}  # fmt: skip
+    group = {
+        "n_agents": 1,
+        "obs_dim": obs_dim,
+        "act_dim": act_dim,
+        "shared": True,
+        "obs_offset": 0,
+        "act_index": [list(range(act_dim))],
+    }
     return {"groups": {"agent": group}, "obs_dim": obs_dim, "act_dim": act_dim, "hidden": hidden, "layers": layers}
 
 
@@ -125,7 +172,7 @@ def actor_from_export(saved: dict[str, Any]) -> JointActor:
         state = {f"groups.agent.net.{k}": v for k, v in state.items()}
     for name in spec["groups"]:  # a shared group's nn.Linear layers (<= 0.2) as the stacked actor's
         prefix = f"groups.{name}.net."
-        mine = {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+        mine = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
         if mine.get("mu.weight") is not None and mine["mu.weight"].dim() == 2:
             state = {k: v for k, v in state.items() if not k.startswith(prefix)}
             state |= {prefix + k: v for k, v in legacy_actor_state(mine).items()}

@@ -51,8 +51,9 @@ class Reporter(Protocol):
 
     def episodes(self, returns: list[float], totals: list[dict[str, float]], step: int) -> None: ...
 
-    def evaluate(self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int,
-                 wall_s: float) -> dict[str, float]: ...  # fmt: skip
+    def evaluate(
+        self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int, wall_s: float
+    ) -> dict[str, float]: ...
 
     def export(self, policy_file: dict[str, Any]) -> None: ...
 

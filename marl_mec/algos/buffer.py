@@ -34,8 +34,9 @@ class ReplayBuffer:
 
     FIELDS = ("obs", "act", "rew", "next_obs", "terminated")
 
-    def __init__(self, obs_dim: int, act_dim: int, capacity: int, device: torch.device | str = "cpu",
-                 population: int = 1) -> None:  # fmt: skip
+    def __init__(
+        self, obs_dim: int, act_dim: int, capacity: int, device: torch.device | str = "cpu", population: int = 1
+    ) -> None:
         self.capacity, self.device, self.population = capacity, torch.device(device), population
         P = population
         self.obs = torch.zeros(P, capacity, obs_dim, device=self.device)
@@ -47,8 +48,9 @@ class ReplayBuffer:
         self.ptr = 0
         self.size = 0
 
-    def add_batch(self, obs: np.ndarray, act: np.ndarray, rew: np.ndarray, next_obs: np.ndarray,
-                  terminated: np.ndarray) -> None:  # fmt: skip
+    def add_batch(
+        self, obs: np.ndarray, act: np.ndarray, rew: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray
+    ) -> None:
         """Add B transitions per member (arrays [P, B, ...]) in one copy per field."""
         n = rew.shape[1]
         idx = (self.ptr + torch.arange(n)) % self.capacity
@@ -80,8 +82,10 @@ class ReplayBuffer:
         theirs = (state["capacity"], tuple(state["obs"].shape[::2]), tuple(state["act"].shape[::2]))
         mine = (self.capacity, (self.population, self.obs.shape[2]), (self.population, self.act.shape[2]))
         if theirs != mine or state["obs"].dim() != 3:
-            raise ValueError(f"replay buffer: checkpoint holds capacity, (members, obs), (members, act) {theirs}; "
-                             f"this run has {mine}")  # fmt: skip
+            raise ValueError(
+                f"replay buffer: checkpoint holds capacity, (members, obs), (members, act) {theirs}; "
+                f"this run has {mine}"
+            )
         n = state["size"]
         for name in self.FIELDS:
             getattr(self, name)[:, :n] = state[name].to(self.device)

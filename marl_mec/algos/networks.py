@@ -76,7 +76,9 @@ class EnsembleCritic(nn.Module):
         super().__init__()
         self.members, self.population = members, population
         dims = [obs_dim + act_dim] + [hidden] * layers + [1]
-        self.layers = nn.ModuleList(EnsembleLinear(population * members, i, o) for i, o in zip(dims[:-1], dims[1:], strict=True))
+        self.layers = nn.ModuleList(
+            EnsembleLinear(population * members, i, o) for i, o in zip(dims[:-1], dims[1:], strict=True)
+        )
         self.register_buffer("offsets", torch.arange(population) * members, persistent=False)
 
     def forward(self, obs: Tensor, act: Tensor, idx: Tensor | None = None) -> Tensor:
@@ -114,7 +116,9 @@ class SquashedGaussianActor(nn.Module):
         self.mu = nn.Linear(trunk_out, act_dim)
         self.log_std = nn.Linear(trunk_out, act_dim)
 
-    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True) -> tuple[Tensor, Tensor | None]:
+    def forward(
+        self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True
+    ) -> tuple[Tensor, Tensor | None]:
         """(action in [-1, 1], log pi(action|obs) or None)."""
         h = self.trunk_act(self.trunk(obs))
         return squash(self.mu(h), None if deterministic else self.log_std(h), deterministic, with_log_prob)
@@ -132,9 +136,12 @@ def member_noise(shape: torch.Size, generators: Sequence[torch.Generator] | None
 
 
 def squash(
-    mu: Tensor, log_std: Tensor | None, deterministic: bool, with_log_prob: bool,
+    mu: Tensor,
+    log_std: Tensor | None,
+    deterministic: bool,
+    with_log_prob: bool,
     generators: Sequence[torch.Generator] | None = None,
-) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+) -> tuple[Tensor, Tensor | None]:
     """tanh(mu) or a tanh-squashed Gaussian sample with its log-density (summed over the last axis); ``log_std``:
     the log-std head's output before its clamp (unused, and may be None, when ``deterministic``)."""
     if deterministic:
@@ -173,8 +180,14 @@ class EnsembleSquashedGaussianActor(nn.Module):
         self.mu = EnsembleLinear(members, trunk_out, act_dim)
         self.log_std = EnsembleLinear(members, trunk_out, act_dim)
 
-    def forward(self, obs: Tensor, deterministic: bool = False, with_log_prob: bool = True,
-                generators: Sequence[torch.Generator] | None = None, agents: int = 0) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+    def forward(
+        self,
+        obs: Tensor,
+        deterministic: bool = False,
+        with_log_prob: bool = True,
+        generators: Sequence[torch.Generator] | None = None,
+        agents: int = 0,
+    ) -> tuple[Tensor, Tensor | None]:
         """``obs`` [members, batch, obs_dim] -> (actions [members, batch, act_dim], log-probs [members, batch]);
         ``generators``: one per population member, each drawing the noise of its ``members / P`` actors.
 
@@ -195,7 +208,10 @@ class EnsembleSquashedGaussianActor(nn.Module):
         # eager runs stay bit-exact across versions)
         joined = None
         if not deterministic and torch.compiler.is_compiling():
-            joined = (torch.cat([self.mu.weight, self.log_std.weight], -1), torch.cat([self.mu.bias, self.log_std.bias], -1))
+            joined = (
+                torch.cat([self.mu.weight, self.log_std.weight], -1),
+                torch.cat([self.mu.bias, self.log_std.bias], -1),
+            )
         if torch.is_grad_enabled() or rows >= total or obs.device.type != "cpu":  # (the blocks are for a CPU's caches)
             mu, log_std = self._heads(obs, deterministic, agents, joined)
         else:
@@ -208,8 +224,9 @@ class EnsembleSquashedGaussianActor(nn.Module):
         """Rows per block of a gradient-free forward of these actors (``kernels.block_rows`` at their width)."""
         return block_rows(members, self.mu.weight.shape[1], agents, total, itemsize)
 
-    def _heads(self, obs: Tensor, deterministic: bool, agents: int,
-               joined: tuple[Tensor, Tensor] | None) -> tuple[Tensor, Tensor | None]:  # fmt: skip
+    def _heads(
+        self, obs: Tensor, deterministic: bool, agents: int, joined: tuple[Tensor, Tensor] | None
+    ) -> tuple[Tensor, Tensor | None]:
         """The trunk and the mean and log-std heads (the latter None when ``deterministic``); ``joined``: both
         heads' weights and biases side by side, for one product (compiled)."""
         h = obs
@@ -266,5 +283,7 @@ def legacy_actor_state(state: dict[str, Tensor]) -> dict[str, Tensor]:
         parts = head.split(".")
         if parts[0] == "trunk":
             parts[1] = str(int(parts[1]) // 2)
-        out[".".join([*parts, name])] = v.t().unsqueeze(0).contiguous() if name == "weight" else v[None, None, :].clone()
+        out[".".join([*parts, name])] = (
+            v.t().unsqueeze(0).contiguous() if name == "weight" else v[None, None, :].clone()
+        )
     return out

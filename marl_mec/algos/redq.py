@@ -56,9 +56,16 @@ class REDQ:
     :param critic_obs_dim: the critic sees ``obs[..., :critic_obs_dim]`` (the state); default: all of it.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, cfg: RedqConfig, device: torch.device | str = "cpu",
-                 seed: int | Sequence[int] = 0, actor_spec: dict[str, Any] | None = None,
-                 critic_obs_dim: int | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        cfg: RedqConfig,
+        device: torch.device | str = "cpu",
+        seed: int | Sequence[int] = 0,
+        actor_spec: dict[str, Any] | None = None,
+        critic_obs_dim: int | None = None,
+    ) -> None:
         if cfg.num_target_min > cfg.num_critics:
             raise ValueError(f"num_target_min: {cfg.num_target_min} must be <= num_critics ({cfg.num_critics})")
         self.cfg, self.device = cfg, torch.device(device)
@@ -118,14 +125,17 @@ class REDQ:
         X, Y = self.cfg.num_critics, self.cfg.num_target_min
         return torch.stack([torch.randperm(X, generator=g, device=self.device)[:Y] for g in self.generators])
 
-    def critic_target_value(self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None,
-                            subsets: Tensor | None = None) -> Tensor:  # fmt: skip
+    def critic_target_value(
+        self, batch: Batch, next_action: tuple[Tensor, Tensor] | None = None, subsets: Tensor | None = None
+    ) -> Tensor:
         """y = r + gamma (1 - terminated) (min over a random Y-subset of target critics - sum_g alpha_g log pi_g),
         [P, batch], with the next actions (and their log-probabilities per group) drawn from every group's current
         actor at s', or given as ``next_action`` when drawn already, and each member's subset drawn here or given
         as ``subsets`` [P, Y]."""
         with torch.no_grad():
-            next_a, next_logp = next_action if next_action is not None else self.actor(batch.next_obs, generators=self.generators)
+            next_a, next_logp = (
+                next_action if next_action is not None else self.actor(batch.next_obs, generators=self.generators)
+            )
             subsets = self.target_subsets() if subsets is None else subsets
             q_next = self.critic_target(self.critic_obs(batch.next_obs), next_a, subsets).min(dim=1).values
             entropy = (self.alpha[:, None, :] * next_logp).sum(-1)
@@ -244,12 +254,17 @@ class REDQ:
     # ------------------------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict[str, Any]:
         return {
-            "seeds": list(self.seeds), "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-            "critic_target": self.critic_target.state_dict(), "log_alpha": self.log_alpha.detach().clone(),
-            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "alpha_opt": self.alpha_opt.state_dict(), "generators": [g.get_state() for g in self.generators],
+            "seeds": list(self.seeds),
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+            "generators": [g.get_state() for g in self.generators],
             "updates": self.updates,
-        }  # fmt: skip
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if list(state["seeds"]) != self.seeds:

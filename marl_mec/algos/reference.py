@@ -48,10 +48,13 @@ class ReferencePolicy:
 
     def __init__(self, scenario: ScenarioConfig, cfg: ReferenceConfig | None = None) -> None:
         if scenario.num_uavs != 1:
-            raise ConfigError(f"scenario.num_uavs: {scenario.num_uavs}; the reference plans for one UAV (allowed [1, 1])")
+            raise ConfigError(
+                f"scenario.num_uavs: {scenario.num_uavs}; the reference plans for one UAV (allowed [1, 1])"
+            )
         if scenario.randomize_layout:
-            raise ConfigError("scenario.randomize_layout: the reference plans for the scenario's fixed layout "
-                              "(allowed: false)")  # fmt: skip
+            raise ConfigError(
+                "scenario.randomize_layout: the reference plans for the scenario's fixed layout (allowed: false)"
+            )
         self.cfg = cfg or ReferenceConfig()
         self.scenario = c = scenario
         self.core = core = MecCore(scenario)
@@ -79,8 +82,9 @@ class ReferencePolicy:
         r = self.core.link_rates(gain, dist)[..., 0]  # (P, K+1)
         return r[:, : self.K], r[:, self.K :]
 
-    def costs(self, bits: Array, density: Array, rate_up: Array, rate_relay: Array,
-              cpu_hz: Array) -> tuple[model.TaskCosts, Array]:  # fmt: skip
+    def costs(
+        self, bits: Array, density: Array, rate_up: Array, rate_relay: Array, cpu_hz: Array
+    ) -> tuple[model.TaskCosts, Array]:
         """(the model's costs, the balancing relay share) on the gamma grid (last axis); the task and rates broadcast
         as (..., K, 1), the CPU as (..., K, F) or (..., 1, 1)."""
         c = self.scenario
@@ -91,11 +95,21 @@ class ReferencePolicy:
         with np.errstate(invalid="ignore"):
             alpha = np.where(np.isinf(t_uav_all), 1.0, t_uav_all / (t_uav_all + b))
         return model.task_costs(
-            task_bits=bits, task_density=density, gamma=g, alpha=alpha, uav_cpu_hz=cpu_hz, rate_up=rate_up,
-            rate_relay=rate_relay, eps=c.compression_eps, user_cpu_hz=c.user_cpu_hz, bs_cpu_hz=c.bs_cpu_hz,
-            kappa_user=c.kappa_user, kappa_uav=c.kappa_uav, user_tx_power_w=c.user_tx_power_w,
+            task_bits=bits,
+            task_density=density,
+            gamma=g,
+            alpha=alpha,
+            uav_cpu_hz=cpu_hz,
+            rate_up=rate_up,
+            rate_relay=rate_relay,
+            eps=c.compression_eps,
+            user_cpu_hz=c.user_cpu_hz,
+            bs_cpu_hz=c.bs_cpu_hz,
+            kappa_user=c.kappa_user,
+            kappa_uav=c.kappa_uav,
+            user_tx_power_w=c.user_tx_power_w,
             uav_tx_power_w=c.uav_tx_power_w,
-        ), alpha  # fmt: skip
+        ), alpha
 
     def score(self, costs: model.TaskCosts) -> Array:
         """Per choice: the user energy where the deadline holds, else INFEASIBLE_J + the delay."""
@@ -108,8 +122,9 @@ class ReferencePolicy:
         S, F_max = self.cfg.cpu_units, self.scenario.uav_cpu_hz
         up, relay = self.rates(position[None])
         cpu = (self.units * (F_max / S))[None, :, None]  # (1, S+1, 1)
-        costs, alpha = self.costs(bits[:, None, None], density[:, None, None], up[0][:, None, None],
-                                  relay[0][:, None, None], cpu)  # fmt: skip
+        costs, alpha = self.costs(
+            bits[:, None, None], density[:, None, None], up[0][:, None, None], relay[0][:, None, None], cpu
+        )
         score = self.score(costs)  # (K, S+1, G)
         best_g = score.argmin(-1)  # (K, S+1)
         value = np.take_along_axis(score, best_g[..., None], -1)[..., 0]  # V_k(s), non-increasing in s
@@ -122,8 +137,15 @@ class ReferencePolicy:
         applied = F_max * (units / total if total else np.full(self.K, 1.0 / self.K))
         costs, alpha = self.costs(bits[:, None], density[:, None], up[0][:, None], relay[0][:, None], applied[:, None])
         pick = lambda a: np.broadcast_to(a, costs.delay.shape)[k, g]  # noqa: E731
-        return {"gamma": self.gammas[g], "alpha": pick(alpha), "units": units, "cpu_hz": applied,
-                "energy": pick(costs.user_energy), "delay": pick(costs.delay), "score": value[k, units]}  # fmt: skip
+        return {
+            "gamma": self.gammas[g],
+            "alpha": pick(alpha),
+            "units": units,
+            "cpu_hz": applied,
+            "energy": pick(costs.user_energy),
+            "delay": pick(costs.delay),
+            "score": value[k, units],
+        }
 
     def plan_move(self, position: Array) -> Array:
         """The displacement (3,) whose next planned position is cheapest for mean tasks and an equal CPU split."""
@@ -132,8 +154,9 @@ class ReferencePolicy:
         nxt = np.clip(position + self.moves, core.box_lo, core.box_hi)
         up, relay = self.rates(nxt)  # (P, K), (P, 1)
         cpu = np.full((1, 1, 1), c.uav_cpu_hz / self.K)
-        costs, _ = self.costs(self.mean_bits[None, :, None], self.mean_density[None, :, None], up[..., None],
-                           relay[..., None], cpu)  # (P, K, G)  # fmt: skip
+        costs, _ = self.costs(
+            self.mean_bits[None, :, None], self.mean_density[None, :, None], up[..., None], relay[..., None], cpu
+        )  # (P, K, G)
         total = self.score(costs).min(-1).sum(-1)  # (P,)
         # Ties (a plateau): the shortest move, so the UAV hovers rather than wanders.
         best = np.flatnonzero(total <= total.min() * (1.0 + 1e-12))
@@ -190,8 +213,12 @@ def reference_policy_file(scenario: ScenarioConfig, cfg: ReferenceConfig) -> dic
     """``actor.pt`` of a reference run: plain data (the grid sizes), no weights; the scenario comes from the env."""
     from dataclasses import asdict
 
-    return {"kind": "reference", "reference": asdict(cfg), "obs_dim": MecCore(scenario).state_dim,
-            "act_dim": 3 * scenario.num_users + 3}  # fmt: skip
+    return {
+        "kind": "reference",
+        "reference": asdict(cfg),
+        "obs_dim": MecCore(scenario).state_dim,
+        "act_dim": 3 * scenario.num_users + 3,
+    }
 
 
 def run_reference(cfg: Any, open_reporter: Callable[[], Reporter], make_env: Callable[[], Any]) -> dict[str, Any]:
@@ -202,7 +229,9 @@ def run_reference(cfg: Any, open_reporter: Callable[[], Reporter], make_env: Cal
     import torch
 
     if cfg.run.env != "marl_mec":
-        raise ConfigError(f"run.env: {cfg.run.env!r}; the reference plans on the marl_mec model only (allowed: marl_mec)")
+        raise ConfigError(
+            f"run.env: {cfg.run.env!r}; the reference plans on the marl_mec model only (allowed: marl_mec)"
+        )
     policy = ReferencePolicy(cfg.scenario, cfg.run.reference)
     rows: list[dict[str, float]] = []
     t0 = time.perf_counter()
@@ -212,8 +241,16 @@ def run_reference(cfg: Any, open_reporter: Callable[[], Reporter], make_env: Cal
     finally:
         rec.close()
     rec.export(reference_policy_file(cfg.scenario, cfg.run.reference))
-    return rec.summary({"steps": 0, "train_episodes": 0, "wall_s": time.perf_counter() - t0,
-                        "threads": torch.get_num_threads(), "device": "cpu"}, rows)  # fmt: skip
+    return rec.summary(
+        {
+            "steps": 0,
+            "train_episodes": 0,
+            "wall_s": time.perf_counter() - t0,
+            "threads": torch.get_num_threads(),
+            "device": "cpu",
+        },
+        rows,
+    )
 
 
 def reference_from_export(saved: dict[str, Any], env: Any) -> ReferencePolicy:

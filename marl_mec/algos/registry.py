@@ -62,10 +62,13 @@ def ma_actor_spec(layout: dict[str, Any], hidden: int, layers: int, share_user_a
     return {"groups": groups, "obs_dim": obs_dim, "act_dim": act_dim, "hidden": hidden, "layers": layers}
 
 
-def _build_ma_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seeds: list[int], layout: Any) -> Learner:
+def _build_ma_redq(
+    obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seeds: list[int], layout: Any
+) -> Learner:
     if layout is None:
-        raise ConfigError("run.env: ma-redq needs the marl_mec env (allowed: marl_mec); it learns from every agent's "
-                          "own observation")  # fmt: skip
+        raise ConfigError(
+            "run.env: ma-redq needs the marl_mec env (allowed: marl_mec); it learns from every agent's own observation"
+        )
     spec = ma_actor_spec(layout, cfg.hidden_sizes, cfg.num_hidden_layers, cfg.share_user_actor)
     return REDQ(obs_dim, act_dim, cfg, device, seed=seeds, actor_spec=spec, critic_obs_dim=layout["state_dim"])
 
@@ -86,15 +89,47 @@ ALGOS: dict[str, AlgoSpec] = {
     a.name: a
     for a in (
         AlgoSpec("redq", "redq", "state", "off_policy", _build_redq, None, "REDQ on the paper's single-agent MDP"),
-        AlgoSpec("ma-redq", "ma_redq", "agents", "off_policy", _build_ma_redq, None,
-                 "multi-agent REDQ: UAV and user actors, one centralised critic ensemble on (state, joint action)"),
-        AlgoSpec("ippo", "ippo", "agents", "sb3", None, _run_sb3, "SB3 PPO, one policy shared by every agent (SuperSuit)"),
-        AlgoSpec("ppo", "ppo", "state", "sb3", None, _run_sb3, "SB3 PPO on the paper's single-agent MDP (batched-core VecEnv)"),
-        AlgoSpec("a2c", "a2c", "state", "sb3", None, _run_sb3, "SB3 A2C on the paper's single-agent MDP (batched-core VecEnv)"),
-        AlgoSpec("reference", "reference", "state", "planner", None, _run_reference,
-                 "no learning: per-slot optimisation of compression, relay and CPU split, greedy robust flight"),
+        AlgoSpec(
+            "ma-redq",
+            "ma_redq",
+            "agents",
+            "off_policy",
+            _build_ma_redq,
+            None,
+            "multi-agent REDQ: UAV and user actors, one centralised critic ensemble on (state, joint action)",
+        ),
+        AlgoSpec(
+            "ippo", "ippo", "agents", "sb3", None, _run_sb3, "SB3 PPO, one policy shared by every agent (SuperSuit)"
+        ),
+        AlgoSpec(
+            "ppo",
+            "ppo",
+            "state",
+            "sb3",
+            None,
+            _run_sb3,
+            "SB3 PPO on the paper's single-agent MDP (batched-core VecEnv)",
+        ),
+        AlgoSpec(
+            "a2c",
+            "a2c",
+            "state",
+            "sb3",
+            None,
+            _run_sb3,
+            "SB3 A2C on the paper's single-agent MDP (batched-core VecEnv)",
+        ),
+        AlgoSpec(
+            "reference",
+            "reference",
+            "state",
+            "planner",
+            None,
+            _run_reference,
+            "no learning: per-slot optimisation of compression, relay and CPU split, greedy robust flight",
+        ),
     )
-}  # fmt: skip
+}
 
 
 # ------------------------------------------------------------------------------------------ policy files
@@ -116,8 +151,10 @@ def _rebuild_actor(saved: dict[str, Any], env: gym.Env) -> Policy:
     from marl_mec.algos.actors import actor_from_export
 
     if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
-        raise ValueError(f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the actor was "
-                         f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)")  # fmt: skip
+        raise ValueError(
+            f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the actor was "
+            f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)"
+        )
     return ActorPolicy(actor_from_export(saved), env.action_space)
 
 

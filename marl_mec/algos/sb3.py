@@ -61,8 +61,11 @@ class CoreVecEnv(VecEnv):  # type: ignore[misc]
         if done.any():
             totals = infos["episode_totals"]
             for b in np.flatnonzero(done):
-                out[b] = {"terminal_observation": obs[b], "TimeLimit.truncated": bool(truncated[b]),
-                          "episode_totals": {k: float(v[b]) for k, v in totals.items()}}  # fmt: skip
+                out[b] = {
+                    "terminal_observation": obs[b],
+                    "TimeLimit.truncated": bool(truncated[b]),
+                    "episode_totals": {k: float(v[b]) for k, v in totals.items()},
+                }
             obs, _ = self.env.reset()
         return obs, reward.astype(np.float32), done, out
 
@@ -103,15 +106,22 @@ class StatePolicy:
 def sb3_policy_from_export(saved: dict[str, Any], env: Any) -> StatePolicy:
     """Rebuild a ``ppo``/``a2c`` policy from ``actor.pt`` (weights-only: state dict and sizes) for ``env``."""
     if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
-        raise ValueError(f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the policy was "
-                         f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)")  # fmt: skip
+        raise ValueError(
+            f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the policy was "
+            f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)"
+        )
     return StatePolicy(_rebuild_policy(saved, saved["obs_dim"], saved["act_dim"]))
 
 
 def _rebuild_policy(saved: dict[str, Any], obs_dim: int, act_dim: int) -> Any:
     from stable_baselines3.common.policies import ActorCriticPolicy
 
-    policy = ActorCriticPolicy(observation_box(obs_dim), action_box((act_dim,)), lambda _: 0.0, **_policy_kwargs(saved["hidden"], saved["layers"]))
+    policy = ActorCriticPolicy(
+        observation_box(obs_dim),
+        action_box((act_dim,)),
+        lambda _: 0.0,
+        **_policy_kwargs(saved["hidden"], saved["layers"]),
+    )
     policy.load_state_dict(saved["actor"])
     policy.set_training_mode(False)
     return policy
@@ -124,7 +134,9 @@ def ippo_vec_env(cfg: Config, copies: int) -> tuple[Any, Any]:
     from marl_mec.envs import MecParallelEnv
 
     par = ss.agent_indicator_v0(ss.pad_action_space_v0(ss.pad_observations_v0(MecParallelEnv(cfg.scenario))))
-    sb3_vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par), copies, num_cpus=0, base_class="stable_baselines3")
+    sb3_vec = ss.concat_vec_envs_v1(
+        ss.pettingzoo_env_to_vec_env_v1(par), copies, num_cpus=0, base_class="stable_baselines3"
+    )
     return sb3_vec, sb3_vec.venv
 
 
@@ -196,8 +208,10 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
     algo = run.algo
     hp = getattr(run, algo)
     if run.num_envs != 1:
-        raise ConfigError(f"run.num_envs: {run.num_envs}; {algo} collects {algo}.copies scenarios in its own vector "
-                          f"env, so leave run.num_envs at 1 (allowed [1, 1]) and set {algo}.copies")  # fmt: skip
+        raise ConfigError(
+            f"run.num_envs: {run.num_envs}; {algo} collects {algo}.copies scenarios in its own vector "
+            f"env, so leave run.num_envs at 1 (allowed [1, 1]) and set {algo}.copies"
+        )
     if run.env != "marl_mec":
         raise ConfigError(f"run.env: {run.env!r}; {algo} trains on the marl_mec env only (allowed: marl_mec)")
     if run.threads:
@@ -233,8 +247,11 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
             ended = [c for c in range(hp.copies) if "episode_totals" in infos[c * stride]]
             if ended:
                 state["episodes"] += len(ended)
-                rec.episodes([float(state["returns"][c]) for c in ended],
-                             [infos[c * stride]["episode_totals"] for c in ended], step)  # fmt: skip
+                rec.episodes(
+                    [float(state["returns"][c]) for c in ended],
+                    [infos[c * stride]["episode_totals"] for c in ended],
+                    step,
+                )
                 state["returns"][ended] = 0.0
             done = step >= run.total_steps
             if step >= state["next_eval"] or done:
@@ -252,9 +269,16 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
             self.model.policy.set_training_mode(False)
             rec.evaluate(as_policy(self.model.policy), make_env, rows, step, time.perf_counter() - t0)
 
-    common = dict(learning_rate=hp.learning_rate, n_steps=hp.n_steps, gamma=hp.discount, gae_lambda=hp.gae_lambda,
-                  ent_coef=hp.ent_coef, policy_kwargs=_policy_kwargs(hp.hidden_sizes, hp.num_hidden_layers),
-                  device=device, verbose=0)  # fmt: skip
+    common = dict(
+        learning_rate=hp.learning_rate,
+        n_steps=hp.n_steps,
+        gamma=hp.discount,
+        gae_lambda=hp.gae_lambda,
+        ent_coef=hp.ent_coef,
+        policy_kwargs=_policy_kwargs(hp.hidden_sizes, hp.num_hidden_layers),
+        device=device,
+        verbose=0,
+    )
     try:
         # SB3's seed= (and set_random_seed on the model) fails on SuperSuit's vector env: seed the RNGs and the
         # envs' reset instead (the same for every SB3 learner here).
@@ -266,8 +290,9 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
         if algo == "a2c":
             model = A2C("MlpPolicy", vec, **common)
         else:
-            model = PPO("MlpPolicy", vec, batch_size=hp.batch_size, n_epochs=hp.n_epochs, clip_range=hp.clip_range,
-                        **common)  # fmt: skip
+            model = PPO(
+                "MlpPolicy", vec, batch_size=hp.batch_size, n_epochs=hp.n_epochs, clip_range=hp.clip_range, **common
+            )
         report = Report()
         model.learn(total_timesteps=run.total_steps * stride, callback=report, log_interval=None)
     finally:
@@ -277,13 +302,35 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
     obs_width, act_width = int(model.observation_space.shape[0]), int(model.action_space.shape[0])
     sizes = {"hidden": hp.hidden_sizes, "layers": hp.num_hidden_layers}
     if algo == "ippo":
-        rec.export({"actor": model.policy.state_dict(), "obs_width": obs_width, "act_width": act_width, **sizes,
-                    "kind": "sb3_shared_agents"})  # fmt: skip
+        rec.export(
+            {
+                "actor": model.policy.state_dict(),
+                "obs_width": obs_width,
+                "act_width": act_width,
+                **sizes,
+                "kind": "sb3_shared_agents",
+            }
+        )
     else:
-        rec.export({"actor": model.policy.state_dict(), "obs_dim": obs_width, "act_dim": act_width, **sizes,
-                    "kind": "sb3_single_agent", "algo": algo})  # fmt: skip
-    return rec.summary({
-        "steps": report.env_steps(), "agent_steps": model.num_timesteps, "train_episodes": state["episodes"],
-        "wall_s": time.perf_counter() - t0, "threads": torch.get_num_threads(), "device": str(device),
-        "actor_checksum": params_checksum(model.policy),
-    }, rows)  # fmt: skip
+        rec.export(
+            {
+                "actor": model.policy.state_dict(),
+                "obs_dim": obs_width,
+                "act_dim": act_width,
+                **sizes,
+                "kind": "sb3_single_agent",
+                "algo": algo,
+            }
+        )
+    return rec.summary(
+        {
+            "steps": report.env_steps(),
+            "agent_steps": model.num_timesteps,
+            "train_episodes": state["episodes"],
+            "wall_s": time.perf_counter() - t0,
+            "threads": torch.get_num_threads(),
+            "device": str(device),
+            "actor_checksum": params_checksum(model.policy),
+        },
+        rows,
+    )

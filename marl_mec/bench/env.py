@@ -10,8 +10,9 @@ import numpy as np
 from marl_mec.envs import MecEnv, MecParallelEnv, MecVectorEnv
 
 
-def bench_env(num_users: int = 15, batch: int = 1024, repeats: int = 5, steps: int = 5000,
-              num_uavs: int = 1) -> dict[str, float | int]:  # fmt: skip
+def bench_env(
+    num_users: int = 15, batch: int = 1024, repeats: int = 5, steps: int = 5000, num_uavs: int = 1
+) -> dict[str, float | int]:
     """Steps/s of the single-agent, parallel and vector envs under uniform random actions (actions drawn
     beforehand, so that only the environment is timed); the three are interleaved within each repeat."""
     rng = np.random.default_rng(0)

@@ -45,8 +45,13 @@ def paper_learner(kind: str, population: int, mode: str, num_users: int, device:
         learner = REDQ(obs_dim, act_dim, cfg, dev, seed=seeds, actor_spec=spec, critic_obs_dim=layout["state_dim"])
     rng, n = np.random.default_rng(0), 5000
     buffer = ReplayBuffer(obs_dim, act_dim, cfg.buffer_size, dev, population=population)
-    buffer.add_batch(rng.random((population, n, obs_dim)), rng.uniform(-1, 1, (population, n, act_dim)),
-                     -rng.random((population, n)), rng.random((population, n, obs_dim)), np.zeros((population, n)))  # fmt: skip
+    buffer.add_batch(
+        rng.random((population, n, obs_dim)),
+        rng.uniform(-1, 1, (population, n, act_dim)),
+        -rng.random((population, n)),
+        rng.random((population, n, obs_dim)),
+        np.zeros((population, n)),
+    )
     return learner, buffer
 
 

@@ -27,7 +27,14 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     wanted = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile", "avx512_vnni")
-    return {"cpu": model, "flags": [f for f in wanted if f in cpu_flags()], "cores": os.cpu_count(),
-            "torch": torch.__version__, "numpy": np.__version__, "python": platform.python_version(),
-            "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"), "last_level_cache_bytes": last_level_cache_bytes(),
-            "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None}  # fmt: skip
+    return {
+        "cpu": model,
+        "flags": [f for f in wanted if f in cpu_flags()],
+        "cores": os.cpu_count(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
+        "last_level_cache_bytes": last_level_cache_bytes(),
+        "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+    }

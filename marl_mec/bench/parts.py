@@ -28,8 +28,15 @@ def _plain_products() -> contextlib.AbstractContextManager[object]:
     return mock.patch.object(kernels, "NARROW", 0)
 
 
-def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,), populations: Sequence[int] = (1, 8),
-                device: str = "cpu", num_users: int = 15, modes: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
+def bench_parts(
+    repeats: int = 3,
+    calls: int = 3,
+    threads: Sequence[int] = (1,),
+    populations: Sequence[int] = (1, 8),
+    device: str = "cpu",
+    num_users: int = 15,
+    modes: Sequence[str] | None = None,
+) -> dict[str, Any]:
     """Where one step's time goes, REDQ beside MA-REDQ, at the paper's sizes: milliseconds per step of a population
     of P, medians of interleaved repeats of ``calls`` calls each, in one process. The parts are the learner's own
     methods, in the order ``REDQ.update`` calls them:
@@ -52,18 +59,26 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
 
     flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
     modes = tuple(modes or (resolve_precision("auto", torch.device(device)),))
-    learners = {(kind, mode, P): paper_learner(kind, P, mode, num_users, device)
-                for kind in ("redq", "ma-redq") for mode in modes for P in populations}  # fmt: skip
+    learners = {
+        (kind, mode, P): paper_learner(kind, P, mode, num_users, device)
+        for kind in ("redq", "ma-redq")
+        for mode in modes
+        for P in populations
+    }
 
     def parts(learner: Any, buffer: Any, mode: str) -> dict[str, Callable[[], object]]:
         draws = learner.sample_draws(buffer)
         nxt = learner._next_action(draws.next_obs)
         last = learner.critic_updates(draws, nxt)[1]
         fns: dict[str, Callable[[], object]] = {
-            "gather": lambda: learner.sample_draws(buffer), "draw": lambda: learner._next_action(draws.next_obs),
-            "critics": lambda: learner.critic_updates(draws, nxt), "actor": lambda: learner.actor_alpha_update(last),
-            "step": lambda: learner.update(buffer)}  # fmt: skip
+            "gather": lambda: learner.sample_draws(buffer),
+            "draw": lambda: learner._next_action(draws.next_obs),
+            "critics": lambda: learner.critic_updates(draws, nxt),
+            "actor": lambda: learner.actor_alpha_update(last),
+            "step": lambda: learner.update(buffer),
+        }
         if device == "cpu" and not split_mode(mode)[1]:
+
             def one_pass() -> object:
                 with _one_pass_draws():
                     return learner._next_action(draws.next_obs)
@@ -87,25 +102,86 @@ def bench_parts(repeats: int = 3, calls: int = 3, threads: Sequence[int] = (1,),
                     raw.setdefault((kind, mode, th, P, part), []).append(1000.0 / calls_per_s(fn, calls, device))
     if flush:
         torch.set_flush_denormal(False)
-    ms = {kind: {mode: {str(th): {str(P): {part: float(statistics.median(raw[kind, mode, th, P, part]))
-                                          for part in timed[kind, mode, P]} for P in populations} for th in threads}
-                 for mode in modes} for kind in ("redq", "ma-redq")}  # fmt: skip
-    extra = {mode: {th: {P: {part: v - ms["redq"][mode][th][P][part] for part, v in row.items() if part in PARTS}
-                         for P, row in rows.items()} for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
-    ratio = {mode: {th: {P: row["step"] / ms["redq"][mode][th][P]["step"] for P, row in rows.items()}
-                    for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
+    ms = {
+        kind: {
+            mode: {
+                str(th): {
+                    str(P): {
+                        part: float(statistics.median(raw[kind, mode, th, P, part])) for part in timed[kind, mode, P]
+                    }
+                    for P in populations
+                }
+                for th in threads
+            }
+            for mode in modes
+        }
+        for kind in ("redq", "ma-redq")
+    }
+    extra = {
+        mode: {
+            th: {
+                P: {part: v - ms["redq"][mode][th][P][part] for part, v in row.items() if part in PARTS}
+                for P, row in rows.items()
+            }
+            for th, rows in ms["ma-redq"][mode].items()
+        }
+        for mode in modes
+    }
+    ratio = {
+        mode: {
+            th: {P: row["step"] / ms["redq"][mode][th][P]["step"] for P, row in rows.items()}
+            for th, rows in ms["ma-redq"][mode].items()
+        }
+        for mode in modes
+    }
     # the narrow layers' route (``kernels.affine``) against every product through ``baddbmm``, in the same process
-    plain = {kind: {mode: {th: {P: row["step_plain_products"] / row["step"] for P, row in rows.items() if "step_plain_products" in row}
-                           for th, rows in by_mode.items()} for mode, by_mode in by_kind.items()} for kind, by_kind in ms.items()}  # fmt: skip
-    ma_plain = {mode: {th: {P: row["step_plain_products"] / ms["redq"][mode][th][P]["step_plain_products"]
-                            for P, row in rows.items() if "step_plain_products" in row}
-                       for th, rows in ms["ma-redq"][mode].items()} for mode in modes}  # fmt: skip
+    plain = {
+        kind: {
+            mode: {
+                th: {
+                    P: row["step_plain_products"] / row["step"]
+                    for P, row in rows.items()
+                    if "step_plain_products" in row
+                }
+                for th, rows in by_mode.items()
+            }
+            for mode, by_mode in by_kind.items()
+        }
+        for kind, by_kind in ms.items()
+    }
+    ma_plain = {
+        mode: {
+            th: {
+                P: row["step_plain_products"] / ms["redq"][mode][th][P]["step_plain_products"]
+                for P, row in rows.items()
+                if "step_plain_products" in row
+            }
+            for th, rows in ms["ma-redq"][mode].items()
+        }
+        for mode in modes
+    }
     solo = learners[("redq", modes[0], populations[0])][0]
     ma = learners[("ma-redq", modes[0], populations[0])][0]
-    return {"machine": machine(), "device": device, "repeats": repeats, "calls": calls, "threads": list(threads),
-            "populations": list(populations),
-            "sizes": {"utd": solo.cfg.utd_ratio, "batch": solo.cfg.batch_size, "critics": solo.cfg.num_critics,
-                      "hidden": [solo.cfg.hidden_sizes] * solo.cfg.num_hidden_layers, "num_users": num_users,
-                      "redq_obs": solo.obs_dim, "ma_redq_obs": ma.obs_dim, "act": solo.act_dim},
-            "parts_ms": ms, "ma_extra_ms": extra, "ma_cost_ratio": ratio,
-            "plain_products_over_step": plain, "ma_cost_ratio_plain_products": ma_plain}  # fmt: skip
+    return {
+        "machine": machine(),
+        "device": device,
+        "repeats": repeats,
+        "calls": calls,
+        "threads": list(threads),
+        "populations": list(populations),
+        "sizes": {
+            "utd": solo.cfg.utd_ratio,
+            "batch": solo.cfg.batch_size,
+            "critics": solo.cfg.num_critics,
+            "hidden": [solo.cfg.hidden_sizes] * solo.cfg.num_hidden_layers,
+            "num_users": num_users,
+            "redq_obs": solo.obs_dim,
+            "ma_redq_obs": ma.obs_dim,
+            "act": solo.act_dim,
+        },
+        "parts_ms": ms,
+        "ma_extra_ms": extra,
+        "ma_cost_ratio": ratio,
+        "plain_products_over_step": plain,
+        "ma_cost_ratio_plain_products": ma_plain,
+    }

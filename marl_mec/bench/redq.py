@@ -22,8 +22,14 @@ class _ReferenceEnsemble:
         from marl_mec.algos.networks import mlp
 
         self.cfg, self.actor, self.device = cfg, actor, device
-        self.qs = [mlp(obs_dim + act_dim, 1, cfg.hidden_sizes, cfg.num_hidden_layers).to(device) for _ in range(cfg.num_critics)]
-        self.targets = [mlp(obs_dim + act_dim, 1, cfg.hidden_sizes, cfg.num_hidden_layers).to(device) for _ in range(cfg.num_critics)]
+        self.qs = [
+            mlp(obs_dim + act_dim, 1, cfg.hidden_sizes, cfg.num_hidden_layers).to(device)
+            for _ in range(cfg.num_critics)
+        ]
+        self.targets = [
+            mlp(obs_dim + act_dim, 1, cfg.hidden_sizes, cfg.num_hidden_layers).to(device)
+            for _ in range(cfg.num_critics)
+        ]
         for q, t in zip(self.qs, self.targets, strict=True):
             t.load_state_dict(q.state_dict())
         self.opts = [torch.optim.Adam(q.parameters(), lr=cfg.critic_lr) for q in self.qs]
@@ -108,9 +114,15 @@ def _bare_products(learner: Any) -> Callable[[], None]:
     layers, n, dev = _critic_layers(learner), cfg.batch_size, learner.device
 
     def operands(rows: int) -> list[tuple[Any, Any, Any, Any]]:  # (input, weight, bias, output gradient) per layer
-        return [(torch.randn(rows, n, i, dtype=dtype, device=dev), torch.randn(rows, i, o, dtype=dtype, device=dev),
-                 torch.randn(rows, 1, o, dtype=dtype, device=dev), torch.randn(rows, n, o, dtype=dtype, device=dev))
-                for i, o in layers]  # fmt: skip
+        return [
+            (
+                torch.randn(rows, n, i, dtype=dtype, device=dev),
+                torch.randn(rows, i, o, dtype=dtype, device=dev),
+                torch.randn(rows, 1, o, dtype=dtype, device=dev),
+                torch.randn(rows, n, o, dtype=dtype, device=dev),
+            )
+            for i, o in layers
+        ]
 
     online, target = operands(P * cfg.num_critics), operands(P * cfg.num_target_min)
 
@@ -142,9 +154,17 @@ def _split_worker(args: tuple[int, str, int, int, int, int, Any]) -> list[float]
     return rates
 
 
-def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1, 2), populations: Sequence[int] = (1, 2, 4, 8),
-               device: str = "cpu", num_users: int = 15, splits: bool = True, compiled: bool = False,
-               modes: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
+def bench_redq(
+    repeats: int = 3,
+    updates: int = 100,
+    threads: Sequence[int] = (1, 2),
+    populations: Sequence[int] = (1, 2, 4, 8),
+    device: str = "cpu",
+    num_users: int = 15,
+    splits: bool = True,
+    compiled: bool = False,
+    modes: Sequence[str] | None = None,
+) -> dict[str, Any]:
     """Populations of P REDQ (and MA-REDQ) runs at the paper's sizes (G = 20, X = 10, 2 x 128, batch 256), medians of
     interleaved repeats in one process:
     - ``critic_run_updates_per_s``: P x critic updates/s; ``critic_products_run_updates_per_s``: the same for the
@@ -172,13 +192,19 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     flush = device == "cpu" and torch.set_flush_denormal(True)  # as the training loop runs
     precisions = tuple(modes) if modes else MODES if compiled else EAGER_MODES
     eager = tuple(m for m in precisions if not split_mode(m)[1])
-    learners = {(kind, prec, P): paper_learner(kind, P, prec, num_users, device)
-                for kind in ("redq", "ma-redq") for prec in precisions for P in populations}  # fmt: skip
+    learners = {
+        (kind, prec, P): paper_learner(kind, P, prec, num_users, device)
+        for kind in ("redq", "ma-redq")
+        for prec in precisions
+        for P in populations
+    }
     for learner, buffer in learners.values():  # the first update compiles (compile modes) and allocates
         learner.update(buffer)
     products = {(prec, P): _bare_products(learners[("redq", prec, P)][0]) for prec in eager for P in populations}
     solo, solo_buffer = learners[("redq", precisions[0], populations[0])]  # (its actor is called outside autocast)
-    ref = _ReferenceEnsemble(solo.obs_dim, solo.act_dim, solo.cfg, lambda o: tuple(x[0] for x in solo.actor(o[None])), device)
+    ref = _ReferenceEnsemble(
+        solo.obs_dim, solo.act_dim, solo.cfg, lambda o: tuple(x[0] for x in solo.actor(o[None])), device
+    )
     raw: dict[str, list[float]] = {}
 
     def reference_step() -> float:
@@ -192,22 +218,40 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
                     step = lambda lr=learner, b=buffer: lr.critic_update(b.sample(lr.cfg.batch_size, lr.generators))  # noqa: E731
                     raw.setdefault(f"critic|{prec}|{th}|{P}", []).append(P * calls_per_s(step, updates, device))
                     if (prec, P) in products:
-                        raw.setdefault(f"products|{prec}|{th}|{P}", []).append(P * calls_per_s(products[prec, P], updates, device))
-                raw.setdefault(f"{kind}|{prec}|{th}|{P}", []).append(P * calls_per_s(lambda lr=learner, b=buffer: lr.update(b), steps, device))
+                        raw.setdefault(f"products|{prec}|{th}|{P}", []).append(
+                            P * calls_per_s(products[prec, P], updates, device)
+                        )
+                raw.setdefault(f"{kind}|{prec}|{th}|{P}", []).append(
+                    P * calls_per_s(lambda lr=learner, b=buffer: lr.update(b), steps, device)
+                )
             raw.setdefault(f"reference|{th}", []).append(calls_per_s(reference_step, updates, device))
     med = {k: float(statistics.median(v)) for k, v in raw.items()}
 
     def table(kind: str, which: Sequence[str] = precisions) -> dict[str, dict[str, dict[str, float]]]:
-        return {prec: {str(th): {str(P): med[f"{kind}|{prec}|{th}|{P}"] for P in populations} for th in threads}
-                for prec in which}  # fmt: skip
+        return {
+            prec: {str(th): {str(P): med[f"{kind}|{prec}|{th}|{P}"] for P in populations} for th in threads}
+            for prec in which
+        }
 
     out: dict[str, Any] = {
-        "machine": machine(), "device": device,
-        "sizes": {"obs": solo.obs_dim, "act": solo.act_dim, "hidden": [solo.cfg.hidden_sizes] * solo.cfg.num_hidden_layers,
-                  "critics": solo.cfg.num_critics, "target_min": solo.cfg.num_target_min, "batch": solo.cfg.batch_size,
-                  "utd": G, "num_users": num_users},  # fmt: skip
-        "repeats": repeats, "updates": updates, "populations": list(populations), "threads": list(threads),
-        "critic_run_updates_per_s": table("critic"), "critic_products_run_updates_per_s": table("products", eager),
+        "machine": machine(),
+        "device": device,
+        "sizes": {
+            "obs": solo.obs_dim,
+            "act": solo.act_dim,
+            "hidden": [solo.cfg.hidden_sizes] * solo.cfg.num_hidden_layers,
+            "critics": solo.cfg.num_critics,
+            "target_min": solo.cfg.num_target_min,
+            "batch": solo.cfg.batch_size,
+            "utd": G,
+            "num_users": num_users,
+        },
+        "repeats": repeats,
+        "updates": updates,
+        "populations": list(populations),
+        "threads": list(threads),
+        "critic_run_updates_per_s": table("critic"),
+        "critic_products_run_updates_per_s": table("products", eager),
         "redq_run_steps_per_s": table("redq"),
         "ma_redq_run_steps_per_s": table("ma-redq"),
         "reference_critic_updates_per_s": {str(th): med[f"reference|{th}"] for th in threads},
@@ -222,15 +266,31 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
         out["critic_update_gflop"] = flop / 1e9
         out["matmul_peak_gflops"] = {d: {str(th): matmul_peak_gflops(d, th) for th in threads} for d in peaks}
         out["critic_fraction_of_peak"] = {
-            prec: {th: {P: v * flop / 1e9 / out["matmul_peak_gflops"][split_mode(prec)[0]][th] for P, v in row.items()}
-                   for th, row in rows.items()}
-            for prec, rows in out["critic_run_updates_per_s"].items() if split_mode(prec)[0] in peaks}  # fmt: skip
-    out["ma_redq_cost_ratio"] = {prec: {th: {P: out["redq_run_steps_per_s"][prec][th][P] / v for P, v in row.items()}
-                                        for th, row in rows.items()} for prec, rows in out["ma_redq_run_steps_per_s"].items()}  # fmt: skip
-    out["speedup"] = {prec: {th: {P: v / out["reference_critic_updates_per_s"][th] for P, v in row.items()}
-                             for th, row in rows.items()} for prec, rows in out["critic_run_updates_per_s"].items()}  # fmt: skip
-    candidates = [(v, f"1x{th}", prec, P) for prec, rows in out["redq_run_steps_per_s"].items() for th, row in rows.items()
-                  for P, v in row.items()]  # fmt: skip
+            prec: {
+                th: {P: v * flop / 1e9 / out["matmul_peak_gflops"][split_mode(prec)[0]][th] for P, v in row.items()}
+                for th, row in rows.items()
+            }
+            for prec, rows in out["critic_run_updates_per_s"].items()
+            if split_mode(prec)[0] in peaks
+        }
+    out["ma_redq_cost_ratio"] = {
+        prec: {
+            th: {P: out["redq_run_steps_per_s"][prec][th][P] / v for P, v in row.items()} for th, row in rows.items()
+        }
+        for prec, rows in out["ma_redq_run_steps_per_s"].items()
+    }
+    out["speedup"] = {
+        prec: {
+            th: {P: v / out["reference_critic_updates_per_s"][th] for P, v in row.items()} for th, row in rows.items()
+        }
+        for prec, rows in out["critic_run_updates_per_s"].items()
+    }
+    candidates = [
+        (v, f"1x{th}", prec, P)
+        for prec, rows in out["redq_run_steps_per_s"].items()
+        for th, row in rows.items()
+        for P, v in row.items()
+    ]
     cores = os.cpu_count() or 1
     if splits and device == "cpu" and cores > 1:
         out["splits"] = {}
@@ -248,7 +308,12 @@ def bench_redq(repeats: int = 3, updates: int = 100, threads: Sequence[int] = (1
     if flush:
         torch.set_flush_denormal(False)
     best = max(candidates)
-    out["best"] = {"run_steps_per_s": best[0], "processes_x_threads": best[1], "precision": best[2], "population": int(best[3])}
+    out["best"] = {
+        "run_steps_per_s": best[0],
+        "processes_x_threads": best[1],
+        "precision": best[2],
+        "population": int(best[3]),
+    }
     return out
 
 

@@ -42,9 +42,10 @@ def _cmd_scenario_show(args: argparse.Namespace) -> int:
 
 def _cmd_scenario_check(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, args.overrides)
-    print(f"{args.config}: ok (K = {cfg.scenario.num_users}, N = {cfg.scenario.num_slots}, scheme {cfg.scenario.scheme})")
+    print(
+        f"{args.config}: ok (K = {cfg.scenario.num_users}, N = {cfg.scenario.num_slots}, scheme {cfg.scenario.scheme})"
+    )
     return 0
-
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,6 +13,7 @@ from marl_mec.config import ConfigError, load_config
 
 def int_at_least(name: str, lo: int):  # type: ignore[no-untyped-def]
     """An argparse type: an integer >= ``lo``, with an error naming the flag and the range."""
+
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -30,8 +31,14 @@ def add_config_args(p: argparse.ArgumentParser, required: bool = False) -> None:
     what = "YAML config file (scenario and run settings)" + ("" if required else "; default: the paper's values")
     p.add_argument("config", nargs="?", default=None, help=what)
     p.add_argument("--config", dest="config_opt", default=None, metavar="CONFIG", help="the same, as an option")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a setting, e.g. --set scenario.num_users=9 (repeatable)")  # fmt: skip
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting, e.g. --set scenario.num_users=9 (repeatable)",
+    )
     p.set_defaults(config_required=required)
 
 
@@ -52,7 +59,9 @@ def ensure_dir(path: Path, flag: str) -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError(f"{flag}: cannot create {str(path)!r} ({exc.strerror or exc}); choose a writable directory") from None
+        raise ConfigError(
+            f"{flag}: cannot create {str(path)!r} ({exc.strerror or exc}); choose a writable directory"
+        ) from None
     return path
 
 
@@ -69,8 +78,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from marl_mec.training.run import POPULATION_FILE, train, train_population
 
     overrides = list(args.overrides)
-    for flag, key in ((args.total_steps, "run.total_steps"), (args.seed, "run.seed"), (args.device, "run.device"),
-                      (args.threads, "run.threads")):  # fmt: skip
+    for flag, key in (
+        (args.total_steps, "run.total_steps"),
+        (args.seed, "run.seed"),
+        (args.device, "run.device"),
+        (args.threads, "run.threads"),
+    ):
         if flag is not None:
             overrides.append(f"{key}={flag}")
     if args.algo is not None:
@@ -98,7 +111,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         cfg = load_config(args.config, overrides)
         default = f"{cfg.run.algo}_{cfg.scenario.scheme}_K{cfg.scenario.num_users}_seed{cfg.run.seed}"
         if args.seeds:
-            default = f"{cfg.run.algo}_{cfg.scenario.scheme}_K{cfg.scenario.num_users}_seeds{'-'.join(map(str, args.seeds))}"
+            default = (
+                f"{cfg.run.algo}_{cfg.scenario.scheme}_K{cfg.scenario.num_users}_seeds{'-'.join(map(str, args.seeds))}"
+            )
         run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / default
         if holds_run(run_dir) or (run_dir / "population").is_dir():
             raise ConfigError(
@@ -142,11 +157,17 @@ def print_baselines(cfg: Any, summary: dict[str, Any], run_dir: Path) -> None:
     print(f"\nenergy per episode on the {cfg.run.eval_episodes} evaluation seeds (mean ± 95% interval over episodes):")
     for name, s in rows.items():
         ratio = s["energy_J_mean"] / ref["energy_J_mean"] if ref else float("nan")
-        table[name] = {"energy_J_mean": s["energy_J_mean"], "energy_J_ci95": s["energy_J_ci95"],
-                       "deadline_violation_rate": s["deadline_violation_rate_mean"],
-                       "outage_rate": s["outage_rate_mean"], "ratio_to_reference": ratio}  # fmt: skip
-        print(f"  {name:<26} {s['energy_J_mean']:7.2f} ± {s['energy_J_ci95']:.2f} J   {ratio:5.2f}x reference   "
-              f"deadline misses {100 * s['deadline_violation_rate_mean']:.1f}%")  # fmt: skip
+        table[name] = {
+            "energy_J_mean": s["energy_J_mean"],
+            "energy_J_ci95": s["energy_J_ci95"],
+            "deadline_violation_rate": s["deadline_violation_rate_mean"],
+            "outage_rate": s["outage_rate_mean"],
+            "ratio_to_reference": ratio,
+        }
+        print(
+            f"  {name:<26} {s['energy_J_mean']:7.2f} ± {s['energy_J_ci95']:.2f} J   {ratio:5.2f}x reference   "
+            f"deadline misses {100 * s['deadline_violation_rate_mean']:.1f}%"
+        )
     (run_dir / "baselines.json").write_text(json.dumps(table, indent=2) + "\n")
 
 
@@ -178,8 +199,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     episodes = args.episodes or cfg.run.eval_episodes
     seeds = [cfg.run.eval_seed + i for i in range(episodes)]
     rows = evaluate_policy(lambda: make_env(cfg), policy, seeds)
-    summary = {"run_dir": str(run_dir), "policy": args.policy, "scheme": cfg.scenario.scheme,
-               "jitter_std_m": cfg.scenario.jitter_std_m} | summarise(rows)  # fmt: skip
+    summary = {
+        "run_dir": str(run_dir),
+        "policy": args.policy,
+        "scheme": cfg.scenario.scheme,
+        "jitter_std_m": cfg.scenario.jitter_std_m,
+    } | summarise(rows)
     prefix = "evaluate" if args.policy == "actor" else "evaluate_random"
     name = args.out or f"{prefix}_{cfg.scenario.scheme}_eps{cfg.scenario.jitter_std_m:g}"
     (run_dir / f"{name}.json").write_text(json.dumps({"summary": summary, "episodes": rows}, indent=2) + "\n")
@@ -201,19 +226,28 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-
 def add_batch_args(p: argparse.ArgumentParser) -> None:
     """The options of every batch of runs (``compare``, ``reproduce``): populations, superseding and the plan."""
-    p.add_argument("--plan", action="store_true",
-                   help="train nothing: print every run the batch would train, reuse or resume, how they would be "
-                        "packed into populations, and the projected core-hours from a short measurement on this "
-                        "machine; exit 0")  # fmt: skip
-    p.add_argument("--population", type=int_at_least("--population", 1), default=None,
-                   help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
-                        "worker busy, at most 8; 1: none)")  # fmt: skip
-    p.add_argument("--supersede", action="store_true",
-                   help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
-                        "instead of refusing")  # fmt: skip
+    p.add_argument(
+        "--plan",
+        action="store_true",
+        help="train nothing: print every run the batch would train, reuse or resume, how they would be "
+        "packed into populations, and the projected core-hours from a short measurement on this "
+        "machine; exit 0",
+    )
+    p.add_argument(
+        "--population",
+        type=int_at_least("--population", 1),
+        default=None,
+        help="same-shaped REDQ-family runs trained together per process (default: enough to keep every "
+        "worker busy, at most 8; 1: none)",
+    )
+    p.add_argument(
+        "--supersede",
+        action="store_true",
+        help="move runs made with other settings aside (OUT/superseded/<time>/) and run them again, "
+        "instead of refusing",
+    )
 
 
 def add_verbs(verbs: Any) -> None:
@@ -221,20 +255,36 @@ def add_verbs(verbs: Any) -> None:
     add_config_args(tr)
     from marl_mec.algos.registry import ALGOS
 
-    tr.add_argument("--algo", choices=list(ALGOS), default=None,
-                    help="; ".join(f"{a.name}: {a.doc}" for a in ALGOS.values()))  # fmt: skip
+    tr.add_argument(
+        "--algo", choices=list(ALGOS), default=None, help="; ".join(f"{a.name}: {a.doc}" for a in ALGOS.values())
+    )
     tr.add_argument("--total-steps", type=int_at_least("--total-steps", 1), default=None)
     tr.add_argument("--seed", type=int_at_least("--seed", 0), default=None)
-    tr.add_argument("--seeds", type=int_at_least("--seeds", 0), nargs="+", default=None, metavar="S",
-                    help="a population: one run per seed in RUN_DIR/seed_S, trained together in one process (redq, "
-                         "ma-redq; the other learners run one after another), checkpoints in RUN_DIR/population")  # fmt: skip
+    tr.add_argument(
+        "--seeds",
+        type=int_at_least("--seeds", 0),
+        nargs="+",
+        default=None,
+        metavar="S",
+        help="a population: one run per seed in RUN_DIR/seed_S, trained together in one process (redq, "
+        "ma-redq; the other learners run one after another), checkpoints in RUN_DIR/population",
+    )
     tr.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None)
     tr.add_argument("--threads", type=int_at_least("--threads", 0), default=None)
     tr.add_argument("--run-dir", default=None, help="default runs/{algo}_{scheme}_K{K}_seed{seed}")
-    tr.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run (or a population's RUN_DIR) from its latest checkpoint")
+    tr.add_argument(
+        "--resume",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue a run (or a population's RUN_DIR) from its latest checkpoint",
+    )
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
-    tr.add_argument("--no-baselines", dest="baselines", action="store_false",
-                    help="skip evaluating uniform random and the optimisation reference beside the trained policy")
+    tr.add_argument(
+        "--no-baselines",
+        dest="baselines",
+        action="store_false",
+        help="skip evaluating uniform random and the optimisation reference beside the trained policy",
+    )
     tr.set_defaults(func=_cmd_train)
 
     ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
@@ -243,48 +293,81 @@ def add_verbs(verbs: Any) -> None:
     ev.add_argument("--scheme", default=None, help="evaluate under another scheme, e.g. no_compression (gamma = 1)")
     ev.add_argument("--jitter", type=float, default=None, help="scenario.jitter_std_m for the evaluation")
     ev.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    ev.add_argument("--policy", choices=["actor", "random"], default="actor",
-                    help="the run's trained actor, or uniform random actions as a reference")  # fmt: skip
+    ev.add_argument(
+        "--policy",
+        choices=["actor", "random"],
+        default="actor",
+        help="the run's trained actor, or uniform random actions as a reference",
+    )
     ev.add_argument("--out", default=None, help="file stem inside the run dir")
     ev.set_defaults(func=_cmd_evaluate)
 
     from marl_mec.studies import files
 
     cf = verbs.add_parser("compare", help="compare learners side by side: " + files.describe("comparisons"))
-    cf.add_argument("what", nargs="+", metavar="WHAT",
-                    help=f"one or more of {', '.join(files.names('comparisons'))} (configs/studies/comparisons/) or "
-                         "paths to comparison files; several are one batch (shared runs trained once)")  # fmt: skip
-    cf.add_argument("--profile", default="smoke",
-                    help="a profile of configs/studies/profiles/ or a path to one (default smoke): "
-                         + files.describe("profiles"))  # fmt: skip
+    cf.add_argument(
+        "what",
+        nargs="+",
+        metavar="WHAT",
+        help=f"one or more of {', '.join(files.names('comparisons'))} (configs/studies/comparisons/) or "
+        "paths to comparison files; several are one batch (shared runs trained once)",
+    )
+    cf.add_argument(
+        "--profile",
+        default="smoke",
+        help="a profile of configs/studies/profiles/ or a path to one (default smoke): " + files.describe("profiles"),
+    )
     cf.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per variant")
-    cf.add_argument("--out", default=None, help="default runs/compare_{what}_{profile}; finished runs are reused, "
-                    "interrupted ones resumed")  # fmt: skip
-    cf.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="parallel processes (default: cores)")
+    cf.add_argument(
+        "--out",
+        default=None,
+        help="default runs/compare_{what}_{profile}; finished runs are reused, interrupted ones resumed",
+    )
+    cf.add_argument(
+        "--workers", type=int_at_least("--workers", 1), default=None, help="parallel processes (default: cores)"
+    )
     add_batch_args(cf)
-    cf.add_argument("--no-train", dest="train", action="store_false",
-                    help="train nothing: the tables and figures of the runs finished so far (the others marked missing)")
+    cf.add_argument(
+        "--no-train",
+        dest="train",
+        action="store_false",
+        help="train nothing: the tables and figures of the runs finished so far (the others marked missing)",
+    )
     cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
     cf.set_defaults(func=_cmd_compare)
 
     from marl_mec.studies.jobs import BACKENDS
 
-    rp = verbs.add_parser("reproduce", help="the paper's figures with their numbers (PNG, PDF, CSV, headline.md), "
-                                            "resumable, on a local pool or Ray")  # fmt: skip
-    rp.add_argument("what", metavar="WHAT",
-                    help=f"a figure of the paper (configs/studies/figures/: {files.describe('figures')}), a path to a "
-                         "figure file, all (every named figure), or uavs: energy against the number of UAVs (the "
-                         "extension, not part of all)")  # fmt: skip
-    rp.add_argument("--profile", default="smoke",
-                    help="a profile of configs/studies/profiles/ or a path to one (default smoke): "
-                         + files.describe("profiles"))  # fmt: skip
+    rp = verbs.add_parser(
+        "reproduce",
+        help="the paper's figures with their numbers (PNG, PDF, CSV, headline.md), resumable, on a local pool or Ray",
+    )
+    rp.add_argument(
+        "what",
+        metavar="WHAT",
+        help=f"a figure of the paper (configs/studies/figures/: {files.describe('figures')}), a path to a "
+        "figure file, all (every named figure), or uavs: energy against the number of UAVs (the "
+        "extension, not part of all)",
+    )
+    rp.add_argument(
+        "--profile",
+        default="smoke",
+        help="a profile of configs/studies/profiles/ or a path to one (default smoke): " + files.describe("profiles"),
+    )
     rp.add_argument("--seeds", type=int_at_least("--seeds", 2), default=None, help="training seeds per point")
     rp.add_argument("--out", default=None, help="default runs/reproduce_{profile}; finished runs in it are reused")
-    rp.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
-                    help="local backend: parallel runs (default: cores)")  # fmt: skip
-    rp.add_argument("--backend", choices=list(BACKENDS), default="local",
-                    help="local: a process pool, one torch thread a run; ray: Ray Tune trials (pip install "
-                         "'marl-mec[sweep]')")  # fmt: skip
+    rp.add_argument(
+        "--workers",
+        type=int_at_least("--workers", 1),
+        default=None,
+        help="local backend: parallel runs (default: cores)",
+    )
+    rp.add_argument(
+        "--backend",
+        choices=list(BACKENDS),
+        default="local",
+        help="local: a process pool, one torch thread a run; ray: Ray Tune trials (pip install 'marl-mec[sweep]')",
+    )
     rp.add_argument("--ray-address", default=None, help="backend ray: a cluster's address (default: a local Ray)")
     add_batch_args(rp)
     rp.set_defaults(func=_cmd_reproduce)
@@ -308,10 +391,21 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         from marl_mec.studies.compare import compare_jobs
 
         jobs, _ = compare_jobs(what, args.profile, args.seeds, out, args.config)
-        return _print_plan([(f"compare {' '.join(stems)} ({files.stem(args.profile)})", list(jobs.values()))], out, args)
+        return _print_plan(
+            [(f"compare {' '.join(stems)} ({files.stem(args.profile)})", list(jobs.values()))], out, args
+        )
     ensure_dir(out, "--out")
-    result = compare(what, args.profile, seeds=args.seeds, out=out, workers=args.workers, base=args.config,
-                     population=args.population, supersede=args.supersede, train=args.train)  # fmt: skip
+    result = compare(
+        what,
+        args.profile,
+        seeds=args.seeds,
+        out=out,
+        workers=args.workers,
+        base=args.config,
+        population=args.population,
+        supersede=args.supersede,
+        train=args.train,
+    )
     for name in stems:
         print((out if len(what) == 1 else out / name).joinpath("table.md").read_text())
     where = "" if len(what) == 1 else " (one folder per comparison)"
@@ -362,19 +456,29 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             from marl_mec.studies.paper import paper_plan_jobs
 
             batches = paper_plan_jobs(args.what, args.profile, args.seeds, out)
-        return _print_plan([(f"reproduce {args.what} ({files.stem(args.profile)}): {name}", jobs) for name, jobs in batches],
-                           out, args)  # fmt: skip
+        return _print_plan(
+            [(f"reproduce {args.what} ({files.stem(args.profile)}): {name}", jobs) for name, jobs in batches], out, args
+        )
     ensure_dir(out, "--out")
-    batch = {"seeds": args.seeds, "out": out, "workers": args.workers, "backend": args.backend,
-             "ray_address": args.ray_address, "population": args.population, "supersede": args.supersede}  # fmt: skip
+    batch = {
+        "seeds": args.seeds,
+        "out": out,
+        "workers": args.workers,
+        "backend": args.backend,
+        "ray_address": args.ray_address,
+        "population": args.population,
+        "supersede": args.supersede,
+    }
     if args.what == "uavs":
         from marl_mec.studies.uavs import reproduce_uavs
 
         result = reproduce_uavs(args.profile, **batch)
         for r in result["rows"]:
-            print(f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} J [{r['energy_J_ci_lo']:.3f}, "
-                  f"{r['energy_J_ci_hi']:.3f}], {r['seeds']} seeds  deadline violations "
-                  f"{100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%")  # fmt: skip
+            print(
+                f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} J [{r['energy_J_ci_lo']:.3f}, "
+                f"{r['energy_J_ci_hi']:.3f}], {r['seeds']} seeds  deadline violations "
+                f"{100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%"
+            )
         print(f"uavs.csv, uavs.png, uavs.pdf in {out}", file=sys.stderr)
         return _report_failed(result["failed"])
     from marl_mec.studies.paper import reproduce_paper
@@ -383,5 +487,3 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     print(result["headline"])
     print(f"figures (PNG, PDF), their CSVs, sweep.csv and headline.md in {out}", file=sys.stderr)
     return _report_failed(result["failed"])
-
-

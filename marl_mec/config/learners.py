@@ -14,7 +14,9 @@ class RedqConfig:
 
     num_critics: int = param(10, lo=2, hi=100, doc="X, ensemble size", source="paper")
     num_target_min: int = param(2, lo=1, hi=100, doc="Y, target critics in the min", source="paper")
-    utd_ratio: int = param(20, lo=1, hi=1000, doc="G, critic updates per environment step", source="REDQ default [decision]")
+    utd_ratio: int = param(
+        20, lo=1, hi=1000, doc="G, critic updates per environment step", source="REDQ default [decision]"
+    )
     hidden_sizes: int = param(128, lo=1, hi=4096, doc="units per hidden layer", source="paper")
     num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="paper")
     discount: float = param(0.9, lo=0, hi=1, doc="discount factor", source="paper")
@@ -23,20 +25,26 @@ class RedqConfig:
     actor_lr: float = param(1e-4, lo=0, lo_open=True, doc="actor Adam learning rate", source="paper")
     critic_lr: float = param(1e-3, lo=0, lo_open=True, doc="critic Adam learning rate", source="paper")
     alpha_lr: float = param(1e-3, lo=0, lo_open=True, doc="entropy weight learning rate", source="[decision]")
-    polyak: float = param(0.995, lo=0, hi=1, hi_open=True, doc="target averaging coefficient", source="REDQ default [decision]")
+    polyak: float = param(
+        0.995, lo=0, hi=1, hi_open=True, doc="target averaging coefficient", source="REDQ default [decision]"
+    )
     init_alpha: float = param(1.0, lo=0, lo_open=True, doc="initial entropy weight", source="[decision]")
     random_steps: int = param(5000, lo=0, doc="initial uniform-random steps", source="REDQ default [decision]")
     target_entropy_scale: float = param(1.0, lo=0, doc="target entropy = -scale * dim(A)", source="REDQ default")
     precision: str = param(
-        "auto", choices=("auto", "float32", "bfloat16"),
+        "auto",
+        choices=("auto", "float32", "bfloat16"),
         doc="matmul precision of the networks' forward passes (bfloat16: autocast, fp32 weights and optimiser; "
-            "auto: bfloat16 where the device has native bf16, AVX512-BF16/AMX or a CUDA GPU of compute "
-            "capability 8+, else float32; config.yaml records the resolved one)",
-    )  # fmt: skip
-    compile: bool = param(False, doc="torch.compile the critic loss with its backward, and the targets' next-action "
-                                     "draw (opt-in: faster updates after a first one that waits for compilation; its "
-                                     "numbers differ from eager's in the last bits; needs a C++ compiler on CPU, "
-                                     "Triton on CUDA)")  # fmt: skip
+        "auto: bfloat16 where the device has native bf16, AVX512-BF16/AMX or a CUDA GPU of compute "
+        "capability 8+, else float32; config.yaml records the resolved one)",
+    )
+    compile: bool = param(
+        False,
+        doc="torch.compile the critic loss with its backward, and the targets' next-action "
+        "draw (opt-in: faster updates after a first one that waits for compilation; its "
+        "numbers differ from eager's in the last bits; needs a C++ compiler on CPU, "
+        "Triton on CUDA)",
+    )
 
 
 @dataclass(frozen=True)
@@ -44,8 +52,11 @@ class MaRedqConfig(RedqConfig):
     """Multi-agent REDQ (docs/learners.md): REDQ's hyperparameters with decentralised actors and one centralised critic
     ensemble on the state and the joint action."""
 
-    share_user_actor: bool = param(True, doc="one user actor shared by all users, with a one-hot user index "
-                                             "(false: K independent user actors, held as one stacked ensemble)")  # fmt: skip
+    share_user_actor: bool = param(
+        True,
+        doc="one user actor shared by all users, with a one-hot user index "
+        "(false: K independent user actors, held as one stacked ensemble)",
+    )
 
 
 @dataclass(frozen=True)
@@ -101,6 +112,7 @@ class ReferenceConfig:
     """The non-learning optimisation reference (``marl_mec.algos.reference``): grid sizes of its per-slot search."""
 
     gamma_points: int = param(241, lo=3, hi=100_000, doc="compression ratios searched per user, on [gamma_min, 1]")
-    cpu_units: int = param(120, lo=2, hi=10_000, doc="units the UAV CPU is split in (exact allocation by dynamic programming)")
+    cpu_units: int = param(
+        120, lo=2, hi=10_000, doc="units the UAV CPU is split in (exact allocation by dynamic programming)"
+    )
     move_points: int = param(7, lo=2, hi=51, doc="candidate displacements per axis within the robust speed radius")
-

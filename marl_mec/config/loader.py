@@ -77,8 +77,10 @@ def _resolve_key(key: str) -> list[str]:
     sections = {name: hint for name, hint in get_type_hints(RunConfig).items() if is_dataclass(hint)}  # the learners'
     holders = [name for name, hint in sections.items() if parts[0] in {f.name for f in fields(hint)}]
     if len(holders) > 1:
-        raise ConfigError(f"{key}: ambiguous, {' and '.join(f'run.{h}.{parts[0]}' for h in holders)} both have it; "
-                          "give the dotted key")  # fmt: skip
+        raise ConfigError(
+            f"{key}: ambiguous, {' and '.join(f'run.{h}.{parts[0]}' for h in holders)} both have it; "
+            "give the dotted key"
+        )
     if holders:
         return ["run", holders[0], *parts]
     return parts
@@ -99,9 +101,7 @@ def _apply_overrides(data: dict[str, Any], overrides: Sequence[str] | Mapping[st
         node[path[-1]] = value  # unknown leaf keys are reported by validation with close matches
 
 
-def load_config(
-    path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()
-) -> Config:
+def load_config(path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()) -> Config:
     """Read a YAML config (``None``: the paper defaults), apply dotted overrides, validate."""
     data: dict[str, Any] = {}
     if path is not None:
@@ -133,8 +133,11 @@ def scenario_from(config: ScenarioConfig | Config | str | Path | None = None, **
     unknown = [k for k in overrides if k not in names]
     if unknown:
         hint = difflib.get_close_matches(unknown[0], names, n=1)
-        raise TypeError(f"got an unexpected keyword argument '{unknown[0]}': not a scenario field"
-                        + (f" (did you mean '{hint[0]}'?)" if hint else "") + f"; valid keys: {', '.join(names)}")
+        raise TypeError(
+            f"got an unexpected keyword argument '{unknown[0]}': not a scenario field"
+            + (f" (did you mean '{hint[0]}'?)" if hint else "")
+            + f"; valid keys: {', '.join(names)}"
+        )
     if isinstance(config, Config):
         scenario = config.scenario
     elif isinstance(config, ScenarioConfig):
@@ -150,4 +153,3 @@ def scenario_from(config: ScenarioConfig | Config | str | Path | None = None, **
 
 def dump_config(cfg: Config) -> str:
     return yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
-

@@ -7,7 +7,14 @@ from dataclasses import dataclass, field
 from marl_mec.config.learners import A2cConfig, IppoConfig, MaRedqConfig, PpoConfig, RedqConfig, ReferenceConfig
 from marl_mec.config.schema import param
 
-ALGOS = ("redq", "ma-redq", "ippo", "ppo", "a2c", "reference")  # the learner registry (marl_mec.algos.registry) must list exactly these
+ALGOS = (
+    "redq",
+    "ma-redq",
+    "ippo",
+    "ppo",
+    "a2c",
+    "reference",
+)  # the learner registry (marl_mec.algos.registry) must list exactly these
 
 
 @dataclass(frozen=True)
@@ -33,4 +40,3 @@ class RunConfig:
     ppo: PpoConfig = field(default_factory=PpoConfig)
     a2c: A2cConfig = field(default_factory=A2cConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
-

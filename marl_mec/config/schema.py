@@ -57,8 +57,9 @@ def param(
 ) -> Any:
     """A dataclass field with its unit, range and description attached (``keys``: a mapping field's allowed keys;
     ``choices`` and the range apply to every element of a list or mapping)."""
-    meta = dict(unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices, source=source,
-                keys=keys)  # fmt: skip
+    meta = dict(
+        unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices, source=source, keys=keys
+    )
     if isinstance(default, list):
         raise TypeError("use tuples for sequence defaults")
     if isinstance(default, dict):
@@ -201,7 +202,6 @@ def _build(cls: type[T], data: Mapping[str, Any] | None, prefix: str) -> T:
     return obj
 
 
-
 def _plain(value: Any) -> Any:
     if is_dataclass(value):
         return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
@@ -217,7 +217,6 @@ def config_to_dict(cfg: Any) -> dict[str, Any]:
     return _plain(cfg)  # type: ignore[no-any-return]
 
 
-
 def describe_fields(obj: Any, prefix: str = "") -> list[tuple[str, Any, str, str, str]]:
     """Rows ``(dotted name, value, unit, allowed range, description [source])`` for display."""
     rows: list[tuple[str, Any, str, str, str]] = []
@@ -230,6 +229,12 @@ def describe_fields(obj: Any, prefix: str = "") -> list[tuple[str, Any, str, str
         doc = meta.get("doc", "")
         if meta.get("source"):
             doc = f"{doc} [{meta['source']}]" if doc else f"[{meta['source']}]"
-        rng = "" if isinstance(value, bool) else _range_text(meta) if (meta.get("choices") or meta.get("lo") is not None or meta.get("hi") is not None) else ""
+        rng = (
+            ""
+            if isinstance(value, bool)
+            else _range_text(meta)
+            if (meta.get("choices") or meta.get("lo") is not None or meta.get("hi") is not None)
+            else ""
+        )
         rows.append((prefix + f.name, _plain(value), meta.get("unit", ""), rng, doc))
     return rows

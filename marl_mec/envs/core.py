@@ -124,11 +124,16 @@ ROW_FIELDS = ("scheme", "jitter_std_m", "task_bits_range", "task_density_range",
 def check_rows(scenario: ScenarioConfig, rows: Sequence[ScenarioConfig]) -> None:
     """Rows of one batch may differ from ``scenario`` only in ``ROW_FIELDS``; a ``ValueError`` names the others."""
     for b, row in enumerate(rows):
-        other = [f.name for f in fields(ScenarioConfig) if f.name not in ROW_FIELDS
-                 and getattr(row, f.name) != getattr(scenario, f.name)]  # fmt: skip
+        other = [
+            f.name
+            for f in fields(ScenarioConfig)
+            if f.name not in ROW_FIELDS and getattr(row, f.name) != getattr(scenario, f.name)
+        ]
         if other:
-            raise ValueError(f"scenario rows: row {b} differs in {', '.join(other)}; rows of one batch may differ only "
-                             f"in {', '.join(ROW_FIELDS)}")  # fmt: skip
+            raise ValueError(
+                f"scenario rows: row {b} differs in {', '.join(other)}; rows of one batch may differ only "
+                f"in {', '.join(ROW_FIELDS)}"
+            )
 
 
 class MecCore:
@@ -141,7 +146,9 @@ class MecCore:
         explicit parameters). ``None``: every row is ``scenario``.
     """
 
-    def __init__(self, scenario: ScenarioConfig, batch_size: int = 1, rows: Sequence[ScenarioConfig] | None = None) -> None:
+    def __init__(
+        self, scenario: ScenarioConfig, batch_size: int = 1, rows: Sequence[ScenarioConfig] | None = None
+    ) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size: {batch_size} must be >= 1")
         rows = [scenario] * batch_size if rows is None else list(rows)
@@ -163,20 +170,32 @@ class MecCore:
         # same floats a scalar would give, so a row equals a solo core of its scenario.
         col = lambda values: np.array(values, dtype=float)[None, :, None]  # noqa: E731
         self._world_std = col([r.world_jitter_std_m for r in rows])[..., None]  # (1, B, 1, 1)
-        self._bits_lo, self._bits_span = col([r.task_bits_range[0] for r in rows]), col([r.task_bits_range[1] - r.task_bits_range[0] for r in rows])
-        self._dens_lo, self._dens_span = col([r.task_density_range[0] for r in rows]), col([r.task_density_range[1] - r.task_density_range[0] for r in rows])
+        self._bits_lo, self._bits_span = (
+            col([r.task_bits_range[0] for r in rows]),
+            col([r.task_bits_range[1] - r.task_bits_range[0] for r in rows]),
+        )
+        self._dens_lo, self._dens_span = (
+            col([r.task_density_range[0] for r in rows]),
+            col([r.task_density_range[1] - r.task_density_range[0] for r in rows]),
+        )
         model_std = np.array([r.modelled_jitter_std_m for r in rows])
         # P_ok per distinct modelled jitter (rows of one value in one call: the solo expression, row for row).
         self._std_groups = [(float(v), np.flatnonzero(model_std == v)) for v in np.unique(model_std)]
-        safe = [model.max_safe_displacement(self.max_step, r.modelled_jitter_std_m, c.rho_trj) if r.scheme == "projection"
-                else np.inf for r in rows]  # fmt: skip
+        safe = [
+            model.max_safe_displacement(self.max_step, r.modelled_jitter_std_m, c.rho_trj)
+            if r.scheme == "projection"
+            else np.inf
+            for r in rows
+        ]
         self._limit = np.minimum(self.max_step, np.array(safe))[:, None]  # (B, 1): the radius actions are scaled onto
         self._random_move = np.array([r.scheme == "random_move" for r in rows])
         self._no_compression = np.array([r.scheme == "no_compression" for r in rows])
         self.sampled = c.fading == "sampled"
         self._propulsion = c.propulsion_params()
         self._link = dict(
-            gain_ref=c.channel_gain_ref, noise_psd_w_per_hz=c.noise_psd_w_per_hz, path_loss_exponent=c.path_loss_exponent
+            gain_ref=c.channel_gain_ref,
+            noise_psd_w_per_hz=c.noise_psd_w_per_hz,
+            path_loss_exponent=c.path_loss_exponent,
         )
         self._fading = (c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
         self._costs = dict(
@@ -199,7 +218,9 @@ class MecCore:
         self._slot_index = np.repeat(np.arange(N + 1)[:, None], B, axis=1)
         self._ones_k = np.ones((1, K))
         self._violation_sq = (self.max_step * (1.0 + 1e-9)) ** 2  # rounding on the ball's surface is no outage
-        self._diag = float(np.linalg.norm(self.box_span[:2]) ** 2 + self.box_hi[2] ** 2) ** 0.5  # user obs' distance scale
+        self._diag = (
+            float(np.linalg.norm(self.box_span[:2]) ** 2 + self.box_hi[2] ** 2) ** 0.5
+        )  # user obs' distance scale
         self.action_index = self.group_action_index()
         self._ones_b, self._no_separation = np.ones(B), np.full(B, np.inf)  # M = 1: no pair, P_sep = 1
         self._self_pair = np.where(np.eye(M, dtype=bool), np.inf, 0.0)
@@ -246,8 +267,16 @@ class MecCore:
         self.density = self._dens_lo + self._dens_span * self.tape_density
 
     # ------------------------------------------------------------------------------------ state
-    _STATE_ARRAYS = ("nodes", "tape_jitter", "tape_bits", "tape_density", "tape_move", "tape_fading", "planned",
-                     "energy_cum")  # fmt: skip
+    _STATE_ARRAYS = (
+        "nodes",
+        "tape_jitter",
+        "tape_bits",
+        "tape_density",
+        "tape_move",
+        "tape_fading",
+        "planned",
+        "energy_cum",
+    )
 
     def state_dict(self) -> dict[str, Any]:
         """The episodes in flight as plain data (arrays, ints): enough to continue them bit for bit.
@@ -276,7 +305,9 @@ class MecCore:
         n = int(state["n"])
         episode = state["episode"]
         if not 0 <= n <= self.N or (n and (set(episode) != set(SlotResult._fields) or len(episode["n"]) != n)):
-            raise ValueError(f"env state: slot {n} of {self.N} does not match the {len(episode.get('n', ()))} slots recorded")
+            raise ValueError(
+                f"env state: slot {n} of {self.N} does not match the {len(episode.get('n', ()))} slots recorded"
+            )
         slots = [SlotResult(*(np.asarray(episode[f][i]) for f in SlotResult._fields)) for i in range(n)]
         for k, v in arrays.items():
             setattr(self, k, v)
@@ -305,7 +336,9 @@ class MecCore:
         out[:, i : i + K] = self.tape_bits[self.n]
         out[:, i + K : i + 2 * K] = self.tape_density[self.n]
         if self.cfg.randomize_layout:
-            out[:, i + 2 * K : i + 4 * K] = ((self.users[..., :2] - self.box_lo[:2]) / self.box_span[:2]).reshape(B, 2 * K)
+            out[:, i + 2 * K : i + 4 * K] = ((self.users[..., :2] - self.box_lo[:2]) / self.box_span[:2]).reshape(
+                B, 2 * K
+            )
         if with_slot:
             out[:, -1] = self.n / self.N
         return out
@@ -371,12 +404,23 @@ class MecCore:
         return {
             "state_dim": S,
             "groups": {
-                "uav": {"n_agents": M, "obs_dim": self.uav_obs_dim, "act_dim": 3 + K, "obs_offset": S,
-                        "act_index": index["uav"].tolist(), "indexed": M > 1},  # the index is in the observation
-                "user": {"n_agents": K, "obs_dim": self.user_obs_dim, "act_dim": 2, "obs_offset": S + M * self.uav_obs_dim,
-                         "act_index": index["user"].tolist()},
+                "uav": {
+                    "n_agents": M,
+                    "obs_dim": self.uav_obs_dim,
+                    "act_dim": 3 + K,
+                    "obs_offset": S,
+                    "act_index": index["uav"].tolist(),
+                    "indexed": M > 1,
+                },  # the index is in the observation
+                "user": {
+                    "n_agents": K,
+                    "obs_dim": self.user_obs_dim,
+                    "act_dim": 2,
+                    "obs_offset": S + M * self.uav_obs_dim,
+                    "act_index": index["user"].tolist(),
+                },
             },
-        }  # fmt: skip
+        }
 
     # ------------------------------------------------------------------------------------------ step
     def map_decisions(self, d: Decisions, served: NDArray[np.bool_] | None = None) -> tuple[Array, Array, Array, Array]:
@@ -452,9 +496,15 @@ class MecCore:
         disp, cpu_hz, alpha, gamma = self.map_decisions(decisions, served)
 
         costs = model.task_costs(
-            task_bits=bits, task_density=dens, gamma=gamma, alpha=alpha, uav_cpu_hz=cpu_hz,
-            rate_up=rate_up, rate_relay=rate_relay, **self._costs,
-        )  # fmt: skip
+            task_bits=bits,
+            task_density=dens,
+            gamma=gamma,
+            alpha=alpha,
+            uav_cpu_hz=cpu_hz,
+            rate_up=rate_up,
+            rate_relay=rate_relay,
+            **self._costs,
+        )
 
         # Flight: clip into the box; the commanded displacement is what was actually flown.
         nxt = np.minimum(np.maximum(planned + disp, self.box_lo), self.box_hi)
@@ -493,10 +543,36 @@ class MecCore:
         r = model.reward(e_sum, p_t, p_e, p_j, c.reward_scale, p_sep)
 
         result = SlotResult(
-            self._slot_index[n], planned, actual, nxt, self.users.copy(), bits, dens, gamma, alpha, cpu_hz, assoc, rate_up,
-            rate_relay, costs.delay, costs.e_lr, costs.e_off, costs.user_energy, e_fly, e_uav_sum, energy_cum, p_ok,
-            violation, p_t, p_e, p_j, p_sep, sep, e_sum, r,
-        )  # fmt: skip
+            self._slot_index[n],
+            planned,
+            actual,
+            nxt,
+            self.users.copy(),
+            bits,
+            dens,
+            gamma,
+            alpha,
+            cpu_hz,
+            assoc,
+            rate_up,
+            rate_relay,
+            costs.delay,
+            costs.e_lr,
+            costs.e_off,
+            costs.user_energy,
+            e_fly,
+            e_uav_sum,
+            energy_cum,
+            p_ok,
+            violation,
+            p_t,
+            p_e,
+            p_j,
+            p_sep,
+            sep,
+            e_sum,
+            r,
+        )
 
         self._episode.append(result)  # totals are summed once, at episode_stats()
         self.planned = nxt

@@ -48,7 +48,12 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
     :param overrides: scenario fields to override, e.g. ``num_users=9``.
     """
 
-    metadata = {"name": "marl_mec_v0", "render_modes": ["rgb_array", "human"], "is_parallelizable": True, "render_fps": 4}
+    metadata = {
+        "name": "marl_mec_v0",
+        "render_modes": ["rgb_array", "human"],
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
 
     def __init__(
         self,
@@ -100,7 +105,9 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         return obs
 
     # --------------------------------------------------------------------------------------- lifecycle
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Array], dict[str, dict]]:
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Array], dict[str, dict]]:
         if seed is not None or self.np_random is None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         self.core.reset([self.np_random])
@@ -144,7 +151,9 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             users = np.array([actions[a] for a in self.user_agents], dtype=np.float64)
         except (TypeError, ValueError):
             return None
-        if users.shape != (self.core.K, *self._shape_user) or not (math.isfinite(users.min()) and math.isfinite(users.max())):
+        if users.shape != (self.core.K, *self._shape_user) or not (
+            math.isfinite(users.min()) and math.isfinite(users.max())
+        ):
             return None
         return users
 
@@ -190,17 +199,21 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         return {
             "core": self.core.state_dict(),
             "np_random": None if self.np_random is None else self.np_random.bit_generator.state,
-            "np_random_seed": self.np_random_seed, "agents": list(self.agents), "clipped_actions": self.clipped_actions,
+            "np_random_seed": self.np_random_seed,
+            "agents": list(self.agents),
+            "clipped_actions": self.clipped_actions,
             "history_planned": np.stack(self._history_planned) if self._history_planned else np.zeros((0, M, 3)),
             "history_actual": np.stack(self._history_actual) if self._history_actual else np.zeros((0, M, 3)),
-        }  # fmt: skip
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore ``state_dict()``'s output; ``ValueError`` (nothing changed) when it does not fit this env."""
         agents = list(state["agents"])
         if agents and agents != self.possible_agents:
-            raise ValueError(f"env state: {len(agents)} agents ({agents[0]} ... {agents[-1]}); this env has "
-                             f"{len(self.possible_agents)} ({self.possible_agents[0]} ... {self.possible_agents[-1]})")
+            raise ValueError(
+                f"env state: {len(agents)} agents ({agents[0]} ... {agents[-1]}); this env has "
+                f"{len(self.possible_agents)} ({self.possible_agents[0]} ... {self.possible_agents[-1]})"
+            )
         rng = None if state["np_random"] is None else generator_from_state(state["np_random"])
         self.core.load_state_dict(state["core"])
         self.np_random, self.np_random_seed = rng, state["np_random_seed"]
@@ -224,10 +237,16 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
             self._fig = plt.figure(figsize=(10, 4.5), dpi=80)
         core = self.core
         draw_trajectory(
-            self._fig, self._history_planned or [core.planned[0]], self._history_actual, core.users[0], core.bs,
-            core.box_lo, core.box_hi, title=f"slot {core.n}/{core.N}  scheme {self.scenario.scheme}",
+            self._fig,
+            self._history_planned or [core.planned[0]],
+            self._history_actual,
+            core.users[0],
+            core.bs,
+            core.box_lo,
+            core.box_hi,
+            title=f"slot {core.n}/{core.N}  scheme {self.scenario.scheme}",
             association=self._association,
-        )  # fmt: skip
+        )
         if self.render_mode == "human":
             plt.pause(0.001)
             return None

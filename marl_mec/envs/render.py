@@ -41,7 +41,9 @@ def draw_trajectory(
         ax2.plot(p[-1:, m, 0], p[-1:, m, 1], "o", c=c, ms=8)
         if len(a):
             actual_c = c if several else "tab:orange"
-            ax2.plot(a[:, m, 0], a[:, m, 1], ".", c=actual_c, ms=4, label=f"{name} actual" if m == 0 or not several else None)
+            ax2.plot(
+                a[:, m, 0], a[:, m, 1], ".", c=actual_c, ms=4, label=f"{name} actual" if m == 0 or not several else None
+            )
             ax3.plot(a[:, m, 0], a[:, m, 1], a[:, m, 2], ".", c=actual_c, ms=3)
     ax2.set(xlim=(box_lo[0], box_hi[0]), ylim=(box_lo[1], box_hi[1]), xlabel="x (m)", ylabel="y (m)", aspect="equal")
     ax2.legend(loc="upper left", fontsize=7)

@@ -30,9 +30,12 @@ class MecEnv(gym.Env[Array, Array]):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
 
     def __init__(
-        self, config: ScenarioConfig | Config | str | Path | None = None, render_mode: str | None = None,
-        observation: str = "state", **overrides: Any,
-    ) -> None:  # fmt: skip
+        self,
+        config: ScenarioConfig | Config | str | Path | None = None,
+        render_mode: str | None = None,
+        observation: str = "state",
+        **overrides: Any,
+    ) -> None:
         self.parallel = MecParallelEnv(config, render_mode=render_mode, **overrides)
         self.scenario = self.parallel.scenario
         self.render_mode = render_mode

@@ -36,9 +36,13 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(
-        self, num_envs: int, config: ScenarioConfig | Config | str | Path | None = None, observation: str = "state",
-        rows: Sequence[ScenarioConfig] | None = None, **overrides: Any,
-    ) -> None:  # fmt: skip
+        self,
+        num_envs: int,
+        config: ScenarioConfig | Config | str | Path | None = None,
+        observation: str = "state",
+        rows: Sequence[ScenarioConfig] | None = None,
+        **overrides: Any,
+    ) -> None:
         self.scenario = scenario_from(config, **overrides)
         self.core = MecCore(self.scenario, batch_size=num_envs, rows=rows)
         self.single_observation_space = observation_box(self.core.observation_dim(observation))
@@ -72,7 +76,9 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     def _observe(self) -> Array:
         return as_observation(self.core.observe(self.observation))
 
-    def step(self, actions: Array) -> tuple[Array, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+    def step(
+        self, actions: Array
+    ) -> tuple[Array, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         B = self.num_envs
         if self._needs_reset:
             if self._rngs is None:

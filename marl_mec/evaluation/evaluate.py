@@ -12,7 +12,14 @@ from scipy import stats
 
 from marl_mec.algos.policy import Policy
 
-EPISODE_KEYS = ("return", "energy_J", "deadline_violation_rate", "outage_rate", "battery_violation", "mean_speed_ok_probability")
+EPISODE_KEYS = (
+    "return",
+    "energy_J",
+    "deadline_violation_rate",
+    "outage_rate",
+    "battery_violation",
+    "mean_speed_ok_probability",
+)
 
 
 def run_episode(env: gym.Env, policy: Policy, seed: int, deterministic: bool = True) -> dict[str, float]:

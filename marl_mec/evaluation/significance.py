@@ -43,8 +43,15 @@ def bootstrap_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> tup
         return math.nan, math.nan
     if x.size == 1 or np.all(x == x[0]):
         return float(x[0]), float(x[0])
-    res = stats.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=RESAMPLES, method="percentile",
-                          random_state=np.random.default_rng(SEED), vectorized=True)  # fmt: skip
+    res = stats.bootstrap(
+        (x,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=RESAMPLES,
+        method="percentile",
+        random_state=np.random.default_rng(SEED),
+        vectorized=True,
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
@@ -59,8 +66,13 @@ def point(values: Sequence[float]) -> dict[str, float | int]:
     """Mean, bootstrap interval, IQM and the number of seeds of one method at one point."""
     x = _clean(values)
     lo, hi = bootstrap_ci(x)
-    return {"seeds": int(x.size), "mean": float(x.mean()) if x.size else math.nan, "ci_lo": lo, "ci_hi": hi,
-            "iqm": iqm(x)}  # fmt: skip
+    return {
+        "seeds": int(x.size),
+        "mean": float(x.mean()) if x.size else math.nan,
+        "ci_lo": lo,
+        "ci_hi": hi,
+        "iqm": iqm(x),
+    }
 
 
 def probability_of_improvement(a: Sequence[float], b: Sequence[float]) -> float:
@@ -96,8 +108,13 @@ def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: flo
         return v, v
     rng = np.random.default_rng(SEED)
     # vectorized: ``statistic`` takes ``axis`` and sees all resamples at once (the held sample broadcast to them)
-    kw = {"confidence_level": confidence, "n_resamples": RESAMPLES, "method": "percentile", "random_state": rng,
-          "vectorized": True}  # fmt: skip
+    kw = {
+        "confidence_level": confidence,
+        "n_resamples": RESAMPLES,
+        "method": "percentile",
+        "random_state": rng,
+        "vectorized": True,
+    }
     if fixed_a:
         res = stats.bootstrap((b,), lambda v, axis=-1: statistic(_beside(a, v, axis), v, axis=axis), **kw)
     elif fixed_b:
@@ -115,16 +132,36 @@ def ordering(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDE
     x, y = _clean(a), _clean(b)
     if x.size == 0 or y.size == 0:
         nan = math.nan
-        return {"diff": nan, "diff_lo": nan, "diff_hi": nan, "saving_pct": nan, "poi": nan, "poi_lo": nan,
-                "poi_hi": nan, "holds": None, "significant": False, "seeds_a": int(x.size), "seeds_b": int(y.size)}  # fmt: skip
+        return {
+            "diff": nan,
+            "diff_lo": nan,
+            "diff_hi": nan,
+            "saving_pct": nan,
+            "poi": nan,
+            "poi_lo": nan,
+            "poi_hi": nan,
+            "holds": None,
+            "significant": False,
+            "seeds_a": int(x.size),
+            "seeds_b": int(y.size),
+        }
     diff = float(x.mean() - y.mean())
     lo, hi = _two_sample_ci(x, y, _mean_difference, confidence)
     poi = probability_of_improvement(x, y)
     p_lo, p_hi = _two_sample_ci(x, y, _improvement, confidence)
-    return {"diff": diff, "diff_lo": lo, "diff_hi": hi, "saving_pct": 100.0 * (1.0 - x.mean() / y.mean()),
-            "poi": poi, "poi_lo": p_lo, "poi_hi": p_hi, "holds": bool(diff < 0),
-            "significant": bool(hi < 0 and min(x.size, y.size) >= SIGNIFICANCE_MIN_SEEDS),
-            "seeds_a": int(x.size), "seeds_b": int(y.size)}  # fmt: skip
+    return {
+        "diff": diff,
+        "diff_lo": lo,
+        "diff_hi": hi,
+        "saving_pct": 100.0 * (1.0 - x.mean() / y.mean()),
+        "poi": poi,
+        "poi_lo": p_lo,
+        "poi_hi": p_hi,
+        "holds": bool(diff < 0),
+        "significant": bool(hi < 0 and min(x.size, y.size) >= SIGNIFICANCE_MIN_SEEDS),
+        "seeds_a": int(x.size),
+        "seeds_b": int(y.size),
+    }
 
 
 def verdict(o: dict[str, Any]) -> str:
@@ -142,5 +179,7 @@ def describe(o: dict[str, Any]) -> str:
     if o["holds"] is None:
         return f"n/a (seeds: {o['seeds_a']} vs {o['seeds_b']})"
     saving = f"{o['saving_pct']:.1f}% less" if o["saving_pct"] >= 0 else f"{-o['saving_pct']:.1f}% more"
-    return (f"{saving}; difference {o['diff']:+.2f} J [{o['diff_lo']:+.2f}, {o['diff_hi']:+.2f}]; "
-            f"P(A<B) = {o['poi']:.2f} [{o['poi_lo']:.2f}, {o['poi_hi']:.2f}]; {o['seeds_a']} vs {o['seeds_b']} seeds")
+    return (
+        f"{saving}; difference {o['diff']:+.2f} J [{o['diff_lo']:+.2f}, {o['diff_hi']:+.2f}]; "
+        f"P(A<B) = {o['poi']:.2f} [{o['poi_lo']:.2f}, {o['poi_hi']:.2f}]; {o['seeds_a']} vs {o['seeds_b']} seeds"
+    )

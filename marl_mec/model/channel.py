@@ -47,5 +47,8 @@ def link_rate(
 ) -> NDArray[np.float64]:
     """r = B log2(1 + beta0 p v / (B N0 d^alpha)) in bit/s; N0 is a density, so the noise power is B N0."""
     path = np.square(distance_m) if path_loss_exponent == 2.0 else np.power(distance_m, path_loss_exponent)
-    snr = np.multiply(channel_power, gain_ref * np.divide(tx_power_w, np.multiply(bandwidth_hz, noise_psd_w_per_hz))) / path
+    snr = (
+        np.multiply(channel_power, gain_ref * np.divide(tx_power_w, np.multiply(bandwidth_hz, noise_psd_w_per_hz)))
+        / path
+    )
     return np.log1p(snr) * np.divide(bandwidth_hz, _LN2)

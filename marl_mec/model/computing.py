@@ -17,7 +17,7 @@ Array = NDArray[np.float64]
 
 def _time(work: ArrayLike, speed: ArrayLike) -> Array:
     """work / speed with 0/0 = 0 and x/0 = inf for x > 0 (no warning)."""
-    if (speed.all() if isinstance(speed, np.ndarray) else speed != 0):
+    if speed.all() if isinstance(speed, np.ndarray) else speed != 0:
         return work / speed  # type: ignore[operator,no-any-return]
     w = np.asarray(work, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):

@@ -30,8 +30,10 @@ def propulsion_power(
     v2 = np.square(horizontal_speed_mps)
     a = v2 * (0.5 / hover_induced_velocity_mps**2)
     blade = blade_power_w + v2 * (3.0 * blade_power_w / rotor_tip_speed_mps**2)
-    parasite = v2 * np.abs(horizontal_speed_mps) * (
-        0.5 * fuselage_drag_ratio * air_density_kg_m3 * rotor_solidity * rotor_disc_area_m2
+    parasite = (
+        v2
+        * np.abs(horizontal_speed_mps)
+        * (0.5 * fuselage_drag_ratio * air_density_kg_m3 * rotor_solidity * rotor_disc_area_m2)
     )
     induced = induced_power_w / np.sqrt(np.sqrt(a * a + 1.0) + a)
     return blade + parasite + induced + np.abs(vertical_speed_mps) * climb_power_w_per_mps

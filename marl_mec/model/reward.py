@@ -36,7 +36,13 @@ def separation_penalty(min_separation_m: ArrayLike, d_min_m: float) -> Array:
     return penalty(np.subtract(d_min_m, min_separation_m), 0.0, d_min_m)
 
 
-def reward(energy_sum_j: ArrayLike, p_delay: ArrayLike, p_energy: ArrayLike, p_jitter: ArrayLike, scale: float,
-           p_separation: ArrayLike = 1.0) -> Array:  # fmt: skip
+def reward(
+    energy_sum_j: ArrayLike,
+    p_delay: ArrayLike,
+    p_energy: ArrayLike,
+    p_jitter: ArrayLike,
+    scale: float,
+    p_separation: ArrayLike = 1.0,
+) -> Array:
     """r = -E_sum P_T P_E P_dq P_sep scale."""
     return np.multiply(energy_sum_j, -scale) * p_delay * p_energy * p_jitter * p_separation

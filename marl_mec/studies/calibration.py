@@ -65,14 +65,27 @@ def variant_row(name: str, label: str, run_dirs: Sequence[Path]) -> dict[str, An
     final = [s["energy_J_mean"] for s in runs]
     last3 = [last_mean(r) for r in evals]
     slopes = [tail_slope(r, s["steps"]) for r, s in zip(evals, runs, strict=True)]
-    row: dict[str, Any] = {"variant": name, "label": label, "seeds": len(runs), "missing": len(run_dirs) - len(runs),
-                           "steps": runs[0]["steps"] if runs else 0}  # fmt: skip
-    for key, values in (("final", final), ("last3", last3), ("slope", slopes),
-                        ("deadline", [s["deadline_violation_rate_mean"] for s in runs]),
-                        ("outage", [s["outage_rate_mean"] for s in runs])):  # fmt: skip
+    row: dict[str, Any] = {
+        "variant": name,
+        "label": label,
+        "seeds": len(runs),
+        "missing": len(run_dirs) - len(runs),
+        "steps": runs[0]["steps"] if runs else 0,
+    }
+    for key, values in (
+        ("final", final),
+        ("last3", last3),
+        ("slope", slopes),
+        ("deadline", [s["deadline_violation_rate_mean"] for s in runs]),
+        ("outage", [s["outage_rate_mean"] for s in runs]),
+    ):
         st = point(values)
-        row |= {f"{key}_mean": st["mean"], f"{key}_ci_lo": st["ci_lo"], f"{key}_ci_hi": st["ci_hi"],
-                f"{key}_per_seed": " ".join(f"{v:.4f}" for v in values)}  # fmt: skip
+        row |= {
+            f"{key}_mean": st["mean"],
+            f"{key}_ci_lo": st["ci_lo"],
+            f"{key}_ci_hi": st["ci_hi"],
+            f"{key}_per_seed": " ".join(f"{v:.4f}" for v in values),
+        }
     row["flat"] = bool(row["slope_ci_lo"] <= 0.0 <= row["slope_ci_hi"]) if runs else None
     row["critic_updates"] = float(np.mean([s.get("critic_updates", math.nan) for s in runs])) if runs else math.nan
     row["core_s"] = float(np.mean([s["wall_s"] / s.get("population", 1) for s in runs])) if runs else math.nan
@@ -92,8 +105,14 @@ def judge(rows: Sequence[dict[str, Any]], against: str, tolerance: float) -> dic
     for r in rows:
         for key in ("final", "last3"):
             o = ordering(_per_seed(r, key), _per_seed(ref, key))
-            r |= {f"{key}_diff": o["diff"], f"{key}_diff_lo": o["diff_lo"], f"{key}_diff_hi": o["diff_hi"],
-                  f"{key}_poi": o["poi"], f"{key}_poi_lo": o["poi_lo"], f"{key}_poi_hi": o["poi_hi"]}  # fmt: skip
+            r |= {
+                f"{key}_diff": o["diff"],
+                f"{key}_diff_lo": o["diff_lo"],
+                f"{key}_diff_hi": o["diff_hi"],
+                f"{key}_poi": o["poi"],
+                f"{key}_poi_lo": o["poi_lo"],
+                f"{key}_poi_hi": o["poi_hi"],
+            }
         if r is ref or r["seeds"] == 0:
             r["qualifies"] = None
             continue
@@ -126,14 +145,16 @@ def calibration_report(spec: Any, dirs: dict[tuple[str, int], Path], n_seeds: in
 def _ci(r: dict[str, Any], key: str, fmt: str = ".2f", scale: float = 1.0) -> str:
     if r["seeds"] == 0:
         return "—"
-    return (f"{scale * r[f'{key}_mean']:{fmt}} [{scale * r[f'{key}_ci_lo']:{fmt}}, {scale * r[f'{key}_ci_hi']:{fmt}}]")
+    return f"{scale * r[f'{key}_mean']:{fmt}} [{scale * r[f'{key}_ci_lo']:{fmt}}, {scale * r[f'{key}_ci_hi']:{fmt}}]"
 
 
 def _diff(r: dict[str, Any], key: str) -> str:
     if r["seeds"] == 0 or r[f"{key}_diff"] != r[f"{key}_diff"]:
         return "—"
-    return (f"{r[f'{key}_diff']:+.2f} [{r[f'{key}_diff_lo']:+.2f}, {r[f'{key}_diff_hi']:+.2f}], "
-            f"P(A<B) {r[f'{key}_poi']:.2f} [{r[f'{key}_poi_lo']:.2f}, {r[f'{key}_poi_hi']:.2f}]")
+    return (
+        f"{r[f'{key}_diff']:+.2f} [{r[f'{key}_diff_lo']:+.2f}, {r[f'{key}_diff_hi']:+.2f}], "
+        f"P(A<B) {r[f'{key}_poi']:.2f} [{r[f'{key}_poi_lo']:.2f}, {r[f'{key}_poi_hi']:.2f}]"
+    )
 
 
 def _markdown(rows: Sequence[dict[str, Any]], result: dict[str, Any], cal: Any, n_seeds: int) -> str:
@@ -150,28 +171,40 @@ def _markdown(rows: Sequence[dict[str, Any]], result: dict[str, Any], cal: Any, 
         "| recipe | seeds | final energy (J) | final − reference | last 3 evaluations (J) | last 3 − reference | "
         "deadline violations (%) | outage (%) | slope, last quarter | flat? | critic updates / run | core-s / run | qualifies? |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]  # fmt: skip
+    ]
     for r in rows:
         seeds = f"{r['seeds']}" + (f" (**{r['missing']} missing**)" if r["missing"] else "")
-        q = "reference" if r["variant"] == cal.against else ("—" if r.get("qualifies") is None else "yes" if r["qualifies"] else "no")
+        q = (
+            "reference"
+            if r["variant"] == cal.against
+            else ("—" if r.get("qualifies") is None else "yes" if r["qualifies"] else "no")
+        )
         flat = "—" if r["flat"] is None or r["slope_mean"] != r["slope_mean"] else "yes" if r["flat"] else "no"
         upd = "—" if r["seeds"] == 0 else f"{r['critic_updates']:,.0f}"
         core = "—" if r["seeds"] == 0 else f"{r['core_s']:,.0f}"
         d = {k: "—" if r["variant"] == cal.against else _diff(r, k) for k in ("final", "last3")}
-        lines.append(f"| {r['label']} | {seeds} | {_ci(r, 'final')} | {d['final']} | {_ci(r, 'last3')} | "
-                     f"{d['last3']} | {_ci(r, 'deadline', '.2f', 100)} | {_ci(r, 'outage', '.2f', 100)} | "
-                     f"{_ci(r, 'slope', '+.3f')} | {flat} | {upd} | {core} | {q} |")  # fmt: skip
+        lines.append(
+            f"| {r['label']} | {seeds} | {_ci(r, 'final')} | {d['final']} | {_ci(r, 'last3')} | "
+            f"{d['last3']} | {_ci(r, 'deadline', '.2f', 100)} | {_ci(r, 'outage', '.2f', 100)} | "
+            f"{_ci(r, 'slope', '+.3f')} | {flat} | {upd} | {core} | {q} |"
+        )
     lines.append("")
     label = {r["variant"]: r["label"] for r in rows}
     state = "" if result["complete"] else " (provisional: some runs have not finished)"
     if result["choice"] is None:
-        lines.append(f"**Choice{state}: none.** No recipe is within +{100 * cal.tolerance:g}% of the reference, even by its mean.")
+        lines.append(
+            f"**Choice{state}: none.** No recipe is within +{100 * cal.tolerance:g}% of the reference, even by its mean."
+        )
     elif result["qualified"]:
-        lines.append(f"**Choice{state}: {label[result['choice']]}**, the cheapest recipe whose differences' upper bounds are "
-                     f"within +{100 * cal.tolerance:g}% of the reference's mean and whose deadline-violation rate is not "
-                     "above the reference's interval.")  # fmt: skip
+        lines.append(
+            f"**Choice{state}: {label[result['choice']]}**, the cheapest recipe whose differences' upper bounds are "
+            f"within +{100 * cal.tolerance:g}% of the reference's mean and whose deadline-violation rate is not "
+            "above the reference's interval."
+        )
     else:
-        lines.append(f"**Choice{state}: {label[result['choice']]}. No recipe qualified** by the upper bounds of its "
-                     f"differences; this is the cheapest whose means are within +{100 * cal.tolerance:g}% of the "
-                     "reference's (and whose deadline-violation rate is not above the reference's interval).")  # fmt: skip
+        lines.append(
+            f"**Choice{state}: {label[result['choice']]}. No recipe qualified** by the upper bounds of its "
+            f"differences; this is the cheapest whose means are within +{100 * cal.tolerance:g}% of the "
+            "reference's (and whose deadline-violation rate is not above the reference's interval)."
+        )
     return "\n".join(lines) + "\n"

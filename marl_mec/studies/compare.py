@@ -41,8 +41,9 @@ def run_overrides(profile: str | Path, method: str, seed: int, comparison: str |
     return [*p.common, *p.learners.get(v.algo, ()), *v.settings, f"run.algo={v.algo}", f"run.seed={seed}"]
 
 
-def run_config(profile: str | Path, method: str, seed: int, base: str | Path | None = None,
-               comparison: str | Path = "formulations") -> Config:  # fmt: skip
+def run_config(
+    profile: str | Path, method: str, seed: int, base: str | Path | None = None, comparison: str | Path = "formulations"
+) -> Config:
     return load_config(base, run_overrides(profile, method, seed, comparison))
 
 
@@ -52,8 +53,9 @@ def n_seeds_of(profile: str | Path, comparison: str | Path, seeds: int | None) -
     return seeds or p.seeds_by_comparison.get(files.stem(comparison), p.seeds)
 
 
-def compare_jobs(names: Sequence[str | Path], profile: str | Path, seeds: int | None, out: Path,
-                 base: str | Path | None) -> tuple[dict[str, Job], dict[tuple[str, int], Path]]:  # fmt: skip
+def compare_jobs(
+    names: Sequence[str | Path], profile: str | Path, seeds: int | None, out: Path, base: str | Path | None
+) -> tuple[dict[str, Job], dict[tuple[str, int], Path]]:
     """The batch's jobs by run directory, and each (variant, seed)'s run directory. A variant whose settings equal
     another's (REDQ at G = 20 in "utd" and REDQ in "formulations") is one run."""
     _profile(profile)  # validates the profile and every comparison file before any work
@@ -63,7 +65,11 @@ def compare_jobs(names: Sequence[str | Path], profile: str | Path, seeds: int | 
     for name in names:
         for m in files.comparison(name).variants:
             for s in range(n_seeds_of(profile, name, seeds)):
-                job = Job(str(out / f"{m}_seed{s}"), tuple(run_overrides(profile, m, s, name)), None if base is None else str(base))
+                job = Job(
+                    str(out / f"{m}_seed{s}"),
+                    tuple(run_overrides(profile, m, s, name)),
+                    None if base is None else str(base),
+                )
                 key = json.dumps(relevant(job_config(job)), sort_keys=True, default=str)
                 run_dir = by_settings.setdefault(key, job.run_dir)
                 jobs.setdefault(run_dir, job._replace(run_dir=run_dir))
@@ -71,9 +77,17 @@ def compare_jobs(names: Sequence[str | Path], profile: str | Path, seeds: int | 
     return jobs, dirs
 
 
-def compare(comparison: str | Sequence[str] = "formulations", profile: str | Path = "smoke", seeds: int | None = None,
-            out: str | Path = "runs/compare", workers: int | None = None, base: str | Path | None = None,
-            population: int | None = None, supersede: bool = False, train: bool = True) -> dict[str, Any]:  # fmt: skip
+def compare(
+    comparison: str | Sequence[str] = "formulations",
+    profile: str | Path = "smoke",
+    seeds: int | None = None,
+    out: str | Path = "runs/compare",
+    workers: int | None = None,
+    base: str | Path | None = None,
+    population: int | None = None,
+    supersede: bool = False,
+    train: bool = True,
+) -> dict[str, Any]:
     """Train every variant of every comparison for every seed in one batch (reusing finished runs, resuming
     interrupted ones; ``train`` False: only the tables of the runs finished so far), then write ``curves.png``/``.pdf``,
     ``table.csv`` and ``table.md`` per comparison: into
@@ -85,8 +99,14 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str | Pat
     jobs, dirs = compare_jobs(names, profile, seeds, out, base)
     failed: list[Job] = []
     if train:
-        failed = run_jobs(list(jobs.values()), workers, desc=f"compare {' '.join(specs)} ({files.stem(profile)})",
-                          population=population, supersede=supersede, root=out)  # fmt: skip
+        failed = run_jobs(
+            list(jobs.values()),
+            workers,
+            desc=f"compare {' '.join(specs)} ({files.stem(profile)})",
+            population=population,
+            supersede=supersede,
+            root=out,
+        )
     rows = {}
     for name in names:
         where = out if len(names) == 1 else out / files.stem(name)
@@ -98,8 +118,11 @@ def compare(comparison: str | Sequence[str] = "formulations", profile: str | Pat
 
             calibration_report(specs[files.stem(name)], dirs, n, where)
         curves(dirs, n, name, where, [r for r in rows[name] if r["method"] in ("random", "reference")])
-    return {"profile": files.stem(profile), "rows": {files.stem(k): v for k, v in rows.items()},
-            "failed": [j.run_dir for j in failed]}
+    return {
+        "profile": files.stem(profile),
+        "rows": {files.stem(k): v for k, v in rows.items()},
+        "failed": [j.run_dir for j in failed],
+    }
 
 
 _FLOORS: dict[str, list[dict[str, Any]]] = {}
@@ -112,7 +135,9 @@ def _floors(profile: str | Path, comparison: str | Path, base: str | Path | None
     from marl_mec.evaluation.evaluate import optimisation_reference
 
     cfg = run_config(profile, next(iter(files.comparison(comparison).variants)), 0, base, comparison)
-    key = json.dumps([config_to_dict(cfg.scenario), cfg.run.eval_seed, cfg.run.eval_episodes, config_to_dict(cfg.run.reference)])
+    key = json.dumps(
+        [config_to_dict(cfg.scenario), cfg.run.eval_seed, cfg.run.eval_episodes, config_to_dict(cfg.run.reference)]
+    )
     if key not in _FLOORS:
         rows = [{"method": "random"} | reference_row(random_reference(cfg))]
         if cfg.scenario.num_uavs == 1 and not cfg.scenario.randomize_layout:
@@ -121,8 +146,14 @@ def _floors(profile: str | Path, comparison: str | Path, base: str | Path | None
     return [dict(r) for r in _FLOORS[key]]
 
 
-def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str | Path, base: str | Path | None = None,
-          comparison: str | Path = "formulations", where: Path = Path()) -> list[dict[str, Any]]:  # fmt: skip
+def table(
+    dirs: dict[tuple[str, int], Path],
+    n_seeds: int,
+    profile: str | Path,
+    base: str | Path | None = None,
+    comparison: str | Path = "formulations",
+    where: Path = Path(),
+) -> list[dict[str, Any]]:
     """Per variant: final energy (mean, 95% bootstrap interval and IQM over training seeds), violation rates, wall
     time, missing seeds; then every claimed ordering with the difference, its interval and P(A < B).
     ``dirs``: each (variant, seed)'s run directory. ``table.csv``, ``orderings.csv`` and ``table.md`` in ``where``."""
@@ -137,8 +168,11 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str | Path, 
     by = {r["method"]: r for r in rows}
     floor = by["random"]["energy_J_mean"]
     ref = by.get("reference", {}).get("energy_J_mean", float("nan"))
-    lines = ["| method | seeds | final energy (J): mean [95% bootstrap CI] | IQM | vs random | vs reference | "
-             "deadline violations | outage | wall time / run | critic updates |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| method | seeds | final energy (J): mean [95% bootstrap CI] | IQM | vs random | vs reference | "
+        "deadline violations | outage | wall time / run | critic updates |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         floor_row = r["method"] in ("random", "reference")
         if not floor_row and r["seeds"] == 0:
@@ -149,13 +183,24 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str | Path, 
         iqm = "—" if r["energy_J_iqm"] != r["energy_J_iqm"] else f"{r['energy_J_iqm']:.2f}"
         upd = "—" if floor_row or r["critic_updates"] != r["critic_updates"] else f"{r['critic_updates']:,.0f}"
         share = r.get("wall_s_per_member", r["wall_s_mean"])
-        wall = "—" if floor_row else f"{r['wall_s_mean']:.0f} s" + (f" ({share:.0f} s a member)" if round(share) != round(r["wall_s_mean"]) else "")
-        lines.append(f"| {labels[r['method']]} | {seeds} | {r['energy_J_mean']:.2f} {ci} | {iqm} | "
-                     f"{r['energy_J_mean'] / floor:.2f}× | {r['energy_J_mean'] / ref:.2f}× | "
-                     f"{100 * r['deadline_violation_rate']:.1f}% | {100 * r['outage_rate']:.1f}% | {wall} | {upd} |")  # fmt: skip
+        wall = (
+            "—"
+            if floor_row
+            else f"{r['wall_s_mean']:.0f} s"
+            + (f" ({share:.0f} s a member)" if round(share) != round(r["wall_s_mean"]) else "")
+        )
+        lines.append(
+            f"| {labels[r['method']]} | {seeds} | {r['energy_J_mean']:.2f} {ci} | {iqm} | "
+            f"{r['energy_J_mean'] / floor:.2f}× | {r['energy_J_mean'] / ref:.2f}× | "
+            f"{100 * r['deadline_violation_rate']:.1f}% | {100 * r['outage_rate']:.1f}% | {wall} | {upd} |"
+        )
     claims = []
-    lines += ["", "| claim: A uses less energy than B | paper | ours: saving, mean difference A − B [95% bootstrap CI], "
-              "P(A < B) [95% CI], seeds | holds? |", "|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "| claim: A uses less energy than B | paper | ours: saving, mean difference A − B [95% bootstrap CI], "
+        "P(A < B) [95% CI], seeds | holds? |",
+        "|---|---|---|---|",
+    ]
     for a, b, paper in ((c.better, c.worse, c.paper) for c in spec.claims):
         o = ordering(per_seed(by[a]), per_seed(by[b]))
         claims.append({"a": a, "b": b, "paper": paper} | o)
@@ -167,14 +212,20 @@ def table(dirs: dict[tuple[str, int], Path], n_seeds: int, profile: str | Path, 
         f"Profile `{files.stem(profile)}`: {cfg.run.total_steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
         f"evaluated on the same {cfg.run.eval_episodes} seeds ({cfg.run.eval_seed} + i). Intervals are 95% percentile "
         "bootstrap intervals over training seeds (the floors': Student-t over evaluation episodes); IQM where seeds "
-        ">= 5; \"significant\": the interval of the difference excludes 0. Wall time: the training process's (each "
+        '>= 5; "significant": the interval of the difference excludes 0. Wall time: the training process\'s (each '
         "run's share in brackets where a population trained several runs in one process); runs trained side by side "
-        "or packed differently are compared by critic updates, not by wall time.\n\n" + "\n".join(lines) + "\n")  # fmt: skip
+        "or packed differently are compared by critic updates, not by wall time.\n\n" + "\n".join(lines) + "\n"
+    )
     return rows
 
 
-def curves(dirs: dict[tuple[str, int], Path], n_seeds: int, comparison: str | Path = "formulations", where: Path = Path(),
-           floors: Sequence[dict[str, Any]] = ()) -> list[Path]:  # fmt: skip
+def curves(
+    dirs: dict[tuple[str, int], Path],
+    n_seeds: int,
+    comparison: str | Path = "formulations",
+    where: Path = Path(),
+    floors: Sequence[dict[str, Any]] = (),
+) -> list[Path]:
     """Evaluation energy against environment steps: mean and 95% bootstrap band over the training seeds that
     finished, per variant (its seed count in the legend); the floors (uniform random, the reference) as lines."""
     import matplotlib
@@ -189,7 +240,11 @@ def curves(dirs: dict[tuple[str, int], Path], n_seeds: int, comparison: str | Pa
     spec = files.comparison(comparison)
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     for i, (m, label) in enumerate((m, v.label) for m, v in spec.variants.items()):
-        runs = [read_eval_csv(dirs[(m, s)] / "eval.csv") for s in range(n_seeds) if (dirs[(m, s)] / "summary.json").is_file()]
+        runs = [
+            read_eval_csv(dirs[(m, s)] / "eval.csv")
+            for s in range(n_seeds)
+            if (dirs[(m, s)] / "summary.json").is_file()
+        ]
         if not runs:
             continue
         steps = [r["step"] for r in runs[0]]

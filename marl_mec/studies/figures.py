@@ -45,7 +45,9 @@ def plot_convergence(batch: Batch, spec: Figure, name: str) -> list[dict[str, An
             steps = [r["step"] for r in c]
             mean = np.array([r["energy_J_mean"] for r in c])
             ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=_label(m, c[0]["seeds"]))
-            ax.fill_between(steps, [r["energy_J_ci_lo"] for r in c], [r["energy_J_ci_hi"] for r in c], color=f"C{i}", alpha=0.2)
+            ax.fill_between(
+                steps, [r["energy_J_ci_lo"] for r in c], [r["energy_J_ci_hi"] for r in c], color=f"C{i}", alpha=0.2
+            )
     from marl_mec.evaluation.evaluate import random_reference
 
     ref = batch.row(Point("reference", k0))
@@ -53,20 +55,42 @@ def plot_convergence(batch: Batch, spec: Figure, name: str) -> list[dict[str, An
     ax.axhline(ref["energy_J_mean"], ls="--", color="k", lw=1, label=_name("reference"))
     ax.axhline(random["energy_J_mean"], ls=":", color="grey", lw=1, label="uniform random actions")
     flat = [{"method": "reference"} | ref, {"method": "random"} | reference_row(random)]
-    write_csv(batch.out / f"{name}.csv", rows + [{"method": r["method"], "step": 0, "energy_J_mean": r["energy_J_mean"],
-                                                      "energy_J_ci_lo": r["energy_J_ci_lo"], "energy_J_ci_hi": r["energy_J_ci_hi"],
-                                                      "seeds": 1} for r in flat])  # fmt: skip
+    write_csv(
+        batch.out / f"{name}.csv",
+        rows
+        + [
+            {
+                "method": r["method"],
+                "step": 0,
+                "energy_J_mean": r["energy_J_mean"],
+                "energy_J_ci_lo": r["energy_J_ci_lo"],
+                "energy_J_ci_hi": r["energy_J_ci_hi"],
+                "seeds": 1,
+            }
+            for r in flat
+        ],
+    )
     ax.set(xlabel="environment steps", ylabel="total user energy per episode (J)")
-    ax.set_title(f"{spec.title or name}, K = {k0} (mean, 95% bootstrap band over seeds; profile {batch.profile})", fontsize=9)
+    ax.set_title(
+        f"{spec.title or name}, K = {k0} (mean, 95% bootstrap band over seeds; profile {batch.profile})", fontsize=9
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, batch.out / name)
     return rows
 
 
-def _lines(batch: Batch, points: list[Point], x_of: Any, name: str, xlabel: str, title: str,
-           y: str = "energy_J", ylabel: str = "total user energy per episode (J)",
-           reference: bool = True) -> list[dict[str, Any]]:  # fmt: skip
+def _lines(
+    batch: Batch,
+    points: list[Point],
+    x_of: Any,
+    name: str,
+    xlabel: str,
+    title: str,
+    y: str = "energy_J",
+    ylabel: str = "total user energy per episode (J)",
+    reference: bool = True,
+) -> list[dict[str, Any]]:
     """One line per method over the points' x, with 95% intervals over seeds (the reference dashed)."""
     plt = _plt()
     rows = [batch.row(pt) for pt in points]
@@ -78,13 +102,24 @@ def _lines(batch: Batch, points: list[Point], x_of: Any, name: str, xlabel: str,
     for i, m in enumerate(methods):
         pts = [(x_of(pt), r) for pt, r in zip(points, rows, strict=True) if pt.method == m]
         seeds = min(r["seeds"] for _, r in pts)
-        ax.errorbar([x for x, _ in pts], [r[f"{y}_mean" if y == "energy_J" else y] for _, r in pts],
-                    yerr=error_bars([r for _, r in pts], y), fmt="o-", capsize=3, color=f"C{i}",
-                    label=_label(m, seeds))  # fmt: skip
+        ax.errorbar(
+            [x for x, _ in pts],
+            [r[f"{y}_mean" if y == "energy_J" else y] for _, r in pts],
+            yerr=error_bars([r for _, r in pts], y),
+            fmt="o-",
+            capsize=3,
+            color=f"C{i}",
+            label=_label(m, seeds),
+        )
     if ref_rows:
         refs_sorted = sorted(refs, key=lambda p: x_of(p))
-        ax.plot([x_of(p) for p in refs_sorted], [r[f"{y}_mean" if y == "energy_J" else y] for r in ref_rows], "k--",
-                lw=1, label=_name("reference"))  # fmt: skip
+        ax.plot(
+            [x_of(p) for p in refs_sorted],
+            [r[f"{y}_mean" if y == "energy_J" else y] for r in ref_rows],
+            "k--",
+            lw=1,
+            label=_name("reference"),
+        )
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.set_title(f"{title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3)
@@ -98,8 +133,17 @@ def plot_lines(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
     points = figure_points(spec, batch.p)
     out: list[dict[str, Any]] = []
     for i, panel in enumerate(spec.panels):
-        rows = _lines(batch, points, x_of(spec), panel.name, spec.xlabel, panel.title, y=panel.y, ylabel=panel.ylabel,
-                      reference=panel.reference)  # fmt: skip
+        rows = _lines(
+            batch,
+            points,
+            x_of(spec),
+            panel.name,
+            spec.xlabel,
+            panel.title,
+            y=panel.y,
+            ylabel=panel.ylabel,
+            reference=panel.reference,
+        )
         out = rows if i == 0 else out
     return out
 
@@ -119,8 +163,15 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
     x = np.arange(len(tasks))
     for i, m in enumerate(methods):
         r = [row for pt, row in zip(points, rows, strict=True) if pt.method == m]
-        ax.bar(x + (i - (len(methods) - 1) / 2) * width, [v["energy_J_mean"] for v in r], width,
-               yerr=error_bars(r), capsize=2, color=f"C{i}", label=_label(m, min(v["seeds"] for v in r)))  # fmt: skip
+        ax.bar(
+            x + (i - (len(methods) - 1) / 2) * width,
+            [v["energy_J_mean"] for v in r],
+            width,
+            yerr=error_bars(r),
+            capsize=2,
+            color=f"C{i}",
+            label=_label(m, min(v["seeds"] for v in r)),
+        )
     if panel.reference:
         ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2, label=_name("reference"))
     ax.set_xticks(x, [f"[{d[0] / 1e6:g}, {d[1] / 1e6:g}]" for d in tasks])

@@ -70,7 +70,9 @@ class Figure:
     scenario only)."""
 
     description: str = param("", doc="one line for --help")
-    order: int = param(100, lo=0, hi=10_000, doc="its place in `all` (and in headline.md's tables): ascending, then by name")
+    order: int = param(
+        100, lo=0, hi=10_000, doc="its place in `all` (and in headline.md's tables): ascending, then by name"
+    )
     plot: str = param("lines", choices=PLOTS, doc="convergence curves, lines over x, grouped bars over x, trajectories")
     x: str = param("none", choices=AXES, doc="the swept axis: the profile's users, jitters or tasks grid")
     methods: tuple[str, ...] = param((), doc="methods of methods.yaml")
@@ -127,7 +129,9 @@ class UavsProfile:
     seeds: int = param(2, lo=1, hi=100, doc="training seeds per point")
     users: int = param(30, lo=1, hi=1000, doc="K")
     uav_counts: tuple[int, ...] = param((1, 2, 3), lo=1, hi=8, doc="the M grid")
-    methods: tuple[str, ...] = param(("ma-redq", "redq"), choices=("ma-redq", "redq"), doc="the REDQ-family learners compared")
+    methods: tuple[str, ...] = param(
+        ("ma-redq", "redq"), choices=("ma-redq", "redq"), doc="the REDQ-family learners compared"
+    )
     common: tuple[str, ...] = param((), doc="--set overrides of every run")
     learner: tuple[str, ...] = param((), doc="settings of the learner's own section (key=value)")
 
@@ -174,8 +178,10 @@ class Comparison:
         if not self.variants:
             raise ConfigError(f"{prefix}variants: a comparison needs at least one variant")
         if self.calibrate is not None and self.calibrate.against not in self.variants:
-            raise ConfigError(f"{prefix}calibrate.against: {self.calibrate.against!r} is not one of its variants "
-                              f"{list(self.variants)}")  # fmt: skip
+            raise ConfigError(
+                f"{prefix}calibrate.against: {self.calibrate.against!r} is not one of its variants "
+                f"{list(self.variants)}"
+            )
         for i, c in enumerate(self.claims):
             for side in (c.better, c.worse):
                 if side not in self.variants:
@@ -189,8 +195,10 @@ def _read(kind: str, name: str | Path, cls: type[Any]) -> Any:
     if path.suffix not in (".yaml", ".yml"):
         path = studies_dir() / kind / f"{name}.yaml"
         if not path.is_file():
-            raise ConfigError(f"{kind[:-1]}: {str(name)!r} is not one of {', '.join(names(kind))} (files in "
-                              f"{path.parent}), nor a path to a YAML file")  # fmt: skip
+            raise ConfigError(
+                f"{kind[:-1]}: {str(name)!r} is not one of {', '.join(names(kind))} (files in "
+                f"{path.parent}), nor a path to a YAML file"
+            )
     elif not path.is_file():
         raise ConfigError(f"{kind[:-1]}: {str(path)!r} does not exist")
     try:
@@ -245,8 +253,10 @@ def section(p: Profile, part: str, name: str | Path) -> Any:
     """The profile's ``part`` section; a ``ConfigError`` when the profile has none."""
     got = getattr(p, part)
     if got is None:
-        raise ConfigError(f"profile {name}: it has no {part!r} section (profiles with one: "
-                          f"{', '.join(n for n in names('profiles') if getattr(profile(n), part) is not None)})")  # fmt: skip
+        raise ConfigError(
+            f"profile {name}: it has no {part!r} section (profiles with one: "
+            f"{', '.join(n for n in names('profiles') if getattr(profile(n), part) is not None)})"
+        )
     return got
 
 

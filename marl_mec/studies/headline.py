@@ -42,13 +42,19 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
     k0 = p.default_users
     row = batch.row
     cfg = load_config(None, Point("redq", k0).overrides(p, 0, {}))
-    lines = [f"# Reproduction, profile `{batch.profile}`", "",
-             f"{batch.seeds} training seeds per learner, {cfg.run.total_steps:,} environment steps each; every policy "
-             f"evaluated on the same {cfg.run.eval_episodes} evaluation seeds; [lo, hi] is the 95% percentile bootstrap "
-             "interval over training seeds. An ordering A < B gives the saving, the difference of means with its "
-             "bootstrap interval and the probability of improvement P(A < B); it is \"significant\" only where the "
-             "interval of the difference excludes 0. Other claims hold or not by the mean. PPO and A2C use the sweep's "
-             "choice (`sweep.csv`).", "", "| claim | paper | ours | holds? |", "|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"# Reproduction, profile `{batch.profile}`",
+        "",
+        f"{batch.seeds} training seeds per learner, {cfg.run.total_steps:,} environment steps each; every policy "
+        f"evaluated on the same {cfg.run.eval_episodes} evaluation seeds; [lo, hi] is the 95% percentile bootstrap "
+        "interval over training seeds. An ordering A < B gives the saving, the difference of means with its "
+        'bootstrap interval and the probability of improvement P(A < B); it is "significant" only where the '
+        "interval of the difference excludes 0. Other claims hold or not by the mean. PPO and A2C use the sweep's "
+        "choice (`sweep.csv`).",
+        "",
+        "| claim | paper | ours | holds? |",
+        "|---|---|---|---|",
+    ]
 
     def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
         if "nan" in ours:  # a run failed twice: its point is missing
@@ -58,12 +64,16 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
 
     def ordered(text: str, paper: str, a: dict[str, Any], b: dict[str, Any]) -> None:
         o = _less(a, b)
-        lines.append(f"| {text} | {paper} | {significance.describe(o)} ({_fmt(a)} vs {_fmt(b)}) | {significance.verdict(o)} |")
+        lines.append(
+            f"| {text} | {paper} | {significance.describe(o)} ({_fmt(a)} vs {_fmt(b)}) | {significance.verdict(o)} |"
+        )
 
     if "users" in figures:
         # The paper's K = 15 and 17; a profile without them compares at its default and its largest K.
-        for paper_k, k, paper_pct in ((15, 15 if 15 in p.users else k0, (21.9, 35.4)),
-                                      (17, 17 if 17 in p.users else max(p.users), (24.8, 38.8))):  # fmt: skip
+        for paper_k, k, paper_pct in (
+            (15, 15 if 15 in p.users else k0, (21.9, 35.4)),
+            (17, 17 if 17 in p.users else max(p.users), (24.8, 38.8)),
+        ):
             redq, ppo, a2c = (row(Point(m, k)) for m in ("redq", "ppo", "a2c"))
             where = f"K = {k}" + ("" if k == paper_k else f" (paper: K = {paper_k})")
             for other, name, ref_pct in ((ppo, "PPO", paper_pct[0]), (a2c, "A2C", paper_pct[1])):
@@ -78,33 +88,53 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         claim("REDQ < PPO < A2C at every K", "holds", f"holds at {sum(order)} of {len(ks)} K", all(order))
         claim("random move is the worst at every K", "holds", f"worst at {sum(worst)} of {len(ks)} K", all(worst))
         slope = _slope(ks, gaps)
-        claim("compression saves more as K grows", "grows",
-              "saving (no compression - REDQ): " + ", ".join(f"K={k}: {g:.2f} J" for k, g in zip(ks, gaps, strict=True))
-              + f"; slope {slope:.3f} J/user", slope > 0)  # fmt: skip
+        claim(
+            "compression saves more as K grows",
+            "grows",
+            "saving (no compression - REDQ): "
+            + ", ".join(f"K={k}: {g:.2f} J" for k, g in zip(ks, gaps, strict=True))
+            + f"; slope {slope:.3f} J/user",
+            slope > 0,
+        )
     if "task-size" in figures:
         mid = (1.5e6, 1.75e6)
         if mid in p.tasks:
             r = {m: row(Point(m, k0, DEFAULT_JITTER, mid)) for m in ("redq", "ppo", "a2c", "random_move")}
             for m, ref_pct in (("ppo", 21.5), ("a2c", 33.9), ("random_move", 49.8)):
-                ordered(f"REDQ uses less than {_name(m)}, D in [1.5, 1.75] Mbit, K = {k0}", f"{ref_pct}% less",
-                        r["redq"], r[m])
+                ordered(
+                    f"REDQ uses less than {_name(m)}, D in [1.5, 1.75] Mbit, K = {k0}",
+                    f"{ref_pct}% less",
+                    r["redq"],
+                    r[m],
+                )
         below = []
         for d in p.tasks:
             conv, prop = row(Point("conventional", k0, DEFAULT_JITTER, d)), row(Point("redq", k0, DEFAULT_JITTER, d))
             below.append(100.0 * (1.0 - conv["energy_J_mean"] / prop["energy_J_mean"]))
-        claim("conventional (no jitter) slightly below proposed in energy", "slightly below",
-              "conventional below by " + ", ".join(f"{b:.1f}%" for b in below), all(b > 0 for b in below))
+        claim(
+            "conventional (no jitter) slightly below proposed in energy",
+            "slightly below",
+            "conventional below by " + ", ".join(f"{b:.1f}%" for b in below),
+            all(b > 0 for b in below),
+        )
     if "jitter" in figures:
         prop = [row(Point("redq", k0, e)) for e in p.jitters]
         untr = [row(Point("untreated", k0, e)) for e in p.jitters]
         eps = list(p.jitters)
-        claim("proposed outage < 10% at every eps0", "< 10%",
-              ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, prop, strict=True)),
-              all(r["outage_rate"] < 0.10 for r in prop))  # fmt: skip
+        claim(
+            "proposed outage < 10% at every eps0",
+            "< 10%",
+            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, prop, strict=True)),
+            all(r["outage_rate"] < 0.10 for r in prop),
+        )
         rise = _slope(eps, [r["outage_rate"] for r in untr])
-        claim("untreated outage rises with eps0", "rises",
-              ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, untr, strict=True))
-              + f"; slope {100 * rise:.2f} %/m", rise > 0)  # fmt: skip
+        claim(
+            "untreated outage rises with eps0",
+            "rises",
+            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, untr, strict=True))
+            + f"; slope {100 * rise:.2f} %/m",
+            rise > 0,
+        )
     # The floor: no tuned baseline may lose to uniform random actions on the same seeds.
     from marl_mec.evaluation.evaluate import random_reference
 
@@ -112,17 +142,28 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
     ref0 = row(Point("reference", k0))
     ref_runs = summaries([batch.run_dir(Point("reference", k0), 0)])
     ref_ci = ref_runs[0]["energy_J_ci95"] if ref_runs else float("nan")  # Student-t over evaluation episodes
-    learners = [m for m in ("redq", "ppo", "a2c") if any(pt.method == m for f in figures.values() for pt in figure_points(f, p))]
+    learners = [
+        m for m in ("redq", "ppo", "a2c") if any(pt.method == m for f in figures.values() for pt in figure_points(f, p))
+    ]
     beat = {m: row(Point(m, k0)) for m in learners}
-    claim(f"every learner beats uniform random actions, K = {k0}", "(not stated)",
-          f"random {random['energy_J_mean']:.2f} J ({random['energy_J_mean'] / ref0['energy_J_mean']:.2f}x reference); "
-          + ", ".join(f"{_name(m)} {_fmt(r)}" for m, r in beat.items()),
-          all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None)  # fmt: skip
+    claim(
+        f"every learner beats uniform random actions, K = {k0}",
+        "(not stated)",
+        f"random {random['energy_J_mean']:.2f} J ({random['energy_J_mean'] / ref0['energy_J_mean']:.2f}x reference); "
+        + ", ".join(f"{_name(m)} {_fmt(r)}" for m, r in beat.items()),
+        all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None,
+    )
     # Every learner's distance from direct optimisation, at every point of the figures.
-    lines += ["", "## Energy as a ratio to the optimisation reference (same scenario, same evaluation seeds)", "",
-              f"The reference at K = {k0}: {ref0['energy_J_mean']:.2f} J (it does not learn: one run; its 95% interval "
-              f"over the evaluation episodes is ± {ref_ci:.2f} J).", "",
-              "| figure | method | points | ratio to reference: mean (min – max) |", "|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## Energy as a ratio to the optimisation reference (same scenario, same evaluation seeds)",
+        "",
+        f"The reference at K = {k0}: {ref0['energy_J_mean']:.2f} J (it does not learn: one run; its 95% interval "
+        f"over the evaluation episodes is ± {ref_ci:.2f} J).",
+        "",
+        "| figure | method | points | ratio to reference: mean (min – max) |",
+        "|---|---|---|---|",
+    ]
     for fig, spec in figures.items():
         if spec.plot == "trajectory":
             continue
@@ -131,8 +172,10 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
             ratios = [row(pt)["ratio_to_reference"] for pt in pts if pt.method == m]
             ratios = [x for x in ratios if x == x]
             if ratios:
-                lines.append(f"| {fig} | {_name(m)} | {len(ratios)} | {np.mean(ratios):.2f} "
-                             f"({min(ratios):.2f} – {max(ratios):.2f}) |")  # fmt: skip
+                lines.append(
+                    f"| {fig} | {_name(m)} | {len(ratios)} | {np.mean(ratios):.2f} "
+                    f"({min(ratios):.2f} – {max(ratios):.2f}) |"
+                )
     text = "\n".join(lines) + "\n"
     (batch.out / "headline.md").write_text(text)
     return text

@@ -93,8 +93,13 @@ def _unit_main(unit: Unit, err_file: str, batch_pid: int) -> None:
 BACKENDS = ("local", "ray")
 
 # What a worker imports to train any unit, imported once by the server its processes are forked from.
-WORKER_PRELOAD = ["marl_mec.studies.units", "marl_mec.training.run", "marl_mec.algos.sb3", "stable_baselines3",
-                  "supersuit"]  # fmt: skip
+WORKER_PRELOAD = [
+    "marl_mec.studies.units",
+    "marl_mec.training.run",
+    "marl_mec.algos.sb3",
+    "stable_baselines3",
+    "supersuit",
+]
 
 
 def _worker_context() -> Any:
@@ -115,9 +120,16 @@ def _worker_context() -> Any:
     return ctx
 
 
-def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs", backend: str = "local",
-             ray_address: str | None = None, population: int | None = None, supersede: bool = False,
-             root: str | Path | None = None) -> list[Job]:  # fmt: skip
+def run_jobs(
+    jobs: Sequence[Job],
+    workers: int | None = None,
+    desc: str = "runs",
+    backend: str = "local",
+    ray_address: str | None = None,
+    population: int | None = None,
+    supersede: bool = False,
+    root: str | Path | None = None,
+) -> list[Job]:
     """Train every job that has not finished (see the module's description), on ``backend``: ``local``, separate
     processes, at most ``workers`` at once (default: the cores); ``ray``, Ray Tune trials of one CPU each
     (``ray_address``: a cluster, else a local Ray). Returns the jobs that failed twice.
@@ -139,7 +151,9 @@ def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs"
     todo, stamp = prepare(jobs, root, supersede)
     workers = workers or max(1, os.cpu_count() or 1)
     pending = set(todo)
-    units = [Unit(tuple(j for j in u.jobs if j in pending), u.population_dir) for u in plan(jobs, root, workers, population)]
+    units = [
+        Unit(tuple(j for j in u.jobs if j in pending), u.population_dir) for u in plan(jobs, root, workers, population)
+    ]
     units = [u for u in units if u.jobs]
     for u in units:
         adopt_population(u, root)
@@ -147,8 +161,13 @@ def run_jobs(jobs: Sequence[Job], workers: int | None = None, desc: str = "runs"
         if resumable(u) is None:
             for j in u.jobs:
                 if has_files(Path(j.run_dir)):
-                    move_aside(j.run_dir, root, stamp, "interrupted with no checkpoint to resume from (SB3 runs and "
-                               "the reference cannot resume); starting it again")  # fmt: skip
+                    move_aside(
+                        j.run_dir,
+                        root,
+                        stamp,
+                        "interrupted with no checkpoint to resume from (SB3 runs and "
+                        "the reference cannot resume); starting it again",
+                    )
         elif u.population_dir is None:
             tqdm.write(f"{u.jobs[0].run_dir}: resuming from its checkpoint")
         else:
@@ -186,10 +205,16 @@ def _run_local(units: list[Unit], workers: int, total: int, done: int, desc: str
                 if proc.exitcode == 0:
                     bar.update(len(u.jobs))
                     continue
-                why = err.read_text().splitlines()[0] if err.is_file() else f"its process ended with status {proc.exitcode}"
+                why = (
+                    err.read_text().splitlines()[0]
+                    if err.is_file()
+                    else f"its process ended with status {proc.exitcode}"
+                )
                 tries[u] += 1
                 again = tries[u] < 2
-                tqdm.write(f"{u.name}: failed ({why}); {'retrying (resuming from its checkpoint)' if again else 'giving up'}")
+                tqdm.write(
+                    f"{u.name}: failed ({why}); {'retrying (resuming from its checkpoint)' if again else 'giving up'}"
+                )
                 if again:
                     if resumable(u) is None:
                         for j in u.jobs:
@@ -207,7 +232,9 @@ def _ray_trial(config: dict[str, Any]) -> None:
     from ray import tune
 
     spec = config["unit"]
-    unit = Unit(tuple(Job(j["run_dir"], tuple(j["overrides"]), j["base"]) for j in spec["jobs"]), spec["population_dir"])
+    unit = Unit(
+        tuple(Job(j["run_dir"], tuple(j["overrides"]), j["base"]) for j in spec["jobs"]), spec["population_dir"]
+    )
     run_unit(unit)
     tune.report({"finished": 1})
 
@@ -227,15 +254,26 @@ def _run_ray(units: list[Unit], address: str | None, desc: str) -> list[Job]:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     absolute = lambda p: None if p is None else str(Path(p).resolve())  # noqa: E731
     try:
-        space = [{"jobs": [{"run_dir": absolute(j.run_dir), "overrides": list(j.overrides), "base": absolute(j.base)}
-                           for j in u.jobs], "population_dir": absolute(u.population_dir)} for u in units]  # fmt: skip
+        space = [
+            {
+                "jobs": [
+                    {"run_dir": absolute(j.run_dir), "overrides": list(j.overrides), "base": absolute(j.base)}
+                    for j in u.jobs
+                ],
+                "population_dir": absolute(u.population_dir),
+            }
+            for u in units
+        ]
         storage = Path(units[0].jobs[0].run_dir).resolve().parent / "_ray"
         tuner = tune.Tuner(
             tune.with_resources(_ray_trial, {"cpu": 1}),
             param_space={"unit": tune.grid_search(space)},
-            run_config=tune.RunConfig(name=desc.replace(" ", "_").replace("(", "").replace(")", ""),
-                                      storage_path=str(storage), verbose=1,
-                                      failure_config=tune.FailureConfig(max_failures=1)),  # fmt: skip
+            run_config=tune.RunConfig(
+                name=desc.replace(" ", "_").replace("(", "").replace(")", ""),
+                storage_path=str(storage),
+                verbose=1,
+                failure_config=tune.FailureConfig(max_failures=1),
+            ),
         )
         grid = tuner.fit()
     finally:

@@ -31,8 +31,9 @@ SWEEP_SEED_OFFSET = 100
 
 
 # ----------------------------------------------------------------------------------------------- sweep
-def sweep_trials(profile: str | Path, out: Path, swept: Sequence[str] | None = None
-                 ) -> tuple[Batch, list[tuple[str, dict[str, Any], list[str], list[Path]]], list[Job]]:  # fmt: skip
+def sweep_trials(
+    profile: str | Path, out: Path, swept: Sequence[str] | None = None
+) -> tuple[Batch, list[tuple[str, dict[str, Any], list[str], list[Path]]], list[Job]]:
     """The sweep's trials (learner, its settings as values and as --set items, the trial's run directories) and
     its jobs. ``swept``: the learners to sweep (default: every learner of the profile's ``sweep_grid``)."""
     batch = Batch(profile, None, out / "sweep", {})
@@ -51,19 +52,36 @@ def sweep_trials(profile: str | Path, out: Path, swept: Sequence[str] | None = N
                 dirs = [out / "sweep" / f"{algo}_lr{lr:g}_n{n}_seed{s}" for s in range(batch.seeds)]
                 trials.append((algo, hp, settings, dirs))
                 for s, d in enumerate(dirs):
-                    over = [*pt.overrides(p, SWEEP_SEED_OFFSET + s, {algo: settings}), f"run.eval_seed={SWEEP_EVAL_SEED}"]
+                    over = [
+                        *pt.overrides(p, SWEEP_SEED_OFFSET + s, {algo: settings}),
+                        f"run.eval_seed={SWEEP_EVAL_SEED}",
+                    ]
                     jobs.append(Job(str(d), tuple(over)))
     return batch, trials, jobs
 
 
-def sweep(profile: str | Path, out: Path, workers: int | None, backend: str, ray_address: str | None,
-          supersede: bool = False, swept: Sequence[str] | None = None) -> dict[str, list[str]]:  # fmt: skip
+def sweep(
+    profile: str | Path,
+    out: Path,
+    workers: int | None,
+    backend: str,
+    ray_address: str | None,
+    supersede: bool = False,
+    swept: Sequence[str] | None = None,
+) -> dict[str, list[str]]:
     """The swept learners' (PPO's and A2C's) learning rate x rollout length at the profile's budget and default scenario, on
     validation seeds; writes ``sweep.csv`` and returns each learner's winning settings (highest mean return).
     ``swept``: the learners to sweep (default: every learner of the profile's ``sweep_grid``)."""
     batch, trials, jobs = sweep_trials(profile, out, swept)
-    run_jobs(jobs, workers, desc=f"sweep ({batch.profile})", backend=backend, ray_address=ray_address, supersede=supersede,
-             root=out)  # fmt: skip
+    run_jobs(
+        jobs,
+        workers,
+        desc=f"sweep ({batch.profile})",
+        backend=backend,
+        ray_address=ray_address,
+        supersede=supersede,
+        root=out,
+    )
     rows, best = [], {}
     for algo, hp, settings, dirs in trials:
         r = {"algo": algo} | hp | over_seeds(summaries(dirs), len(dirs))
@@ -79,8 +97,9 @@ def sweep(profile: str | Path, out: Path, workers: int | None, backend: str, ray
 
 
 # ------------------------------------------------------------------------------------------------ entry
-def paper_batch(figure: str | Path, profile: str | Path, seeds: int | None, out: Path
-                ) -> tuple[Batch, dict[str, files.Figure], list[Point], list[str]]:  # fmt: skip
+def paper_batch(
+    figure: str | Path, profile: str | Path, seeds: int | None, out: Path
+) -> tuple[Batch, dict[str, files.Figure], list[Point], list[str]]:
     """The reproduction's batch, its figures (``all``: every named figure, in their ``order``), their points and
     the learners its sweep tunes; validates the profile and every figure before any work."""
     batch = Batch(profile, seeds, out, {})
@@ -91,7 +110,9 @@ def paper_batch(figure: str | Path, profile: str | Path, seeds: int | None, out:
     return batch, figures, points, [a for a in batch.p.sweep_grid if a in algos]
 
 
-def paper_plan_jobs(figure: str | Path, profile: str | Path, seeds: int | None, out: Path) -> list[tuple[str, list[Job]]]:
+def paper_plan_jobs(
+    figure: str | Path, profile: str | Path, seeds: int | None, out: Path
+) -> list[tuple[str, list[Job]]]:
     """The reproduction's jobs as its batches run them: the sweep's, then the figures' (their PPO and A2C
     settings from ``out/tuned.json`` where the sweep has run, else the grid's first point: the same cost)."""
     batch, _, points, swept = paper_batch(figure, profile, seeds, out)
@@ -104,10 +125,17 @@ def paper_plan_jobs(figure: str | Path, profile: str | Path, seeds: int | None, 
     return [("sweep", sweep_jobs), ("figures", batch.jobs(with_references(points)))]
 
 
-def reproduce_paper(figure: str | Path, profile: str | Path = "smoke", seeds: int | None = None,
-                    out: str | Path = "runs/reproduce", workers: int | None = None, backend: str = "local",
-                    ray_address: str | None = None, population: int | None = None,
-                    supersede: bool = False) -> dict[str, Any]:  # fmt: skip
+def reproduce_paper(
+    figure: str | Path,
+    profile: str | Path = "smoke",
+    seeds: int | None = None,
+    out: str | Path = "runs/reproduce",
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    population: int | None = None,
+    supersede: bool = False,
+) -> dict[str, Any]:
     """Sweep the swept baselines, train (or reuse) every run of ``figure`` (a name, a path to a figure file, or
     ``all``: every named figure, in their ``order``), then write the figures, their CSVs and ``headline.md`` into ``out``."""
     batch, figures, points, swept = paper_batch(figure, profile, seeds, Path(out))
@@ -116,10 +144,23 @@ def reproduce_paper(figure: str | Path, profile: str | Path = "smoke", seeds: in
     tuned = sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {}
     batch.tuned = tuned
     jobs = batch.jobs(with_references(points))
-    failed = run_jobs(jobs, workers, desc=f"reproduce {files.stem(figure)} ({batch.profile})", backend=backend,
-                      ray_address=ray_address, population=population, supersede=supersede, root=out)  # fmt: skip
+    failed = run_jobs(
+        jobs,
+        workers,
+        desc=f"reproduce {files.stem(figure)} ({batch.profile})",
+        backend=backend,
+        ray_address=ray_address,
+        population=population,
+        supersede=supersede,
+        root=out,
+    )
     results = {name: PLOTS[spec.plot](batch, spec, name) for name, spec in figures.items()}
     text = headline(batch, figures)
     (out / "tuned.json").write_text(json.dumps(tuned, indent=2) + "\n")
-    return {"figures": list(figures), "runs": len(jobs), "failed": [j.run_dir for j in failed], "headline": text,
-            "rows": {f: len(r) for f, r in results.items()}}  # fmt: skip
+    return {
+        "figures": list(figures),
+        "runs": len(jobs),
+        "failed": [j.run_dir for j in failed],
+        "headline": text,
+        "rows": {f: len(r) for f, r in results.items()},
+    }

@@ -63,10 +63,21 @@ def _shape(cfg: Any) -> str:
     scenario's per-row values."""
     from marl_mec.envs.core import ROW_FIELDS
 
-    drop = {"run.seed", "run.total_steps", "run.eval_every", "run.eval_episodes", "run.eval_seed", "run.checkpoint_every",
-            "run.log_every", "run.progress"}  # fmt: skip
-    return json.dumps({k: v for k, v in relevant(cfg).items() if k not in drop and k.removeprefix("scenario.") not in ROW_FIELDS},
-                      sort_keys=True, default=str)  # fmt: skip
+    drop = {
+        "run.seed",
+        "run.total_steps",
+        "run.eval_every",
+        "run.eval_episodes",
+        "run.eval_seed",
+        "run.checkpoint_every",
+        "run.log_every",
+        "run.progress",
+    }
+    return json.dumps(
+        {k: v for k, v in relevant(cfg).items() if k not in drop and k.removeprefix("scenario.") not in ROW_FIELDS},
+        sort_keys=True,
+        default=str,
+    )
 
 
 def _off_policy_step_s(cfg: Any) -> float:
@@ -79,8 +90,13 @@ def _off_policy_step_s(cfg: Any) -> float:
         loop = Trainer(cfg, tmp)
         rng = np.random.default_rng(0)
         n, P = max(2 * loop.hp.batch_size, 1000), loop.P
-        loop.buffer.add_batch(rng.random((P, n, loop.obs_dim)), rng.uniform(-1, 1, (P, n, loop.act_dim)), -rng.random((P, n)),
-                              rng.random((P, n, loop.obs_dim)), np.zeros((P, n)))  # fmt: skip
+        loop.buffer.add_batch(
+            rng.random((P, n, loop.obs_dim)),
+            rng.uniform(-1, 1, (P, n, loop.act_dim)),
+            -rng.random((P, n)),
+            rng.random((P, n, loop.obs_dim)),
+            np.zeros((P, n)),
+        )
         loop.state.step = loop.hp.random_steps  # past the warm-up: the actor acts and every step updates
         obs = loop.collector.reset(seed=[cfg.run.seed])
         flush = torch.set_flush_denormal(True)
@@ -131,7 +147,9 @@ def step_cost(job: Job, cache: dict[str, float]) -> tuple[str, float]:
                 cache[key] = _run_s(job, ["run.eval_episodes=1"])
             else:
                 steps = min(cfg.run.total_steps, MEASURE_STEPS)
-                cache[key] = _run_s(job, [f"run.total_steps={steps}", f"run.eval_every={steps}", "run.eval_episodes=1"]) / steps
+                cache[key] = (
+                    _run_s(job, [f"run.total_steps={steps}", f"run.eval_every={steps}", "run.eval_episodes=1"]) / steps
+                )
         finally:
             torch.set_num_threads(threads)
     return ("episode" if kind == "planner" else "step"), cache[key]
@@ -148,8 +166,9 @@ def _costed_steps(cfg: Any, left: int) -> int:
     return max(0, left - max(0, hyperparameters(cfg.run).random_steps - done))
 
 
-def plan_batch(jobs: Sequence[Job], root: Path, workers: int | None, population: int | None,
-               cache: dict[str, float] | None = None) -> dict[str, Any]:  # fmt: skip
+def plan_batch(
+    jobs: Sequence[Job], root: Path, workers: int | None, population: int | None, cache: dict[str, float] | None = None
+) -> dict[str, Any]:
     """The batch's jobs classified, packed into units and costed (see the module's description); trains nothing."""
     cache = {} if cache is None else cache
     workers = workers or max(1, os.cpu_count() or 1)
@@ -172,8 +191,13 @@ def plan_batch(jobs: Sequence[Job], root: Path, workers: int | None, population:
             what, per = step_cost(j, cache)
             cost = per * (cfg.run.eval_episodes if what == "episode" else _costed_steps(cfg, left))
         rows.append(PlannedJob(j, status, left, _unit_name(u, root), cost))
-    return {"jobs": rows, "units": units, "workers": workers, "core_s": sum(r.cost_s for r in rows),
-            "wall_s": _schedule(units, {r.job: r.cost_s for r in rows}, workers)}  # fmt: skip
+    return {
+        "jobs": rows,
+        "units": units,
+        "workers": workers,
+        "core_s": sum(r.cost_s for r in rows),
+        "wall_s": _schedule(units, {r.job: r.cost_s for r in rows}, workers),
+    }
 
 
 def _unit_name(u: Unit, root: Path) -> str:
@@ -205,7 +229,9 @@ def format_plan(title: str, result: dict[str, Any], root: Path) -> str:
     rows: list[PlannedJob] = result["jobs"]
     lines = [f"{title}: {len(rows)} runs in {root}", f"  {'status':<8} {'steps left':>10} {'core-min':>8}  run  [unit]"]
     for r in rows:
-        lines.append(f"  {r.status:<8} {r.steps_left:>10,} {r.cost_s / 60:>8.1f}  {_rel(Path(r.job.run_dir), root)}  [{r.unit}]")
+        lines.append(
+            f"  {r.status:<8} {r.steps_left:>10,} {r.cost_s / 60:>8.1f}  {_rel(Path(r.job.run_dir), root)}  [{r.unit}]"
+        )
     counts = ", ".join(f"{sum(r.status == s for r in rows)} {s}" for s in STATUSES)
     lines.append(f"  {counts}")
     return "\n".join(lines)
@@ -215,5 +241,7 @@ def format_total(results: Sequence[dict[str, Any]]) -> str:
     core = sum(r["core_s"] for r in results)
     wall = sum(r["wall_s"] for r in results)
     workers = results[0]["workers"] if results else 1
-    return (f"projected: {core / 3600:.2f} core-hours, about {wall / 3600:.2f} h on {workers} worker(s) "
-            "(costs per step measured just now on this machine, one thread; nothing was trained)")
+    return (
+        f"projected: {core / 3600:.2f} core-hours, about {wall / 3600:.2f} h on {workers} worker(s) "
+        "(costs per step measured just now on this machine, one thread; nothing was trained)"
+    )

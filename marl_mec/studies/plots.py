@@ -17,10 +17,17 @@ def reference_lines(run_dir: Path) -> list[tuple[str, float]]:
     path = run_dir / "baselines.json"
     if path.is_file():
         algo = _algo(run_dir)
-        lines += [(name, float(row["energy_J_mean"])) for name, row in json.loads(path.read_text()).items() if name != algo]
+        lines += [
+            (name, float(row["energy_J_mean"])) for name, row in json.loads(path.read_text()).items() if name != algo
+        ]
     for path in sorted(run_dir.glob("evaluate_*.json")):
         s = json.loads(path.read_text())["summary"]
-        lines.append((f"{s.get('policy', 'actor')} policy, scheme {s['scheme']}, eps0 {s['jitter_std_m']:g} m", s["energy_J_mean"]))
+        lines.append(
+            (
+                f"{s.get('policy', 'actor')} policy, scheme {s['scheme']}, eps0 {s['jitter_std_m']:g} m",
+                s["energy_J_mean"],
+            )
+        )
     return lines
 
 

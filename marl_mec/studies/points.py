@@ -39,9 +39,17 @@ class Point:
         method = files.methods()[self.method]
         algo, scheme = method.algo, method.scheme
         task = [] if self.task is None else [f"scenario.task_bits_range=[{self.task[0]!r}, {self.task[1]!r}]"]
-        return [f"scenario.num_users={self.users}", f"scenario.jitter_std_m={self.jitter!r}", *task,
-                f"scenario.scheme={scheme}", *p.common, *p.learners.get(algo, ()), *tuned.get(algo, []), f"run.algo={algo}",
-                f"run.seed={seed}"]  # fmt: skip
+        return [
+            f"scenario.num_users={self.users}",
+            f"scenario.jitter_std_m={self.jitter!r}",
+            *task,
+            f"scenario.scheme={scheme}",
+            *p.common,
+            *p.learners.get(algo, ()),
+            *tuned.get(algo, []),
+            f"run.algo={algo}",
+            f"run.seed={seed}",
+        ]
 
 
 class Batch:
@@ -71,22 +79,39 @@ class Batch:
         r = over_seeds(summaries([self.run_dir(point, s) for s in range(self.n_seeds(point))]), self.n_seeds(point))
         ref = over_seeds(summaries([self.run_dir(point.reference(), 0)]))
         task = "default" if point.task is None else f"[{point.task[0] / 1e6:g}, {point.task[1] / 1e6:g}]"
-        return {"method": point.method, "users": point.users, "jitter_m": point.jitter, "task_Mbit": task} | r | {
-            "reference_energy_J": ref["energy_J_mean"], "ratio_to_reference": r["energy_J_mean"] / ref["energy_J_mean"]}
+        return (
+            {"method": point.method, "users": point.users, "jitter_m": point.jitter, "task_Mbit": task}
+            | r
+            | {
+                "reference_energy_J": ref["energy_J_mean"],
+                "ratio_to_reference": r["energy_J_mean"] / ref["energy_J_mean"],
+            }
+        )
 
     def curves(self, point: Point) -> list[dict[str, Any]]:
         """Evaluation energy against environment steps, mean and 95% bootstrap interval over the seeds."""
         from marl_mec.training.recorder import read_eval_csv
 
-        runs = [read_eval_csv(self.run_dir(point, s) / "eval.csv") for s in range(self.n_seeds(point))
-                if (self.run_dir(point, s) / "summary.json").is_file()]  # fmt: skip
+        runs = [
+            read_eval_csv(self.run_dir(point, s) / "eval.csv")
+            for s in range(self.n_seeds(point))
+            if (self.run_dir(point, s) / "summary.json").is_file()
+        ]
         if not runs:
             return []
         rows = []
         for j, first in enumerate(runs[0]):
             st = significance.point([run[j]["energy_J_mean"] for run in runs if j < len(run)])
-            rows.append({"method": point.method, "step": int(first["step"]), "energy_J_mean": st["mean"],
-                         "energy_J_ci_lo": st["ci_lo"], "energy_J_ci_hi": st["ci_hi"], "seeds": len(runs)})  # fmt: skip
+            rows.append(
+                {
+                    "method": point.method,
+                    "step": int(first["step"]),
+                    "energy_J_mean": st["mean"],
+                    "energy_J_ci_lo": st["ci_lo"],
+                    "energy_J_ci_hi": st["ci_hi"],
+                    "seeds": len(runs),
+                }
+            )
         return rows
 
 

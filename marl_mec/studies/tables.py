@@ -16,7 +16,9 @@ import numpy as np
 # ------------------------------------------------------------------------------------------- results
 def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
     """The ``summary.json`` of each run that finished (a run that failed twice is left out of the tables)."""
-    return [json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs if (Path(d) / "summary.json").is_file()]
+    return [
+        json.loads((Path(d) / "summary.json").read_text()) for d in run_dirs if (Path(d) / "summary.json").is_file()
+    ]
 
 
 def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> dict[str, Any]:
@@ -29,16 +31,25 @@ def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> d
     e = point([s["energy_J_mean"] for s in runs])
     o = point([s["outage_rate_mean"] for s in runs])
     mean = lambda key: float(np.mean([s[key] for s in runs])) if runs else math.nan  # noqa: E731
-    return {"seeds": e["seeds"], "missing": max(0, (expected or len(runs)) - len(runs)),
-            "energy_J_mean": e["mean"], "energy_J_ci_lo": e["ci_lo"], "energy_J_ci_hi": e["ci_hi"], "energy_J_iqm": e["iqm"],
-            "energy_J_per_seed": " ".join(f"{s['energy_J_mean']:.4f}" for s in runs),
-            "deadline_violation_rate": mean("deadline_violation_rate_mean"), "outage_rate": o["mean"],
-            "outage_rate_ci_lo": o["ci_lo"], "outage_rate_ci_hi": o["ci_hi"], "return_mean": mean("return_mean"),
-            "wall_s_mean": mean("wall_s"),
-            # a population's members share its process: each run's share is its process time over the members
-            "wall_s_per_member": float(np.mean([s["wall_s"] / s.get("population", 1) for s in runs])) if runs else math.nan,
-            "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
-            "steps": runs[0]["steps"] if runs else 0}  # fmt: skip
+    return {
+        "seeds": e["seeds"],
+        "missing": max(0, (expected or len(runs)) - len(runs)),
+        "energy_J_mean": e["mean"],
+        "energy_J_ci_lo": e["ci_lo"],
+        "energy_J_ci_hi": e["ci_hi"],
+        "energy_J_iqm": e["iqm"],
+        "energy_J_per_seed": " ".join(f"{s['energy_J_mean']:.4f}" for s in runs),
+        "deadline_violation_rate": mean("deadline_violation_rate_mean"),
+        "outage_rate": o["mean"],
+        "outage_rate_ci_lo": o["ci_lo"],
+        "outage_rate_ci_hi": o["ci_hi"],
+        "return_mean": mean("return_mean"),
+        "wall_s_mean": mean("wall_s"),
+        # a population's members share its process: each run's share is its process time over the members
+        "wall_s_per_member": float(np.mean([s["wall_s"] / s.get("population", 1) for s in runs])) if runs else math.nan,
+        "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
+        "steps": runs[0]["steps"] if runs else 0,
+    }
 
 
 def per_seed(row: dict[str, Any]) -> list[float]:
@@ -51,18 +62,33 @@ def reference_row(summary: dict[str, float]) -> dict[str, Any]:
     is over the evaluation episodes, not over training seeds."""
     e, h = summary["energy_J_mean"], summary["energy_J_ci95"]
     o, oh = summary["outage_rate_mean"], summary["outage_rate_ci95"]
-    return {"seeds": 1, "missing": 0, "energy_J_mean": e, "energy_J_ci_lo": e - h, "energy_J_ci_hi": e + h,
-            "energy_J_iqm": math.nan, "energy_J_per_seed": f"{e:.4f}",
-            "deadline_violation_rate": summary["deadline_violation_rate_mean"], "outage_rate": o,
-            "outage_rate_ci_lo": o - oh, "outage_rate_ci_hi": o + oh, "return_mean": summary["return_mean"],
-            "wall_s_mean": 0.0, "wall_s_per_member": 0.0, "critic_updates": 0, "steps": 0}  # fmt: skip
+    return {
+        "seeds": 1,
+        "missing": 0,
+        "energy_J_mean": e,
+        "energy_J_ci_lo": e - h,
+        "energy_J_ci_hi": e + h,
+        "energy_J_iqm": math.nan,
+        "energy_J_per_seed": f"{e:.4f}",
+        "deadline_violation_rate": summary["deadline_violation_rate_mean"],
+        "outage_rate": o,
+        "outage_rate_ci_lo": o - oh,
+        "outage_rate_ci_hi": o + oh,
+        "return_mean": summary["return_mean"],
+        "wall_s_mean": 0.0,
+        "wall_s_per_member": 0.0,
+        "critic_updates": 0,
+        "steps": 0,
+    }
 
 
 def error_bars(rows: Sequence[dict[str, Any]], key: str = "energy_J") -> list[list[float]]:
     """matplotlib's asymmetric ``yerr`` of the rows' intervals, [[below], [above]]."""
     mean = [r[f"{key}_mean" if f"{key}_mean" in r else key] for r in rows]
-    return [[m - r[f"{key}_ci_lo"] for m, r in zip(mean, rows, strict=True)],
-            [r[f"{key}_ci_hi"] - m for m, r in zip(mean, rows, strict=True)]]  # fmt: skip
+    return [
+        [m - r[f"{key}_ci_lo"] for m, r in zip(mean, rows, strict=True)],
+        [r[f"{key}_ci_hi"] - m for m, r in zip(mean, rows, strict=True)],
+    ]
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:

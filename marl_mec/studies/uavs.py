@@ -28,32 +28,60 @@ def _profile(profile: str | Path) -> files.UavsProfile:
 def uav_overrides(profile: str | Path, method: str, uavs: int, seed: int) -> list[str]:
     p = _profile(profile)
     section = algo_spec(method).section
-    return [f"scenario.num_users={p.users}", f"scenario.num_uavs={uavs}", *p.common,
-            *(f"{section}.{kv}" for kv in p.learner), f"run.algo={method}", f"run.seed={seed}"]  # fmt: skip
+    return [
+        f"scenario.num_users={p.users}",
+        f"scenario.num_uavs={uavs}",
+        *p.common,
+        *(f"{section}.{kv}" for kv in p.learner),
+        f"run.algo={method}",
+        f"run.seed={seed}",
+    ]
 
 
 def uav_jobs(profile: str | Path, seeds: int | None, out: Path) -> list[Job]:
     """Every run of ``reproduce uavs``: each method at each number of UAVs, for each seed."""
     p = _profile(profile)
-    return [Job(str(out / "uavs" / f"{m}_M{u}_seed{s}"), tuple(uav_overrides(profile, m, u, s)))
-            for u in p.uav_counts for m in p.methods for s in range(seeds or p.seeds)]  # fmt: skip
+    return [
+        Job(str(out / "uavs" / f"{m}_M{u}_seed{s}"), tuple(uav_overrides(profile, m, u, s)))
+        for u in p.uav_counts
+        for m in p.methods
+        for s in range(seeds or p.seeds)
+    ]
 
 
-def reproduce_uavs(profile: str | Path = "smoke", seeds: int | None = None, out: str | Path = "runs/reproduce",
-                   workers: int | None = None, backend: str = "local", ray_address: str | None = None,
-                   population: int | None = None, supersede: bool = False) -> dict[str, Any]:  # fmt: skip
+def reproduce_uavs(
+    profile: str | Path = "smoke",
+    seeds: int | None = None,
+    out: str | Path = "runs/reproduce",
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    population: int | None = None,
+    supersede: bool = False,
+) -> dict[str, Any]:
     """Train (or reuse) every run, then write ``uavs.csv`` and ``uavs.png``/``.pdf`` into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     p = _profile(profile)
     n = seeds or p.seeds
     jobs = uav_jobs(profile, seeds, out)
-    failed = run_jobs(jobs, workers, desc=f"reproduce uavs ({files.stem(profile)})", backend=backend, ray_address=ray_address,
-                      population=population, supersede=supersede, root=out)  # fmt: skip
+    failed = run_jobs(
+        jobs,
+        workers,
+        desc=f"reproduce uavs ({files.stem(profile)})",
+        backend=backend,
+        ray_address=ray_address,
+        population=population,
+        supersede=supersede,
+        root=out,
+    )
     rows = []
     for u in p.uav_counts:
-        rows += [{"method": m, "num_uavs": u} | over_seeds(summaries([out / "uavs" / f"{m}_M{u}_seed{s}" for s in range(n)]), n)
-                 for m in p.methods]  # fmt: skip
+        rows += [
+            {"method": m, "num_uavs": u}
+            | over_seeds(summaries([out / "uavs" / f"{m}_M{u}_seed{s}" for s in range(n)]), n)
+            for m in p.methods
+        ]
         random = random_reference(load_config(None, uav_overrides(profile, p.methods[0], u, 0)))
         rows.append({"method": "random", "num_uavs": u} | reference_row(random))
     write_csv(out / "uavs.csv", rows)
@@ -72,12 +100,21 @@ def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str | Pat
     for i, m in enumerate((*p.methods, "random")):
         r = [x for x in rows if x["method"] == m]
         label = f"{LABELS[m]} ({n} seeds)" if m != "random" else LABELS[m]
-        ax.errorbar([x["num_uavs"] for x in r], [x["energy_J_mean"] for x in r], yerr=error_bars(r),
-                    fmt="o-" if m != "random" else "s--", capsize=4, color=f"C{i}", label=label)  # fmt: skip
+        ax.errorbar(
+            [x["num_uavs"] for x in r],
+            [x["energy_J_mean"] for x in r],
+            yerr=error_bars(r),
+            fmt="o-" if m != "random" else "s--",
+            capsize=4,
+            color=f"C{i}",
+            label=label,
+        )
     ax.set_xticks(list(p.uav_counts))
     ax.set_xlabel("number of UAVs M")
     ax.set_ylabel("total user energy per episode (J)")
-    ax.set_title(f"K = {p.users} users, profile {files.stem(profile)} (mean, 95% bootstrap interval over seeds)", fontsize=9)
+    ax.set_title(
+        f"K = {p.users} users, profile {files.stem(profile)} (mean, 95% bootstrap interval over seeds)", fontsize=9
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

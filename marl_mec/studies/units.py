@@ -155,10 +155,14 @@ def prepare(jobs: Sequence[Job], root: Path, supersede: bool) -> tuple[list[Job]
     if conflicts and not supersede:
         lines = [f"  {j.run_dir}: {', '.join(d[:6])}{' ...' if len(d) > 6 else ''}" for j, d in conflicts[:20]]
         more = f"\n  ... and {len(conflicts) - 20} more" if len(conflicts) > 20 else ""
-        raise BatchConflict(f"{len(conflicts)} run(s) in {root} were made with other settings (nothing was run or "
-                            "changed):\n" + "\n".join(lines) + more +
-                            f"\nkeep them and choose another --out, or pass --supersede to move them aside to "
-                            f"{root / 'superseded' / '<time>'} and run them again")  # fmt: skip
+        raise BatchConflict(
+            f"{len(conflicts)} run(s) in {root} were made with other settings (nothing was run or "
+            "changed):\n"
+            + "\n".join(lines)
+            + more
+            + f"\nkeep them and choose another --out, or pass --supersede to move them aside to "
+            f"{root / 'superseded' / '<time>'} and run them again"
+        )
     for j, _ in conflicts:
         move_aside(j.run_dir, root, stamp, "made with other settings")
     return todo, stamp
@@ -187,7 +191,11 @@ def adopt_population(unit: Unit, root: Path) -> None:
             theirs = [str(Path(d).resolve()) for d in json.loads(other.read_text())["run_dirs"]]
         except (OSError, ValueError, KeyError, TypeError):
             continue
-        if theirs == mine and (other.parent / "checkpoints" / "latest.pt").is_file() and _same_settings(unit, other.parent):
+        if (
+            theirs == mine
+            and (other.parent / "checkpoints" / "latest.pt").is_file()
+            and _same_settings(unit, other.parent)
+        ):
             target = Path(unit.population_dir)
             if target.exists():
                 move_aside(target, root, time.strftime("%Y%m%d-%H%M%S"), "an empty population directory")
@@ -203,7 +211,10 @@ def _same_settings(unit: Unit, population_dir: Path) -> bool:
     from marl_mec.training.run import resolve_run
 
     try:
-        saved = [relevant(config_from_dict(c)) for c in load_checkpoint(population_dir / "checkpoints" / "latest.pt")["configs"]]
+        saved = [
+            relevant(config_from_dict(c))
+            for c in load_checkpoint(population_dir / "checkpoints" / "latest.pt")["configs"]
+        ]
     except (CheckpointError, ConfigError, KeyError, TypeError):
         return False
     return saved == [relevant(resolve_run(job_config(j))) for j in unit.jobs]

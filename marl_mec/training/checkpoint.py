@@ -20,7 +20,9 @@ from typing import Any
 import numpy as np
 import torch
 
-FORMAT = 3  # 3: populations (members stacked). 2 (marl-mec 0.2, solo) and 1 (0.1, pickled objects) are refused, not migrated
+FORMAT = (
+    3  # 3: populations (members stacked). 2 (marl-mec 0.2, solo) and 1 (0.1, pickled objects) are refused, not migrated
+)
 LATEST, PREVIOUS = "latest.pt", "previous.pt"
 
 
@@ -87,18 +89,31 @@ def load_policy_file(path: str | Path) -> dict[str, Any]:
     spec = POLICY_FILES.get(kind, POLICY_FILES[None])
     sizes, weights = spec.sizes, spec.holds
     ok = (
-        isinstance(saved, dict) and kind in POLICY_FILES
+        isinstance(saved, dict)
+        and kind in POLICY_FILES
         and all(isinstance(saved.get(k), int) and saved[k] > 0 for k in sizes)
-        and (weights != "actor" or (isinstance(saved.get("actor"), dict)
-                                    and all(isinstance(v, torch.Tensor) for v in saved["actor"].values())))
-        and (weights != "reference" or (isinstance(saved.get("reference"), dict)
-                                        and all(isinstance(v, int) for v in saved["reference"].values())))
-    )  # fmt: skip
+        and (
+            weights != "actor"
+            or (
+                isinstance(saved.get("actor"), dict)
+                and all(isinstance(v, torch.Tensor) for v in saved["actor"].values())
+            )
+        )
+        and (
+            weights != "reference"
+            or (
+                isinstance(saved.get("reference"), dict)
+                and all(isinstance(v, int) for v in saved["reference"].values())
+            )
+        )
+    )
     if not ok:
         keys = sorted(saved) if isinstance(saved, dict) else type(saved).__name__
         what = "a dict of tensors" if weights == "actor" else "a dict of ints"
-        raise CheckpointError(f"{str(path)!r} is not a marl-mec policy file: expected the keys {weights} ({what}) "
-                              f"and {', '.join(sizes)} (positive ints); found {keys}")  # fmt: skip
+        raise CheckpointError(
+            f"{str(path)!r} is not a marl-mec policy file: expected the keys {weights} ({what}) "
+            f"and {', '.join(sizes)} (positive ints); found {keys}"
+        )
     return saved
 
 
@@ -113,8 +128,10 @@ def load_weights_only(source: str | Path | io.BytesIO, path: str | Path) -> Any:
     except Exception as exc:  # noqa: BLE001 - every failure means the same to the user: not loadable data
         needed = re.search(r"GLOBAL ([\w.]+)", str(exc))
         if needed:
-            reason = (f"it holds a Python object ({needed.group(1)}), not only tensors and plain data; refused "
-                      f"without running it (a checkpoint of format 1, written by marl-mec 0.1, is refused the same way)")  # fmt: skip
+            reason = (
+                f"it holds a Python object ({needed.group(1)}), not only tensors and plain data; refused "
+                f"without running it (a checkpoint of format 1, written by marl-mec 0.1, is refused the same way)"
+            )
         else:
             reason = f"it cannot be read as torch data ({type(exc).__name__}: {str(exc).splitlines()[0][:200]})"
         raise CheckpointError(f"{str(path)!r}: {reason}") from None

@@ -82,8 +82,14 @@ class GymCollector:
         totals = [dict(info.get("episode_totals", {}))] if done else []
         if done:
             obs, _ = self.log.reset(self.env)
-        return Step(np.asarray(next_obs)[None], np.array([reward], float), np.array([terminated], bool),
-                    np.array([done]), totals, np.asarray(obs)[None])  # fmt: skip
+        return Step(
+            np.asarray(next_obs)[None],
+            np.array([reward], float),
+            np.array([terminated], bool),
+            np.array([done]),
+            totals,
+            np.asarray(obs)[None],
+        )
 
     def state_dict(self) -> dict[str, Any]:
         return env_state(self.env, self.log)
@@ -92,8 +98,9 @@ class GymCollector:
         self.env.close()
 
 
-def restore_collector(make: Callable[[], CoreCollector | GymCollector], state: dict[str, Any],
-                      obs: np.ndarray) -> CoreCollector | GymCollector:  # fmt: skip
+def restore_collector(
+    make: Callable[[], CoreCollector | GymCollector], state: dict[str, Any], obs: np.ndarray
+) -> CoreCollector | GymCollector:
     """A new collector from ``make`` brought to a checkpoint's ``state``; ``obs`` (B, D) is what it was to act on.
 
     :raises CheckpointError: when the state does not fit.

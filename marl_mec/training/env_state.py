@@ -72,8 +72,10 @@ def restore_env(make_env: Callable[[], gym.Env], state: dict[str, Any], obs: Any
         for a in actions:
             last = log.step(env, a)[0]
         if not np.array_equal(np.asarray(last), np.asarray(obs)):
-            raise CheckpointError(f"replaying {len(actions)} actions in {type(inner).__name__} did not reach the saved "
-                                  "observation: the env is not reproducible from its seed")  # fmt: skip
+            raise CheckpointError(
+                f"replaying {len(actions)} actions in {type(inner).__name__} did not reach the saved "
+                "observation: the env is not reproducible from its seed"
+            )
         return env
     except (KeyError, TypeError, ValueError) as exc:
         env.close()

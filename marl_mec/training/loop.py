@@ -62,8 +62,15 @@ class LoopState:
 
 
 # Changing these does not change what a run computes, so a resumed run may differ in them.
-RESUMABLE_CHANGES = {"run.total_steps", "run.device", "run.threads", "run.progress", "run.eval_every", "run.log_every",
-                     "run.checkpoint_every"}  # fmt: skip
+RESUMABLE_CHANGES = {
+    "run.total_steps",
+    "run.device",
+    "run.threads",
+    "run.progress",
+    "run.eval_every",
+    "run.log_every",
+    "run.checkpoint_every",
+}
 
 
 def crossed(before: int, after: int, every: int) -> bool:
@@ -85,8 +92,12 @@ class Trainer:
     :param checkpoint_dir: where checkpoints go (default: the solo run's ``checkpoints/``).
     """
 
-    def __init__(self, cfgs: Config | Sequence[Config], run_dirs: str | Path | Sequence[str | Path],
-                 checkpoint_dir: str | Path | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        cfgs: Config | Sequence[Config],
+        run_dirs: str | Path | Sequence[str | Path],
+        checkpoint_dir: str | Path | None = None,
+    ) -> None:
         members = [cfgs] if isinstance(cfgs, Config) else list(cfgs)
         dirs = [run_dirs] if isinstance(run_dirs, str | Path) else list(run_dirs)
         if len(dirs) != len(members) or not members:
@@ -101,7 +112,9 @@ class Trainer:
         run = cfg.run
         self.spec = algo_spec(run.algo)
         if self.spec.kind != "off_policy":
-            raise ConfigError(f"run.algo: {run.algo!r} brings its own rollout loop; train it with marl_mec.training.run.train")
+            raise ConfigError(
+                f"run.algo: {run.algo!r} brings its own rollout loop; train it with marl_mec.training.run.train"
+            )
         self.hp = hyperparameters(run)
         if run.threads:
             torch.set_num_threads(run.threads)
@@ -126,8 +139,9 @@ class Trainer:
 
     def _new_learner(self) -> Learner:
         assert self.spec.build is not None
-        return self.spec.build(self.obs_dim, self.act_dim, self.hp, self.device, self.seeds,
-                               self.collector.agent_layout())  # fmt: skip
+        return self.spec.build(
+            self.obs_dim, self.act_dim, self.hp, self.device, self.seeds, self.collector.agent_layout()
+        )
 
     def _new_buffer(self) -> ReplayBuffer:
         return ReplayBuffer(self.obs_dim, self.act_dim, self.hp.buffer_size, self.device, population=self.P)
@@ -141,15 +155,22 @@ class Trainer:
     # ------------------------------------------------------------------------------------- checkpoint
     def _payload(self) -> dict[str, Any]:
         return {
-            "format": FORMAT, "version": __version__, "configs": [config_to_dict(c) for c in self.cfgs],
-            "run_dirs": [str(d) for d in self.run_dirs], "algo": self.cfg.run.algo,
-            "obs_dim": self.obs_dim, "act_dim": self.act_dim,
-            "learner": self.learner.state_dict(), "buffer": self.buffer.state_dict(),
-            "numpy_rngs": [r.bit_generator.state for r in self.rngs], "torch_rng": torch.get_rng_state(),
+            "format": FORMAT,
+            "version": __version__,
+            "configs": [config_to_dict(c) for c in self.cfgs],
+            "run_dirs": [str(d) for d in self.run_dirs],
+            "algo": self.cfg.run.algo,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "learner": self.learner.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "numpy_rngs": [r.bit_generator.state for r in self.rngs],
+            "torch_rng": torch.get_rng_state(),
             "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
-            "env": self.collector.state_dict(), "obs": to_tensors(self.obs),
+            "env": self.collector.state_dict(),
+            "obs": to_tensors(self.obs),
             "loop": to_tensors(self.state.__dict__.copy()),
-        }  # fmt: skip
+        }
 
     def checkpoint(self) -> Path:
         return save_checkpoint(self.checkpoint_dir, self._payload())
@@ -167,20 +188,29 @@ class Trainer:
             raise CheckpointError(f"checkpoint {path} holds {len(theirs_all)} members; this run has {self.P}")
         section = self.spec.section
         for p, (theirs, mine) in enumerate(zip(theirs_all, self.cfgs, strict=True)):
-            same = (theirs.scenario == mine.scenario and theirs.run.algo == mine.run.algo and theirs.run.env == mine.run.env
-                    and theirs.run.num_envs == mine.run.num_envs and theirs.run.seed == mine.run.seed
-                    and getattr(theirs.run, section) == getattr(mine.run, section))  # fmt: skip
+            same = (
+                theirs.scenario == mine.scenario
+                and theirs.run.algo == mine.run.algo
+                and theirs.run.env == mine.run.env
+                and theirs.run.num_envs == mine.run.num_envs
+                and theirs.run.seed == mine.run.seed
+                and getattr(theirs.run, section) == getattr(mine.run, section)
+            )
             if not same:
                 mine_flat = flat_keys(config_to_dict(mine))
                 diff = [k for k, v in flat_keys(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
                 diff = [k for k in diff if k not in RESUMABLE_CHANGES]
                 who = "" if self.P == 1 else f" (member {p})"
-                raise CheckpointError(f"checkpoint {path} belongs to another configuration{who} (differs in {', '.join(diff)})")
+                raise CheckpointError(
+                    f"checkpoint {path} belongs to another configuration{who} (differs in {', '.join(diff)})"
+                )
         if dims != (self.obs_dim, self.act_dim):
             raise CheckpointError(f"checkpoint {path}: dimensions {dims[0]}/{dims[1]} differ")
         obs = to_arrays(payload.get("obs"))
         if not isinstance(obs, np.ndarray) or obs.shape != (self.collector.num_envs, self.obs_dim):
-            raise CheckpointError(f"checkpoint {path}: no observation batch of shape ({self.collector.num_envs}, {self.obs_dim})")
+            raise CheckpointError(
+                f"checkpoint {path}: no observation batch of shape ({self.collector.num_envs}, {self.obs_dim})"
+            )
         collector = restore_collector(lambda: make_collector(self.cfg, self.cfgs), payload.get("env", {}), obs)
         try:
             learner = self._new_learner()
@@ -228,8 +258,10 @@ class Trainer:
         if resume is not None:
             self.restore(resume)
         st = self.state
-        recs = [Recorder(c, d, purge_step=st.step if resume is not None else None)
-                for c, d in zip(self.cfgs, self.run_dirs, strict=True)]  # fmt: skip
+        recs = [
+            Recorder(c, d, purge_step=st.step if resume is not None else None)
+            for c, d in zip(self.cfgs, self.run_dirs, strict=True)
+        ]
         if resume is None:
             seeds = [c.run.seed + i for c in self.cfgs for i in range(B)]  # member p's rows as its solo run's
             self.obs = self.collector.reset(seed=seeds)
@@ -244,9 +276,13 @@ class Trainer:
         # performance page). Values below 1e-38 change nothing a learner can see. The processor flag is per thread and global to it, so it is cleared again at the end.
         flush = self.device.type == "cpu" and torch.set_flush_denormal(True)
         in_main = threading.current_thread() is threading.main_thread()
-        old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
+        old_handlers = (
+            {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
+        )
         desc = None if P == 1 else f"population of {P}"
-        bar = tqdm(total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True, desc=desc)
+        bar = tqdm(
+            total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True, desc=desc
+        )
         t_start, step_at_start = time.perf_counter(), st.step
         wall_at_start = st.wall_s
         stats: dict[str, np.ndarray] | None = None
@@ -262,8 +298,13 @@ class Trainer:
                 assert obs is not None
                 a_env = self.actions(obs)
                 out = collector.step(a_env)
-                buffer.add_batch(obs.reshape(P, B, -1), self.scaling.from_env(a_env).reshape(P, B, -1),
-                                 out.reward.reshape(P, B), out.next_obs.reshape(P, B, -1), out.terminated.reshape(P, B))  # fmt: skip
+                buffer.add_batch(
+                    obs.reshape(P, B, -1),
+                    self.scaling.from_env(a_env).reshape(P, B, -1),
+                    out.reward.reshape(P, B),
+                    out.next_obs.reshape(P, B, -1),
+                    out.terminated.reshape(P, B),
+                )
                 st.ep_return = (np.asarray(st.ep_return) + out.reward.reshape(P, B)).tolist()
                 before, st.step = st.step, st.step + B
                 step = st.step
@@ -283,7 +324,9 @@ class Trainer:
                     now = time.perf_counter()
                     sps = (step - sps_step) / max(now - sps_t, 1e-9)
                     sps_t, sps_step = now, step
-                    stats = None if last is None else {k: torch.as_tensor(v).float().cpu().numpy() for k, v in last.items()}
+                    stats = (
+                        None if last is None else {k: torch.as_tensor(v).float().cpu().numpy() for k, v in last.items()}
+                    )
                     for p, rec in enumerate(recs):
                         rec.writer.add_scalar("charts/SPS", sps, step)
                         if P > 1:
@@ -294,7 +337,9 @@ class Trainer:
                 if crossed(before, step, run.eval_every) or step >= run.total_steps:
                     st.wall_s = wall_at_start + time.perf_counter() - t_start
                     for p, (rec, c) in enumerate(zip(recs, self.cfgs, strict=True)):
-                        summ = rec.evaluate(self.member_policy(p), functools.partial(make_env, c), st.eval_rows[p], step, st.wall_s)
+                        summ = rec.evaluate(
+                            self.member_policy(p), functools.partial(make_env, c), st.eval_rows[p], step, st.wall_s
+                        )
                         st.last_eval_energy[p] = summ.get("energy_J_mean", summ["return_mean"])
                     bar.set_postfix(eval_J=_fmt_energies(st.last_eval_energy), refresh=False)
                 if crossed(before, step, run.checkpoint_every):
@@ -315,13 +360,24 @@ class Trainer:
         for p, rec in enumerate(recs):
             exported = learner.export(p)
             rec.export(exported)
-            summaries.append(rec.summary({
-                "steps": st.step, "train_episodes": st.episodes, "wall_s": st.wall_s,
-                "steps_this_session": st.step - step_at_start, "threads": torch.get_num_threads(),
-                "device": str(self.device), "precision": getattr(self.hp, "precision", "float32"),
-                "actor_checksum": params_checksum(exported["actor"]), "critic_updates": learner.updates,
-                "population": P, "run_steps_per_s": P * (st.step - step_at_start) / max(st.wall_s - wall_at_start, 1e-9),
-            }, st.eval_rows[p]))  # fmt: skip
+            summaries.append(
+                rec.summary(
+                    {
+                        "steps": st.step,
+                        "train_episodes": st.episodes,
+                        "wall_s": st.wall_s,
+                        "steps_this_session": st.step - step_at_start,
+                        "threads": torch.get_num_threads(),
+                        "device": str(self.device),
+                        "precision": getattr(self.hp, "precision", "float32"),
+                        "actor_checksum": params_checksum(exported["actor"]),
+                        "critic_updates": learner.updates,
+                        "population": P,
+                        "run_steps_per_s": P * (st.step - step_at_start) / max(st.wall_s - wall_at_start, 1e-9),
+                    },
+                    st.eval_rows[p],
+                )
+            )
         return summaries
 
 

@@ -22,8 +22,17 @@ from marl_mec.algos.base import Stats
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
 from marl_mec.evaluation.evaluate import eval_seeds, evaluate_policy, summarise
 
-EVAL_FIELDS = ("step", "wall_s", "return_mean", "return_ci95", "energy_J_mean", "energy_J_ci95",
-               "deadline_violation_rate_mean", "outage_rate_mean", "battery_violation_mean")  # fmt: skip
+EVAL_FIELDS = (
+    "step",
+    "wall_s",
+    "return_mean",
+    "return_ci95",
+    "energy_J_mean",
+    "energy_J_ci95",
+    "deadline_violation_rate_mean",
+    "outage_rate_mean",
+    "battery_violation_mean",
+)
 
 
 def git_revision() -> str | None:
@@ -32,8 +41,9 @@ def git_revision() -> str | None:
     if git is None:
         return None
     try:
-        out = subprocess.run([git, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,  # noqa: S603
-                             cwd=Path(__file__).resolve().parent)  # fmt: skip
+        out = subprocess.run(  # noqa: S603 - git itself, a fixed argument list
+            [git, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).resolve().parent
+        )
         return (out.stdout.strip() or None) if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None
@@ -76,14 +86,18 @@ class Recorder:
         if not returns:
             return
         self.writer.add_scalar("charts/episodic_return", float(np.mean(returns)), step)
-        for key, tag in (("energy_J", "episodic_energy_J"), ("outage_rate", "outage_rate"),
-                         ("deadline_violation_rate", "deadline_violation_rate")):  # fmt: skip
+        for key, tag in (
+            ("energy_J", "episodic_energy_J"),
+            ("outage_rate", "outage_rate"),
+            ("deadline_violation_rate", "deadline_violation_rate"),
+        ):
             vals = [t[key] for t in totals if key in t]
             if vals:
                 self.writer.add_scalar(f"charts/{tag}", float(np.mean(vals)), step)
 
-    def evaluate(self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int,
-                 wall_s: float) -> dict[str, float]:  # fmt: skip
+    def evaluate(
+        self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int, wall_s: float
+    ) -> dict[str, float]:
         """Evaluate ``policy`` deterministically on seeds ``eval_seed + i``; append the row, write ``eval.csv``."""
         summ = summarise(evaluate_policy(make_env, policy, eval_seeds(self.cfg)))
         rows.append({"step": step, "wall_s": wall_s} | summ)
@@ -104,9 +118,15 @@ class Recorder:
         """``summary.json``: the run's facts and its final evaluation."""
         cfg = self.cfg
         final = rows[-1] if rows else {}
-        summary = {"algo": cfg.run.algo, "env": cfg.run.env, "scheme": cfg.scenario.scheme,
-                   "num_users": cfg.scenario.num_users, "seed": cfg.run.seed, "num_envs": cfg.run.num_envs,
-                   "eval_episodes": cfg.run.eval_episodes} | fields  # fmt: skip
+        summary = {
+            "algo": cfg.run.algo,
+            "env": cfg.run.env,
+            "scheme": cfg.scenario.scheme,
+            "num_users": cfg.scenario.num_users,
+            "seed": cfg.run.seed,
+            "num_envs": cfg.run.num_envs,
+            "eval_episodes": cfg.run.eval_episodes,
+        } | fields
         summary |= {k: v for k, v in final.items() if k not in ("step", "wall_s", "episodes")}
         _atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary

@@ -41,8 +41,10 @@ def make_collector(cfg: Config, members: Sequence[Config] | None = None) -> Core
         env = MecVectorEnv(len(rows), cfg.scenario, observation=algo_spec(run.algo).observation, rows=rows)
         return CoreCollector(env)
     if run.num_envs != 1 or len(members) != 1:
-        raise ConfigError(f"run.env: {run.env!r} is collected one env at a time (run.num_envs {run.num_envs}, "
-                          f"{len(members)} members); populations and num_envs > 1 need run.env: marl_mec (the batched core)")  # fmt: skip
+        raise ConfigError(
+            f"run.env: {run.env!r} is collected one env at a time (run.num_envs {run.num_envs}, "
+            f"{len(members)} members); populations and num_envs > 1 need run.env: marl_mec (the batched core)"
+        )
     return GymCollector(make_env(cfg))
 
 
@@ -63,8 +65,10 @@ def check_population(cfgs: Sequence[Config]) -> None:
     for i, c in enumerate(cfgs[1:], start=1):
         diff = sorted(k for k, v in population_key(c).items() if first.get(k) != v)
         if diff:
-            raise ConfigError(f"population: member {i} differs from member 0 in {', '.join(diff)}; members may differ "
-                              f"only in run.seed and scenario.{{{', '.join(ROW_FIELDS)}}}")  # fmt: skip
+            raise ConfigError(
+                f"population: member {i} differs from member 0 in {', '.join(diff)}; members may differ "
+                f"only in run.seed and scenario.{{{', '.join(ROW_FIELDS)}}}"
+            )
 
 
 def resolve_run(cfg: Config) -> Config:

@@ -28,8 +28,11 @@ def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) ->
     spec = algo_spec(cfg.run.algo)
     if spec.run is not None:
         if resume is not None:
-            why = "does not train; run it again (it only evaluates)" if spec.kind == "planner" else \
-                "runs are not resumable (their own loop's state is not checkpointed); start the run again"
+            why = (
+                "does not train; run it again (it only evaluates)"
+                if spec.kind == "planner"
+                else "runs are not resumable (their own loop's state is not checkpointed); start the run again"
+            )
             raise ConfigError(f"--resume: {cfg.run.algo} {why}")
         # the recorder is opened by the learner once its settings are checked: a refused run leaves no files
         return spec.run(cfg, lambda: Recorder(cfg, Path(run_dir)), lambda: make_env(cfg))
@@ -48,8 +51,12 @@ def population_dir_of(run_dirs: Sequence[str | Path], root: str | Path, settings
     return Path(root) / "populations" / f"pop-{hashlib.sha256(names.encode()).hexdigest()[:10]}"
 
 
-def train_population(cfgs: Sequence[Config], run_dirs: Sequence[str | Path], population_dir: str | Path,
-                     resume: bool | str | Path = False) -> list[dict[str, Any]]:  # fmt: skip
+def train_population(
+    cfgs: Sequence[Config],
+    run_dirs: Sequence[str | Path],
+    population_dir: str | Path,
+    resume: bool | str | Path = False,
+) -> list[dict[str, Any]]:
     """Train P same-shaped off-policy runs in one process (``Trainer``); ``population_dir`` holds the population's
     checkpoints and ``population.json`` (its members' run directories and seeds). ``resume``: continue from its
     latest checkpoint (``True``) or from the checkpoint file given."""
