@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 ENV_ID = "marl_mec/UavMec-v0"
-BANDIT_ID = "marl_mec/TargetBandit-v0"
 
 
 def register_envs() -> None:
-    """Register ``marl_mec/UavMec-v0`` (and the learning check ``marl_mec/TargetBandit-v0``) with Gymnasium, and
-    ``marl_mec/UavMec-v0`` with PettingZoo's registries where the installed PettingZoo has them."""
+    """Register ``marl_mec/UavMec-v0`` with Gymnasium, and with PettingZoo's registries where the installed
+    PettingZoo has them."""
     try:
         import gymnasium
     except ImportError:  # pragma: no cover - a dependency
@@ -17,8 +16,6 @@ def register_envs() -> None:
         gymnasium.register(
             id=ENV_ID, entry_point="marl_mec.envs.single:MecEnv", vector_entry_point="marl_mec.envs.vector:MecVectorEnv"
         )
-    if BANDIT_ID not in gymnasium.registry:
-        gymnasium.register(id=BANDIT_ID, entry_point="marl_mec.envs.toy:TargetBandit")
     try:
         import pettingzoo
     except ImportError:  # pragma: no cover - a dependency

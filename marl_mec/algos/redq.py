@@ -107,7 +107,7 @@ class REDQ:
         self._target = list(self.critic_target.parameters())
         fast = compiled if cfg.compile else _as_is
         self._critic_losses = fast(self.critic_losses)
-        self._next_action = fast(self.next_action)
+        self.draw_next_action = fast(self.next_action)  # what an update calls (compiled with compile: true)
         self.updates = 0
 
     @property
@@ -166,7 +166,7 @@ class REDQ:
         """One gradient step of every critic towards its member's target, then the polyak step; each member's mean
         critic loss, [P] (no host synchronisation here)."""
         if next_action is None:
-            next_action = self._next_action(batch.next_obs)
+            next_action = self.draw_next_action(batch.next_obs)
         # The random draws stay outside the (possibly compiled) loss: generators are host objects.
         per_critic = self._critic_losses(batch, next_action, self.target_subsets())
         # Summed over members and critics: the gradient each critic would get from its own loss.
@@ -236,7 +236,7 @@ class REDQ:
         # The actor and alpha stay fixed through the G critic updates, so the G minibatches and their next
         # actions are drawn at once: one index and one actor pass over G x batch rows instead of G of each.
         draws = self.sample_draws(buffer)
-        critic_loss, batch = self.critic_updates(draws, self._next_action(draws.next_obs))
+        critic_loss, batch = self.critic_updates(draws, self.draw_next_action(draws.next_obs))
         return {"losses/critic": critic_loss} | self.actor_alpha_update(batch)
 
     # ---------------------------------------------------------------------------------------- acting

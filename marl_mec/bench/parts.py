@@ -68,11 +68,11 @@ def bench_parts(
 
     def parts(learner: Any, buffer: Any, mode: str) -> dict[str, Callable[[], object]]:
         draws = learner.sample_draws(buffer)
-        nxt = learner._next_action(draws.next_obs)
+        nxt = learner.draw_next_action(draws.next_obs)
         last = learner.critic_updates(draws, nxt)[1]
         fns: dict[str, Callable[[], object]] = {
             "gather": lambda: learner.sample_draws(buffer),
-            "draw": lambda: learner._next_action(draws.next_obs),
+            "draw": lambda: learner.draw_next_action(draws.next_obs),
             "critics": lambda: learner.critic_updates(draws, nxt),
             "actor": lambda: learner.actor_alpha_update(last),
             "step": lambda: learner.update(buffer),
@@ -81,7 +81,7 @@ def bench_parts(
 
             def one_pass() -> object:
                 with _one_pass_draws():
-                    return learner._next_action(draws.next_obs)
+                    return learner.draw_next_action(draws.next_obs)
 
             def plain_step() -> object:
                 with _plain_products():

@@ -1,4 +1,5 @@
-"""The learning pipeline's CLI verbs: ``train``, ``evaluate``, ``bench redq``."""
+"""The CLI verbs of runs and batches: ``train``, ``evaluate``, ``plot``, ``compare`` and ``reproduce`` (``scenario`` is in
+``main``, ``bench`` in ``bench``)."""
 
 from __future__ import annotations
 

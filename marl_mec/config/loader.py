@@ -13,7 +13,7 @@ import yaml
 
 from marl_mec.config.run import RunConfig
 from marl_mec.config.scenario import ScenarioConfig
-from marl_mec.config.schema import ConfigError, _build, config_to_dict, yaml_load
+from marl_mec.config.schema import ConfigError, build_dataclass, config_to_dict, yaml_load
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class Config:
 def config_from_dict(data: Mapping[str, Any] | None) -> Config:
     if data is not None and not isinstance(data, Mapping):
         raise ConfigError(f"config: expected a mapping with keys 'scenario' and 'run', got {type(data).__name__}")
-    return _build(Config, data, "")
+    return build_dataclass(Config, data, "")
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -148,7 +148,7 @@ def scenario_from(config: ScenarioConfig | Config | str | Path | None = None, **
         return scenario
     data = config_to_dict(scenario)
     data.update(overrides)
-    return _build(ScenarioConfig, data, "scenario.")
+    return build_dataclass(ScenarioConfig, data, "scenario.")
 
 
 def dump_config(cfg: Config) -> str:

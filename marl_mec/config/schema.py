@@ -1,5 +1,5 @@
 """The schema engine: fields that carry their unit, range, choices, description and source in their metadata;
-validation and coercion read off those declarations (``_build``), so error messages, ``marl-mec scenario show``
+validation and coercion read off those declarations (``build_dataclass``), so error messages, ``marl-mec scenario show``
 and the generated configuration reference all come from one place. Also the YAML reader every file goes through.
 """
 
@@ -127,7 +127,7 @@ def _coerce(name: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
     if is_dataclass(hint):
         if not isinstance(value, Mapping):
             raise ConfigError(f"{name}: expected a mapping of settings, got {value!r}")
-        return _build(hint, value, f"{name}.")  # type: ignore[arg-type]
+        return build_dataclass(hint, value, f"{name}.")  # type: ignore[arg-type]
     if origin is tuple and len(args) == 2 and args[1] is Ellipsis:  # tuple[X, ...]: a YAML list
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{name}: expected a list, got {value!r}")
@@ -173,7 +173,7 @@ def _check_vec3(name: str, value: Any, meta: Mapping[str, Any]) -> tuple[float, 
 T = TypeVar("T")
 
 
-def _build(cls: type[T], data: Mapping[str, Any] | None, prefix: str) -> T:
+def build_dataclass(cls: type[T], data: Mapping[str, Any] | None, prefix: str) -> T:
     data = dict(data or {})
     hints = get_type_hints(cls)
     names = {f.name: f for f in fields(cls)}  # type: ignore[arg-type]
@@ -192,7 +192,7 @@ def _build(cls: type[T], data: Mapping[str, Any] | None, prefix: str) -> T:
             sub = data[fname]
             if sub is not None and not isinstance(sub, Mapping):
                 raise ConfigError(f"{prefix}{fname}: expected a mapping of settings, got {sub!r}")
-            kwargs[fname] = _build(hint, sub, f"{prefix}{fname}.")  # type: ignore[arg-type]
+            kwargs[fname] = build_dataclass(hint, sub, f"{prefix}{fname}.")  # type: ignore[arg-type]
         else:
             kwargs[fname] = _coerce(prefix + fname, data[fname], hint, f.metadata)
     obj = cls(**kwargs)

@@ -10,7 +10,7 @@ import numpy as np
 
 from marl_mec.config import load_config
 from marl_mec.studies.files import Figure
-from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, _label, _name, figure_points, x_of
+from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_label, method_name, x_of
 from marl_mec.studies.tables import error_bars, reference_row, write_csv
 
 
@@ -44,7 +44,7 @@ def plot_convergence(batch: Batch, spec: Figure, name: str) -> list[dict[str, An
         if c:
             steps = [r["step"] for r in c]
             mean = np.array([r["energy_J_mean"] for r in c])
-            ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=_label(m, c[0]["seeds"]))
+            ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=method_label(m, c[0]["seeds"]))
             ax.fill_between(
                 steps, [r["energy_J_ci_lo"] for r in c], [r["energy_J_ci_hi"] for r in c], color=f"C{i}", alpha=0.2
             )
@@ -52,7 +52,7 @@ def plot_convergence(batch: Batch, spec: Figure, name: str) -> list[dict[str, An
 
     ref = batch.row(Point("reference", k0))
     random = random_reference(load_config(None, Point(spec.methods[0], k0).overrides(batch.p, 0, {})))
-    ax.axhline(ref["energy_J_mean"], ls="--", color="k", lw=1, label=_name("reference"))
+    ax.axhline(ref["energy_J_mean"], ls="--", color="k", lw=1, label=method_name("reference"))
     ax.axhline(random["energy_J_mean"], ls=":", color="grey", lw=1, label="uniform random actions")
     flat = [{"method": "reference"} | ref, {"method": "random"} | reference_row(random)]
     write_csv(
@@ -109,7 +109,7 @@ def _lines(
             fmt="o-",
             capsize=3,
             color=f"C{i}",
-            label=_label(m, seeds),
+            label=method_label(m, seeds),
         )
     if ref_rows:
         refs_sorted = sorted(refs, key=lambda p: x_of(p))
@@ -118,7 +118,7 @@ def _lines(
             [r[f"{y}_mean" if y == "energy_J" else y] for r in ref_rows],
             "k--",
             lw=1,
-            label=_name("reference"),
+            label=method_name("reference"),
         )
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.set_title(f"{title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
@@ -170,10 +170,10 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
             yerr=error_bars(r),
             capsize=2,
             color=f"C{i}",
-            label=_label(m, min(v["seeds"] for v in r)),
+            label=method_label(m, min(v["seeds"] for v in r)),
         )
     if panel.reference:
-        ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2, label=_name("reference"))
+        ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2, label=method_name("reference"))
     ax.set_xticks(x, [f"[{d[0] / 1e6:g}, {d[1] / 1e6:g}]" for d in tasks])
     ax.set(xlabel=spec.xlabel, ylabel=panel.ylabel)
     ax.set_title(f"{panel.title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
@@ -225,8 +225,8 @@ def plot_trajectory(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any
     ax2 = fig.add_subplot(1, 2, 2)
     for i, (m, q) in enumerate(paths.items()):
         ls = "--" if m == "reference" else "-"
-        ax3.plot(q[:, 0], q[:, 1], q[:, 2], ls, color=f"C{i}", label=_name(m))
-        ax2.plot(q[:, 0], q[:, 1], ls, marker=".", ms=3, color=f"C{i}", label=_name(m))
+        ax3.plot(q[:, 0], q[:, 1], q[:, 2], ls, color=f"C{i}", label=method_name(m))
+        ax2.plot(q[:, 0], q[:, 1], ls, marker=".", ms=3, color=f"C{i}", label=method_name(m))
     for ax in (ax3, ax2):
         kw = {"zs": 0} if ax is ax3 else {}
         ax.scatter(users[:, 0], users[:, 1], marker="^", color="k", label="users", **kw)

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from marl_mec.config import ALGOS, SCHEMES, ConfigError, param, yaml_load
-from marl_mec.config.schema import _build
+from marl_mec.config.schema import build_dataclass
 
 PLOTS = ("convergence", "lines", "bars", "trajectory")
 AXES = ("none", "users", "jitter", "task")
@@ -207,7 +207,7 @@ def _read(kind: str, name: str | Path, cls: type[Any]) -> Any:
         raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of settings, got {type(data).__name__}")
-    return _build(cls, data, f"{path.name}: ")
+    return build_dataclass(cls, data, f"{path.name}: ")
 
 
 def names(kind: str) -> list[str]:
@@ -219,7 +219,7 @@ def names(kind: str) -> list[str]:
 def methods() -> dict[str, Method]:
     path = studies_dir() / "methods.yaml"
     data = yaml_load(path.read_text()) or {}
-    return {str(k): _build(Method, v, f"methods.yaml: {k}.") for k, v in data.items()}
+    return {str(k): build_dataclass(Method, v, f"methods.yaml: {k}.") for k, v in data.items()}
 
 
 def all_figures() -> list[str]:

@@ -12,7 +12,7 @@ import numpy as np
 from marl_mec.config import load_config
 from marl_mec.evaluation import significance
 from marl_mec.studies.files import Figure
-from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, _name, figure_points
+from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_name
 from marl_mec.studies.tables import per_seed, summaries
 
 
@@ -102,7 +102,7 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
             r = {m: row(Point(m, k0, DEFAULT_JITTER, mid)) for m in ("redq", "ppo", "a2c", "random_move")}
             for m, ref_pct in (("ppo", 21.5), ("a2c", 33.9), ("random_move", 49.8)):
                 ordered(
-                    f"REDQ uses less than {_name(m)}, D in [1.5, 1.75] Mbit, K = {k0}",
+                    f"REDQ uses less than {method_name(m)}, D in [1.5, 1.75] Mbit, K = {k0}",
                     f"{ref_pct}% less",
                     r["redq"],
                     r[m],
@@ -150,7 +150,7 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         f"every learner beats uniform random actions, K = {k0}",
         "(not stated)",
         f"random {random['energy_J_mean']:.2f} J ({random['energy_J_mean'] / ref0['energy_J_mean']:.2f}x reference); "
-        + ", ".join(f"{_name(m)} {_fmt(r)}" for m, r in beat.items()),
+        + ", ".join(f"{method_name(m)} {_fmt(r)}" for m, r in beat.items()),
         all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None,
     )
     # Every learner's distance from direct optimisation, at every point of the figures.
@@ -173,7 +173,7 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
             ratios = [x for x in ratios if x == x]
             if ratios:
                 lines.append(
-                    f"| {fig} | {_name(m)} | {len(ratios)} | {np.mean(ratios):.2f} "
+                    f"| {fig} | {method_name(m)} | {len(ratios)} | {np.mean(ratios):.2f} "
                     f"({min(ratios):.2f} – {max(ratios):.2f}) |"
                 )
     text = "\n".join(lines) + "\n"

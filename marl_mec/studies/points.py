@@ -139,9 +139,9 @@ def with_references(points: Sequence[Point]) -> list[Point]:
     return [*points, *sorted(refs, key=lambda p: p.name)]
 
 
-def _name(method: str) -> str:
+def method_name(method: str) -> str:
     return files.methods()[method].label
 
 
-def _label(method: str, seeds: int) -> str:
-    return _name(method) + ("" if method == "reference" else f" ({seeds} seeds)")
+def method_label(method: str, seeds: int) -> str:
+    return method_name(method) + ("" if method == "reference" else f" ({seeds} seeds)")

@@ -71,7 +71,7 @@ class Recorder:
         self.cfg, self.run_dir = cfg, run_dir
         run_dir.mkdir(parents=True, exist_ok=True)
         meta = {"version": __version__, "git_revision": git_revision()}
-        _atomic_write(run_dir / "config.yaml", dump_config(cfg) + yaml.safe_dump({"meta": meta}, sort_keys=False))
+        atomic_write(run_dir / "config.yaml", dump_config(cfg) + yaml.safe_dump({"meta": meta}, sort_keys=False))
         self.writer = SummaryWriter(str(run_dir), purge_step=purge_step)
         if purge_step is None:
             self.writer.add_text("hyperparameters", hyperparameter_table(cfg))
@@ -107,7 +107,7 @@ class Recorder:
             self.writer.add_scalar("eval/outage_rate", summ["outage_rate_mean"], step)
             self.writer.add_scalar("eval/deadline_violation_rate", summ["deadline_violation_rate_mean"], step)
         lines = [",".join(EVAL_FIELDS)] + [",".join(_fmt(r.get(k, float("nan"))) for k in EVAL_FIELDS) for r in rows]
-        _atomic_write(self.run_dir / "eval.csv", "\n".join(lines) + "\n")
+        atomic_write(self.run_dir / "eval.csv", "\n".join(lines) + "\n")
         return summ
 
     def export(self, policy_file: dict[str, Any]) -> None:
@@ -128,7 +128,7 @@ class Recorder:
             "eval_episodes": cfg.run.eval_episodes,
         } | fields
         summary |= {k: v for k, v in final.items() if k not in ("step", "wall_s", "episodes")}
-        _atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+        atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
 
     def close(self) -> None:
@@ -140,7 +140,7 @@ def _fmt(x: Any) -> str:
     return f"{x:.10g}" if isinstance(x, float) else str(x)
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
     os.replace(tmp, path)

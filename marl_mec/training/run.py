@@ -17,7 +17,7 @@ from typing import Any
 from marl_mec.algos.registry import algo_spec
 from marl_mec.config import Config, ConfigError
 from marl_mec.training.loop import Trainer
-from marl_mec.training.recorder import Recorder, _atomic_write
+from marl_mec.training.recorder import Recorder, atomic_write
 from marl_mec.training.resolve import make_env, resolve_run
 
 
@@ -64,7 +64,7 @@ def train_population(
     trainer = Trainer(cfgs, run_dirs, pop / "checkpoints")
     pop.mkdir(parents=True, exist_ok=True)
     members = {"run_dirs": [str(d) for d in trainer.run_dirs], "seeds": trainer.seeds, "algo": trainer.cfg.run.algo}
-    _atomic_write(pop / POPULATION_FILE, json.dumps(members, indent=2) + "\n")
+    atomic_write(pop / POPULATION_FILE, json.dumps(members, indent=2) + "\n")
     if resume is True:
         resume = pop / "checkpoints" / "latest.pt"
     return trainer.run(Path(resume) if resume else None)

@@ -7,6 +7,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+BANDIT_ID = "marl_mec/TargetBandit-v0"  # registered by the tests' conftest
+
 
 class TargetBandit(gym.Env[np.ndarray, np.ndarray]):
     """Observation: a random context c in [0, 1]^2; action a in [0, 1]^2; reward -||a - target(c)||^2 with
