@@ -101,3 +101,55 @@ def test_headline_helpers():
     a = {"energy_J_per_seed": "1.0 1.0 1.0"}
     b = {"energy_J_per_seed": "2.0 2.0 2.0"}
     assert sig.verdict(_less(a, b)) == "yes, significant" and sig.verdict(_less(b, a)) == "**no**"
+
+
+# ------------------------------------------------------------------------------ pinned by exact distributions
+# A resample of n values of which m are 1 and the rest 0 holds Binomial(n, m / n) ones, so the bootstrap
+# distribution of its mean is known exactly. For n = 10 and m = 3, the CDF of the count k of ones is
+# P(k <= 0) = 0.0282, P(k <= 1) = 0.1493, P(k <= 4) = 0.8497, P(k <= 5) = 0.9527, P(k <= 6) = 0.9894: the 2.5% and
+# 97.5% points are k = 0 and 6, the 5% and 95% points k = 1 and 5 (every level lies away from a step of the CDF, so
+# 10,000 resamples find the same atoms).
+THREE_OF_TEN = [0.0] * 7 + [1.0] * 3
+
+
+def test_binomial_cdf_of_the_pinned_case():
+    from scipy.stats import binom
+
+    cdf = binom(10, 0.3).cdf
+    assert [round(cdf(k), 4) for k in (0, 1, 4, 5, 6)] == [0.0282, 0.1493, 0.8497, 0.9527, 0.9894]
+
+
+def test_the_confidence_level_is_pinned():
+    assert sig.bootstrap_ci(THREE_OF_TEN) == (0.0, 0.6)  # 95%: k = 0 ... 6
+    assert sig.bootstrap_ci(THREE_OF_TEN, confidence=0.90) == (0.1, 0.5)  # 90%: k = 1 ... 5
+    assert sig.CONFIDENCE == 0.95
+
+
+def test_the_interval_of_p_of_improvement_and_of_the_difference_are_pinned():
+    # B is one value (held fixed), 0.5: P(A < B) = the share of A's resampled values that are 0 = 1 - k / 10
+    o = sig.ordering(THREE_OF_TEN, [0.5])
+    assert o["poi"] == pytest.approx(0.7) and (o["poi_lo"], o["poi_hi"]) == pytest.approx((0.4, 1.0))
+    # the difference mean(A) - 0.5 runs over k / 10 - 0.5: -0.5 ... +0.1
+    assert o["diff"] == pytest.approx(-0.2) and (o["diff_lo"], o["diff_hi"]) == pytest.approx((-0.5, 0.1))
+    o90 = sig.ordering(THREE_OF_TEN, [0.5], confidence=0.90)
+    assert (o90["poi_lo"], o90["poi_hi"]) == pytest.approx((0.5, 0.9))
+
+
+def test_both_sides_resampled_give_the_interval_of_the_convolution():
+    # A: 3 ones of 10, B: 7 ones of 10, each resampled: mean(A*) - mean(B*) = (k_A - k_B) / 10 with k_A ~ Bin(10, 0.3)
+    # and k_B ~ Bin(10, 0.7) independent; k_A - k_B + 10 ~ Bin(20, 0.3) (k_A + (10 - k_B), a sum of 20 Bernoulli
+    # 0.3), whose CDF is 0.0355 at 2 and 0.1071 at 3 (2.5% point 2), 0.9520 at 9 and 0.9829 at 10 (97.5% point 10):
+    # the difference runs from (2 - 10) / 10 = -0.8 to (10 - 10) / 10 = 0.0
+    from scipy.stats import binom
+
+    assert [round(binom(20, 0.3).cdf(k), 4) for k in (1, 2, 9, 10)] == [0.0076, 0.0355, 0.952, 0.9829]
+    o = sig.ordering(THREE_OF_TEN, [0.0] * 3 + [1.0] * 7)
+    assert o["diff"] == pytest.approx(-0.4) and (o["diff_lo"], o["diff_hi"]) == pytest.approx((-0.8, 0.0))
+    assert not o["significant"]  # the upper end touches 0
+
+
+def test_the_iqm_trims_a_quarter_from_each_end():
+    squares = [float(k * k) for k in range(1, 21)]  # 20 values, asymmetric
+    # 25% of 20 is 5 from each end: the squares of 6 ... 15, (1240 - 55) / 10; a 20% trim would keep 5 ... 16
+    # ((1496 - 30) / 12 = 122.17), a 30% trim 7 ... 14 ((1015 - 91) / 8 = 115.5)
+    assert sig.iqm(squares) == pytest.approx(118.5)
