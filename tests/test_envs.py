@@ -48,14 +48,19 @@ def test_aec_api_and_state():
     assert par.state()[-1] == pytest.approx(1 / 12)
 
 
-def test_gymnasium_and_sb3_check_env():
+@pytest.mark.parametrize(
+    "kwargs",
+    [SMALL, SMALL | {"num_uavs": 2, "num_users": 6}, SMALL | {"observation": "agents"}],
+    ids=["M1", "M2", "agents"],
+)
+def test_gymnasium_and_sb3_check_env(kwargs):
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the checkers are silent: float32 spaces, a symmetric action box
-        check_env(MecEnv(**SMALL), skip_render_check=True)
-        sb3_check_env(MecEnv(**SMALL))
+        check_env(MecEnv(**kwargs), skip_render_check=True)
+        sb3_check_env(MecEnv(**kwargs))
     e = gym.make("marl_mec/UavMec-v0", num_users=9)
     assert e.observation_space.shape == (2 * 9 + 4,) and e.action_space.shape == (3 * 9 + 3,)
 

@@ -11,6 +11,7 @@ from marl_mec.envs.core import MecCore
 unit = st.floats(0.0, 1.0, allow_nan=False)
 
 
+@settings(deadline=None)  # no timing in tests: a loaded CI machine must not fail a correct property
 @given(st.floats(0.05, 1.0), st.floats(0.05, 1.0), st.floats(0.1, 5.0))
 def test_J_decreasing_and_zero_at_one(g1, g2, eps):
     assert model.compression_density(1.0, eps) == 0.0
@@ -18,6 +19,7 @@ def test_J_decreasing_and_zero_at_one(g1, g2, eps):
         assert model.compression_density(g1, eps) > model.compression_density(g2, eps)
 
 
+@settings(deadline=None)
 @given(st.floats(0.0, 800.0), st.floats(1.0, 300.0), st.floats(0.5, 1.0), st.floats(100.0, 200.0))
 def test_user_energy_increases_with_distance(x, dx, gamma, h):
     c = ScenarioConfig()

@@ -138,28 +138,48 @@ def test_a_members_numbers_depend_on_its_own_seed_and_settings_alone(tmp_path):
     assert coupled_seed[0] != coupled[0]  # member 0 moved although only member 1's seed changed
 
 
-def test_a_members_first_critic_update_equals_a_solo_learners_on_the_same_batch():
-    cfg = RedqConfig(num_critics=4, num_target_min=2, hidden_sizes=32, batch_size=16, precision="float32")
-    pop, solo = REDQ(5, 2, cfg, seed=[3, 7, 11]), REDQ(5, 2, cfg, seed=7)
+def _learners(kind):
+    """A population of three (seeds 3, 7, 11) and a solo learner of seed 7, REDQ or MA-REDQ, on a small scenario."""
+    from marl_mec.algos.registry import ma_actor_spec
+    from marl_mec.config import MaRedqConfig, ScenarioConfig
+    from marl_mec.envs import MecCore
+
+    if kind == "redq":
+        cfg = RedqConfig(num_critics=4, num_target_min=2, hidden_sizes=32, batch_size=16, precision="float32")
+        return REDQ(5, 2, cfg, seed=[3, 7, 11]), REDQ(5, 2, cfg, seed=7), 5, 2
+    cfg = MaRedqConfig(num_critics=4, num_target_min=2, hidden_sizes=32, batch_size=16, precision="float32")
+    layout = MecCore(ScenarioConfig(num_users=3)).agent_layout()
+    spec = ma_actor_spec(layout, cfg.hidden_sizes, cfg.num_hidden_layers, cfg.share_user_actor)
+    obs, act = spec["obs_dim"], spec["act_dim"]
+    make = lambda seed: REDQ(obs, act, cfg, seed=seed, actor_spec=spec, critic_obs_dim=layout["state_dim"])  # noqa: E731
+    return make([3, 7, 11]), make(7), obs, act
+
+
+@pytest.mark.parametrize("kind", ["redq", "ma-redq"])
+def test_a_members_first_critic_update_equals_a_solo_learners_on_the_same_batch(kind):
+    pop, solo, obs, act = _learners(kind)
     rng = np.random.default_rng(0)
     data = [
-        rng.random((3, 40, 5)),
-        rng.uniform(-1, 1, (3, 40, 2)),
+        rng.random((3, 40, obs)),
+        rng.uniform(-1, 1, (3, 40, act)),
         -rng.random((3, 40)),
-        rng.random((3, 40, 5)),
+        rng.random((3, 40, obs)),
         np.zeros((3, 40)),
     ]
-    pbuf, sbuf = ReplayBuffer(5, 2, 100, population=3), ReplayBuffer(5, 2, 100)
+    pbuf, sbuf = ReplayBuffer(obs, act, 100, population=3), ReplayBuffer(obs, act, 100)
     pbuf.add_batch(*data)
     sbuf.add_batch(*(d[1:2] for d in data))  # the solo learner holds member 1's transitions
     batch = pbuf.sample(16, pop.generators)
     sbatch = sbuf.sample(16, solo.generators)
     assert torch.equal(batch.obs[1], sbatch.obs[0])  # the same draws from the same seed
+    before = {k: v.clone() for k, v in pop.critic.state_dict().items()}
     pop.critic_update(batch)
     solo.critic_update(sbatch)
-    for a, b in zip(pop.critic.state_dict().values(), solo.critic.state_dict().values(), strict=True):
-        rows = a.shape[0] // 3
+    for name, a in pop.critic.state_dict().items():
+        b, rows = solo.critic.state_dict()[name], a.shape[0] // 3
         assert torch.allclose(a[rows : 2 * rows], b, atol=1e-6)
+        for p in range(3):  # every member's every tensor moved: an update that did nothing would fail here
+            assert not torch.equal(a[p * rows : (p + 1) * rows], before[name][p * rows : (p + 1) * rows]), (name, p)
 
 
 # --------------------------------------------------------------------------------- learning, spread
