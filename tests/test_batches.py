@@ -77,6 +77,12 @@ def checkpoint_steps(root: Path) -> list[int]:
     return steps
 
 
+def steps_this_session(root: Path) -> list[int]:
+    """The environment steps each run trained in the process that finished it: fewer than its budget only when
+    that process resumed it from a checkpoint (a restart from step 0 also equals the uninterrupted batch)."""
+    return [json.loads((root / f"r{s}" / "summary.json").read_text())["steps_this_session"] for s in (0, 1, 2)]
+
+
 def wait_until(cond, proc: subprocess.Popen | None = None, timeout: float = 180.0) -> None:
     """Poll ``cond`` (an event on disk, never a fixed sleep) until it holds; fail if ``proc`` ends first."""
     end = time.monotonic() + timeout
@@ -112,6 +118,7 @@ def test_a_batch_killed_with_sigkill_resumes_and_equals_the_uninterrupted_one(tm
     assert done.returncode == 0, done.stderr
     assert "resuming" in done.stdout + done.stderr and "moved to" in done.stdout + done.stderr
     assert results(tmp_path) == uninterrupted
+    assert all(n <= 2000 - 600 for n in steps_this_session(tmp_path))  # every run resumed at step 600 or later
     assert not (tmp_path / "superseded").exists()  # nothing had to be moved aside
 
 
@@ -127,6 +134,8 @@ def test_a_killed_worker_is_retried_from_its_checkpoint(tmp_path, uninterrupted)
     assert proc.returncode == 0, err
     assert "status -9" in err and "retrying (resuming from its checkpoint)" in err
     assert results(tmp_path) == uninterrupted
+    trained = steps_this_session(tmp_path)  # the killed worker's runs resumed; the other unit ran through
+    assert min(trained) <= 2000 - 600 and max(trained) == 2000
 
 
 def worker_pids(batch: int) -> list[int]:
