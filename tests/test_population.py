@@ -311,3 +311,83 @@ def test_population_resume_refuses_another_configuration(tmp_path):
     other = [tiny("run.seed=0"), tiny("run.seed=2")]
     with pytest.raises(CheckpointError, match="member 1"):
         train_population(other, [tmp_path / "a", tmp_path / "b"], tmp_path / "pop", resume=True)
+
+
+# ------------------------------------------------------------------- MA-REDQ populations, SIGTERM, M = 2
+MA_TINY = [x.replace("redq.", "ma_redq.") if x.startswith("redq.") else x for x in TINY] + ["run.algo=ma-redq"]
+
+
+def ma_tiny(*extra: str):
+    return load_config(None, [*MA_TINY, *extra])
+
+
+def test_ma_redq_members_depend_on_their_own_seed_alone(tmp_path):
+    base = _population(tmp_path, "base", [ma_tiny("run.seed=0"), ma_tiny("run.seed=1"), ma_tiny("run.seed=2")])
+    changed = _population(tmp_path, "seed", [ma_tiny("run.seed=0"), ma_tiny("run.seed=9"), ma_tiny("run.seed=2")])
+    a, b = checksums(base), checksums(changed)
+    assert b[0] == a[0] and b[2] == a[2] and b[1] != a[1]
+    # the negative control: members sharing one buffer are coupled, and the same check catches it
+    coupled = [ma_tiny("run.seed=0"), ma_tiny("run.seed=1"), ma_tiny("run.seed=2")]
+    coupled_seed = [ma_tiny("run.seed=0"), ma_tiny("run.seed=9"), ma_tiny("run.seed=2")]
+    c, d = (
+        checksums(_population(tmp_path, n, cfgs, CoupledTrainer)) for n, cfgs in (("c", coupled), ("d", coupled_seed))
+    )
+    assert d[0] != c[0]
+
+
+def test_an_ma_redq_population_stopped_by_sigterm_checkpoints_and_resumes_bit_for_bit(tmp_path):
+    sets = [x for kv in [*MA_TINY, "run.total_steps=600", "run.checkpoint_every=100000"] for x in ("--set", kv)]
+    cli = [sys.executable, "-m", "marl_mec.cli", "train", *sets, "--seeds", "0", "1", "--no-baselines", "--run-dir"]
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    subprocess.run([*cli, str(tmp_path / "full")], check=True, capture_output=True, env=env)
+    proc = subprocess.Popen(
+        [*cli, str(tmp_path / "stopped")], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env
+    )
+    wait = time.monotonic() + 120
+    while not (tmp_path / "stopped" / "seed_0" / "eval.csv").is_file():  # training has begun (its first evaluation)
+        assert proc.poll() is None and time.monotonic() < wait, "the run ended or stalled before its first evaluation"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM, err  # checkpointed and stopped, said so
+    assert (tmp_path / "stopped" / "population" / "checkpoints" / "latest.pt").is_file()
+    assert not (tmp_path / "stopped" / "seed_0" / "summary.json").exists()
+    resume = [sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(tmp_path / "stopped"), "--no-baselines"]
+    done = subprocess.run(resume, capture_output=True, env=env, text=True)
+    assert done.returncode == 0, done.stderr
+    for s in (0, 1):
+        full, stopped = (
+            json.loads((tmp_path / d / f"seed_{s}" / "summary.json").read_text()) for d in ("full", "stopped")
+        )
+        assert full["actor_checksum"] == stopped["actor_checksum"] and stopped["steps_this_session"] < 600
+
+
+def test_a_run_with_two_uavs_resumes_bit_for_bit(tmp_path):
+    two = ["scenario.num_uavs=2", "scenario.num_users=4", "run.checkpoint_every=150"]
+    full = train(tiny(*two), tmp_path / "full")
+    train(tiny(*two, "run.total_steps=150"), tmp_path / "part")  # stopped at 150 with its checkpoint
+    resumed = train(tiny(*two), tmp_path / "part", resume=tmp_path / "part")
+    assert resumed["steps_this_session"] == 150 and resumed["actor_checksum"] == full["actor_checksum"]
+    rows = [
+        [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(tmp_path / d / "eval.csv")]
+        for d in ("full", "part")
+    ]
+    assert rows[0] == rows[1]
+
+
+def test_a_batch_resumes_from_previous_pt_when_latest_is_corrupt(tmp_path, capsys):
+    from marl_mec.studies.units import Job, Unit, run_unit
+
+    over = (*TINY, "run.checkpoint_every=100", "run.seed=3")
+    full = train(load_config(None, list(over)), tmp_path / "full")
+    run = tmp_path / "run"
+    train(load_config(None, [*over, "run.total_steps=250"]), run)  # checkpoints at 100, 200 (previous), 250 (latest)
+    (run / "summary.json").unlink()  # as if it had stopped there
+    latest = run / "checkpoints" / "latest.pt"
+    latest.write_bytes(latest.read_bytes()[:-100])  # a crash while writing
+    run_unit(Unit((Job(str(run), over),)))
+    err = capsys.readouterr().err
+    assert "corrupt" in err and err.rstrip().endswith(f"resuming from {run / 'checkpoints' / 'previous.pt'}")
+    summary = json.loads((run / "summary.json").read_text())
+    # from previous.pt at step 200: 100 steps to go (from the latest, at 250, it would have been 50)
+    assert summary["actor_checksum"] == full["actor_checksum"] and summary["steps_this_session"] == 100
