@@ -106,3 +106,16 @@ def test_sb3_learners_refuse_run_num_envs_and_resume(tmp_path):
         train(load_config(None, [*SMALL, "run.algo=a2c", "run.num_envs=2"]), tmp_path / "x")
     with pytest.raises(ConfigError, match="not resumable"):
         train(load_config(None, [*SMALL, "run.algo=ppo"]), tmp_path / "y", resume=tmp_path / "y")
+
+
+def test_ippo_beats_random_and_its_control_does_not(tmp_path):
+    from marl_mec.evaluation.evaluate import random_reference
+
+    base = [*SMALL, "run.total_steps=6000", "run.eval_every=3000", "run.eval_episodes=10", "run.algo=ippo"]
+    random = random_reference(load_config(None, base))["energy_J_mean"]
+    learned = train(load_config(None, base), tmp_path / "learn")
+    control = train(load_config(None, [*base, "ippo.learning_rate=1e-9"]), tmp_path / "control")
+    print(f"IPPO {learned['energy_J_mean']:.3f} J, control {control['energy_J_mean']:.3f} J, random {random:.3f} J")
+    assert learned["energy_J_mean"] < 0.92 * random, (learned["energy_J_mean"], random)
+    assert control["energy_J_mean"] > 0.92 * random  # the same check fails without learning
+    assert learned["steps"] == 6000 and learned["agent_steps"] == 6000 * 4  # 3 users and the UAV, each a step
