@@ -200,8 +200,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     episodes = args.episodes or cfg.run.eval_episodes
     seeds = [cfg.run.eval_seed + i for i in range(episodes)]
     rows = evaluate_policy(lambda: make_env(cfg), policy, seeds)
-    summary = {
-        "run_dir": str(run_dir),
+    summary = {  # (no path: the file sits in the run directory it describes)
         "policy": args.policy,
         "scheme": cfg.scenario.scheme,
         "jitter_std_m": cfg.scenario.jitter_std_m,
