@@ -1,6 +1,6 @@
 """MkDocs hooks: the configuration reference is generated from the config schema (``describe_fields``: every field
-with its default, unit, allowed range and source) and the command-line reference from the parser itself, so
-neither can drift from the code."""
+with its default, unit, allowed range and source) and the command-line reference from the parser itself, and the performance page's tables from the benchmark files
+under ``reports/bench/``, so none can drift from what it describes."""
 
 from __future__ import annotations
 
@@ -94,7 +94,18 @@ def _cli_reference() -> str:
     return "\n".join(out)
 
 
+def _bench_files() -> str:
+    from pathlib import Path
+
+    from marl_mec.bench.report import bench_files, bench_markdown
+
+    root = Path(__file__).resolve().parents[1] / "reports" / "bench"
+    return "\n".join(bench_markdown(f) for f in bench_files(root))
+
+
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
+    if "<!-- bench-files -->" in markdown:
+        markdown = markdown.replace("<!-- bench-files -->", _bench_files())
     if "<!-- config-reference -->" in markdown:
         markdown = markdown.replace("<!-- config-reference -->", _config_reference())
     if "<!-- learner-sections -->" in markdown:

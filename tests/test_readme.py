@@ -21,46 +21,62 @@ def test_the_readme_blocks_run_as_written(monkeypatch):
 
 
 # ------------------------------------------------------------------------------- speed figures
-# The sections whose speed figures must each be a number of a file under reports/bench/ (rounded as shown). A figure
-# right after "≈" is arithmetic on figures before it (hours from steps/s), and one followed by "steps" or "rows" a
-# count; both are exempt.
-SPEED_SECTIONS = ("## Performance", "## Populations: many runs in one process")
-FIGURE = re.compile(r"(?<![\w.^≈])(?<!≈ )(\d{1,3}(?:,\d{3})+(?:\.\d+)?|\d+\.\d+)(?![\w.])(?!\s+(?:steps|rows)\b(?!/))")
+# No speed figure is typed by hand: the performance page's tables are generated from the benchmark files, each naming
+# its key. A hand-written page or the README that quotes a speed (a number before a unit of speed or time per step)
+# fails here.
+SPEED = re.compile(r"\d[\d,.]*\s*(?:×\s*)?(?:run-steps/s|steps/s|updates/s|run-updates/s|GFLOP/s|ms\b|ms a step|ms per step)")
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
-def section(text: str, heading: str) -> str:
-    start = text.index(heading + "\n")
-    end = text.find("\n## ", start + len(heading))
-    return text[start : end if end >= 0 else len(text)]
+def test_no_hand_typed_speed_figure_in_the_readme_or_the_docs():
+    for page in PAGES:
+        assert SPEED.findall(page.read_text()) == [], page.name
+    # the check can fail
+    assert SPEED.findall("one run, 2 threads: 16.91 run-steps/s; the step took 235.8 ms") == ["16.91 run-steps/s", "235.8 ms"]
 
 
-def bench_numbers() -> list[float]:
-    def walk(x: object) -> list[float]:
-        if isinstance(x, dict):
-            return [v for y in x.values() for v in walk(y)]
-        if isinstance(x, list):
-            return [v for y in x for v in walk(y)]
-        return [float(x)] if isinstance(x, int | float) and not isinstance(x, bool) else []
-
-    return [v for f in sorted((ROOT / "reports" / "bench").glob("*.json")) for v in walk(json.loads(f.read_text()))]
+def _at(data, key: str):
+    for part in key.split("."):
+        data = data[part]
+    return data
 
 
-def unsourced(text: str, numbers: list[float]) -> list[str]:
-    """The decimal figures of ``text`` (and those with thousands separators) that no number rounds to."""
-    text = re.sub(r"\d+\.\d+\.\d+\S*", " ", text)  # versions: 0.4.3, 2.13.0+cpu
-    missing = []
-    for figure in FIGURE.findall(text):
-        x = float(figure.replace(",", ""))
-        decimals = len(figure.partition(".")[2])
-        if not any(abs(round(v, decimals) - x) < 1e-9 for v in numbers):
-            missing.append(figure)
-    return missing
+def test_every_generated_figure_is_the_files_number_at_the_key_its_table_names():
+    from marl_mec.bench.report import bench_files, bench_markdown
+
+    files = bench_files(ROOT / "reports" / "bench")
+    assert files
+    checked = 0
+    for f in files:
+        data, text = json.loads(f.read_text()), bench_markdown(f)
+        # every table: a line `key` (...), a header with P = ..., rows | precision | threads | values
+        for block in re.findall(r"`([\w.\-]+)` \([^)]*\)\n\n(\|[^\n]*\|\n\|[-|]*\|\n(?:\|[^\n]*\|\n)+)", text + "\n"):
+            key, table = block
+            header, _, *rows = table.strip().splitlines()
+            cols = [c.strip() for c in header.strip("|").split("|")]
+            for row in rows:
+                cells = [c.strip() for c in row.strip("|").split("|")]
+                if cols[0] == "precision":
+                    for col, cell in zip(cols[2:], cells[2:], strict=True):
+                        if cell != "—":
+                            value = _at(data[key], f"{cells[0]}")[cells[1]][col.removeprefix("P = ")]
+                            digits = len(cell.partition(".")[2])
+                            assert cell == f"{value:.{digits}f}", (f.name, key, cells[:2], col)
+                            checked += 1
+                elif cols[0] == "P":
+                    for col, cell in zip(cols[1:], cells[1:], strict=True):
+                        assert cell == f"{_at(data, key)[cells[0]][col]:.1f}", (f.name, key, cells[0], col)
+                        checked += 1
+    assert checked > 300
 
 
-def test_every_speed_figure_in_the_readme_is_a_bench_file_number():
-    readme, numbers = (ROOT / "README.md").read_text(), bench_numbers()
-    for heading in SPEED_SECTIONS:
-        assert unsourced(section(readme, heading), numbers) == [], heading
-    # the check can fail: a made-up figure, and a real one shown to more digits than measured
-    assert unsourced("one run, 2 threads: 16.913 run-steps/s; 2 processes: 37.51", numbers) == ["16.913", "37.51"]
-    assert unsourced("36.44 run-steps/s, 7,256 steps/s; 20,000 steps ≈ 2.7 h", numbers) == []
+def test_the_performance_page_is_the_generated_tables():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("hooks", ROOT / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    page = (ROOT / "docs" / "performance.md").read_text()
+    built = hooks.on_page_markdown(page, None, None, None)
+    for f in (ROOT / "reports" / "bench").glob("*.json"):
+        assert f"### `{f.name}`" in built

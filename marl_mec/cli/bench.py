@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from marl_mec.bench import MODES
+from marl_mec.bench.report import machine_line
 from marl_mec.cli.verbs import ensure_dir, int_at_least
 
 
@@ -75,16 +76,6 @@ def _cmd_bench_parts(args: argparse.Namespace) -> int:
         modes=args.modes,
     )
     return _save(args, out, result, bench_parts_table(result))
-
-
-def machine_line(m: dict[str, Any]) -> str:
-    """A benchmark's machine in a few words: CPU, its kernel-deciding flags, cores, last-level cache, torch."""
-    cache = m.get("last_level_cache_bytes")
-    return (
-        f"{m['cpu']} ({', '.join(m['flags'])}), {m['cores']} cores"
-        + (f", {cache / 2**20:g} MiB last-level cache" if cache else "")
-        + f", torch {m['torch']}"
-    )
 
 
 def bench_parts_table(result: dict[str, Any]) -> str:
