@@ -12,9 +12,13 @@ nav:
   - The two formulations: formulations.md
   - Step information: info.md
   - Learners: learners.md
+  - Runs and checkpoints: runs.md
   - Populations, batches, statistics: populations.md
+  - Reproducing the paper: reproducing.md
   - Results: results.md
+  - Performance: performance.md
   - Extending: extending.md
+  - Changelog: changelog.md
   - Reference:
       - Configuration: configuration.md
       - Command line: cli.md
@@ -30,6 +34,9 @@ plugins:
             docstring_style: sphinx
             members_order: source
             show_root_heading: true
+            show_signature_annotations: true
+            separate_signature: true
+            signature_crossrefs: true
 hooks:
   - docs/hooks.py
 markdown_extensions:
@@ -38,5 +45,12 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.superfences
+  - pymdownx.arithmatex:
+      generic: true
+extra_css:
+  - stylesheets/extra.css
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
 exclude_docs: |
   hooks.py

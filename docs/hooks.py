@@ -19,7 +19,7 @@ def _config_reference() -> str:
         out += [
             f"## `{section}`",
             "",
-            "| field | default | unit | allowed | meaning [source] |",
+            "| field | default | unit | allowed | meaning (source) |",
             "|---|---|---|---|---|",
         ]
         for name, value, unit, allowed, doc in describe_fields(obj, f"{section}."):
@@ -39,7 +39,7 @@ def _learner_sections() -> str:
         out += [
             f"### `run.{spec.section}` ({spec.name})",
             "",
-            "| field | default | allowed | meaning [source] |",
+            "| field | default | allowed | meaning (source) |",
             "|---|---|---|---|",
         ]
         for name, value, _unit, allowed, doc in describe_fields(getattr(run, spec.section), f"run.{spec.section}."):
@@ -103,7 +103,44 @@ def _bench_files() -> str:
     return "\n".join(bench_markdown(f) for f in bench_files(root))
 
 
+REPORTS = ("converged", "calibration", "reproduce_quick", "compare_formulations_quick", "reproduce_uavs_quick")
+
+
+def on_files(files: Any, config: Any) -> Any:
+    """The committed reports' figures and tables (``reports/``, outside the docs folder) as files of the site, so that
+    the results page shows them."""
+    from pathlib import Path
+
+    from mkdocs.structure.files import File
+
+    root = Path(__file__).resolve().parents[1]
+    for name in REPORTS:
+        for path in sorted((root / "reports" / name).glob("**/*")):
+            if path.suffix in (".png", ".md", ".csv") and "_seed" not in str(path.relative_to(root)):
+                uri = str(path.relative_to(root))
+                if uri.endswith(".md"):  # served as they are, not rendered as pages of their own
+                    continue
+                files.append(File.generated(config, uri, abs_src_path=str(path)))
+    return files
+
+
+def _include(markdown: str) -> str:
+    """``<!-- include: reports/PATH.md -->``: that committed table, in place."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    return re.sub(r"<!-- include: (\S+) -->", lambda m: (root / m.group(1)).read_text(), markdown)
+
+
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
+    if "<!-- include: " in markdown:
+        markdown = _include(markdown)
+    if "<!-- changelog -->" in markdown:
+        from pathlib import Path
+
+        text = (Path(__file__).resolve().parents[1] / "CHANGELOG.md").read_text()
+        markdown = markdown.replace("<!-- changelog -->", text)
     if "<!-- bench-files -->" in markdown:
         markdown = markdown.replace("<!-- bench-files -->", _bench_files())
     if "<!-- config-reference -->" in markdown:

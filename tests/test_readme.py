@@ -24,7 +24,9 @@ def test_the_readme_blocks_run_as_written(monkeypatch):
 # No speed figure is typed by hand: the performance page's tables are generated from the benchmark files, each naming
 # its key. A hand-written page or the README that quotes a speed (a number before a unit of speed or time per step)
 # fails here.
-SPEED = re.compile(r"\d[\d,.]*\s*(?:×\s*)?(?:run-steps/s|steps/s|updates/s|run-updates/s|GFLOP/s|ms\b|ms a step|ms per step)")
+SPEED = re.compile(
+    r"\d[\d,.]*\s*(?:×\s*)?(?:run-steps/s|steps/s|updates/s|run-updates/s|GFLOP/s|ms\b|ms a step|ms per step)"
+)
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
@@ -32,7 +34,10 @@ def test_no_hand_typed_speed_figure_in_the_readme_or_the_docs():
     for page in PAGES:
         assert SPEED.findall(page.read_text()) == [], page.name
     # the check can fail
-    assert SPEED.findall("one run, 2 threads: 16.91 run-steps/s; the step took 235.8 ms") == ["16.91 run-steps/s", "235.8 ms"]
+    assert SPEED.findall("one run, 2 threads: 16.91 run-steps/s; the step took 235.8 ms") == [
+        "16.91 run-steps/s",
+        "235.8 ms",
+    ]
 
 
 def _at(data, key: str):
@@ -80,3 +85,21 @@ def test_the_performance_page_is_the_generated_tables():
     built = hooks.on_page_markdown(page, None, None, None)
     for f in (ROOT / "reports" / "bench").glob("*.json"):
         assert f"### `{f.name}`" in built
+
+
+def test_no_absolute_path_of_a_machine_in_the_repository():
+    """Reports, docs and configs say paths relative to themselves or through a variable ($STUDIES), never the
+    folders of the machine that made them (examples under /tmp that a user can run are fine)."""
+    import subprocess
+
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    if not tracked:  # not a git checkout (an sdist): nothing to scan
+        return
+    found = []
+    for name in tracked:
+        path = ROOT / name
+        if name == "tests/test_readme.py" or path.suffix in (".png", ".pdf", ".pt") or not path.is_file():
+            continue
+        text = path.read_bytes().decode("utf-8", "replace")
+        found += [name for marker in ("/work/", "/root/", "/home/") if marker in text]
+    assert found == []

@@ -82,7 +82,7 @@ class JointActor(nn.Module):
     P population members' actors stacked (member p acts on ``obs[p]``).
 
     :param spec: plain data: ``groups`` {name: {n_agents, obs_dim, act_dim, shared, obs_offset, act_index}},
-        ``obs_dim``, ``act_dim``, ``hidden``, ``layers``. ``act_index`` [n_agents][act_dim] are the flat positions
+        ``obs_dim``, ``act_dim``, ``hidden``, ``layers``. ``act_index`` (``n_agents`` lists of ``act_dim`` ints) are the flat positions
         of each agent's action components; together they must cover the flat action exactly once.
     :param population: P.
     """

@@ -218,7 +218,7 @@ def config_to_dict(cfg: Any) -> dict[str, Any]:
 
 
 def describe_fields(obj: Any, prefix: str = "") -> list[tuple[str, Any, str, str, str]]:
-    """Rows ``(dotted name, value, unit, allowed range, description [source])`` for display."""
+    """Rows ``(dotted name, value, unit, allowed range, description (source))`` for display."""
     rows: list[tuple[str, Any, str, str, str]] = []
     for f in fields(obj):
         value = getattr(obj, f.name)
@@ -228,7 +228,8 @@ def describe_fields(obj: Any, prefix: str = "") -> list[tuple[str, Any, str, str
         meta = f.metadata
         doc = meta.get("doc", "")
         if meta.get("source"):
-            doc = f"{doc} [{meta['source']}]" if doc else f"[{meta['source']}]"
+            source = str(meta["source"]).strip("[]")  # written "[decision]" or "paper": shown once, in parentheses
+            doc = f"{doc} ({source})" if doc else f"({source})"
         rng = (
             ""
             if isinstance(value, bool)

@@ -83,7 +83,7 @@ class Trainer:
     or a population of P same-shaped runs trained in one process (``cfgs`` a list; ``population_key`` equal).
 
     A population's members are stacked in the learner, the buffer and the batched core (member p's scenarios are
-    rows p*B ... p*B + B - 1, with its own scenario values); each draws from its own generators, seeded by its
+    rows ``p*B ... p*B + B - 1``, with its own scenario values); each draws from its own generators, seeded by its
     own seed, and writes exactly a solo run's directory (config.yaml, TensorBoard, eval.csv, actor.pt,
     summary.json). The population checkpoints as one, into ``checkpoint_dir``.
 
