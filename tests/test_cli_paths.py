@@ -29,6 +29,7 @@ def test_compare_no_train_writes_the_tables_with_every_run_missing(tmp_path, cap
     assert not any(out.glob("*_seed*"))  # nothing trained
 
 
+@pytest.mark.slow  # minutes of training: `pytest -m slow`
 def test_compare_with_population_1_then_a_conflict_then_supersede(tmp_path, capsys):
     out = tmp_path / "alg"
     args = ["compare", "algorithms", "--profile", "smoke", "--out", str(out), "--workers", "1"]  # (default: P = 2)

@@ -252,6 +252,7 @@ LEARN = [
 ]
 
 
+@pytest.mark.slow  # minutes of training: `pytest -m slow`
 def test_ma_redq_learns_and_a_frozen_critic_does_not(tmp_path):
     """K = 3: a CI-sized MA-REDQ run beats uniform random actions on the evaluation seeds by a clear margin;
     the same run with a critic learning rate of 1e-12 does not reach that threshold."""

@@ -203,6 +203,7 @@ LEARN = [
 ]
 
 
+@pytest.mark.slow  # minutes of training: `pytest -m slow`
 def test_members_land_inside_the_spread_of_solo_runs_and_a_no_learning_control_does_not(tmp_path):
     seeds = (0, 1, 2)
     solo = [train(load_config(None, [*LEARN, f"run.seed={s}"]), tmp_path / f"solo{s}")["energy_J_mean"] for s in seeds]

@@ -108,6 +108,7 @@ def test_sb3_learners_refuse_run_num_envs_and_resume(tmp_path):
         train(load_config(None, [*SMALL, "run.algo=ppo"]), tmp_path / "y", resume=tmp_path / "y")
 
 
+@pytest.mark.slow  # minutes of training: `pytest -m slow`
 def test_ippo_beats_random_and_its_control_does_not(tmp_path):
     from marl_mec.evaluation.evaluate import random_reference
 
