@@ -75,3 +75,21 @@ def test_plan_of_reproduce_smoke_lists_the_sweep_and_the_figures(tmp_path, capsy
     assert not out.exists()
     assert "reproduce users (smoke): sweep" in text and "reproduce users (smoke): figures" in text
     assert "sweep/ppo_lr0.0003_n16_seed0" in text and "runs/reference_K4_eps2_Ddefault_seed0" in text
+
+
+def test_variants_that_differ_only_in_their_budget_are_different_runs_and_a_shorter_run_is_not_finished(tmp_path):
+    from marl_mec.studies.units import finished
+
+    spec = tmp_path / "budgets.yaml"
+    spec.write_text(
+        "variants:\n"
+        "  short: {label: short, algo: redq, settings: [run.total_steps=200]}\n"
+        "  long: {label: long, algo: redq, settings: [run.total_steps=300]}\n"
+    )
+    out = tmp_path / "b"
+    jobs, dirs = compare_jobs([str(spec)], "smoke", None, out, None)
+    assert dirs[("short", 0)] != dirs[("long", 0)]  # the same settings but the budget: two runs
+    short = jobs[str(dirs[("short", 0)])]
+    long = jobs[str(dirs[("long", 0)])]._replace(run_dir=short.run_dir)  # the longer budget, in the shorter's folder
+    train(job_config(short), short.run_dir)
+    assert finished(short) and not finished(long)  # the shorter run would be extended, not reused

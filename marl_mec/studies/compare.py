@@ -70,7 +70,8 @@ def compare_jobs(
                     tuple(run_overrides(profile, m, s, name)),
                     None if base is None else str(base),
                 )
-                key = json.dumps(relevant(job_config(job)), sort_keys=True, default=str)
+                cfg = job_config(job)  # the budget too: variants that differ only in it are different runs
+                key = json.dumps([relevant(cfg), cfg.run.total_steps], sort_keys=True, default=str)
                 run_dir = by_settings.setdefault(key, job.run_dir)
                 jobs.setdefault(run_dir, job._replace(run_dir=run_dir))
                 dirs[(m, s)] = Path(run_dir)

@@ -80,8 +80,20 @@ def settings_diff(job: Job) -> list[str] | None:
 
 
 def finished(job: Job) -> bool:
-    """The run has its ``summary.json`` and was made with this job's configuration."""
-    return (Path(job.run_dir) / "summary.json").is_file() and settings_diff(job) == []
+    """The run has its ``summary.json``, was made with this job's configuration and trained the job's whole budget
+    (a run of a smaller budget is not finished: it resumes from its last checkpoint and is extended)."""
+    summary = Path(job.run_dir) / "summary.json"
+    if not summary.is_file() or settings_diff(job) != []:
+        return False
+    try:
+        steps = json.loads(summary.read_text()).get("steps")
+    except (OSError, ValueError):
+        return False
+    cfg = job_config(job)
+    from marl_mec.algos.registry import algo_spec
+
+    # the reference trains nothing (its steps are 0): its budget is its evaluation
+    return algo_spec(cfg.run.algo).kind == "planner" or (steps is not None and steps >= cfg.run.total_steps)
 
 
 def has_files(d: Path) -> bool:
