@@ -1,5 +1,6 @@
 """Scenario configuration: defaults, loading, overrides and every kind of invalid value, through the CLI."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -120,7 +121,7 @@ def test_cli_subprocess_exit_codes(tmp_path):
 def test_scenario_show_prints_units(capsys):
     assert main(["scenario", "show", "--set", "scenario.num_users=9"]) == 0
     out = capsys.readouterr().out
-    assert "scenario.bandwidth_hz" in out and "Hz" in out and "scenario.num_users                   9" in out
+    assert "scenario.bandwidth_hz" in out and "Hz" in out and re.search(r"^scenario\.num_users +9 ", out, re.M)
 
 
 def test_configerror_is_a_valueerror():

@@ -30,7 +30,8 @@ class AlgoSpec:
     :param observation: the env view it learns from: ``"state"`` (the paper's MDP) or ``"agents"`` (the joint
         observation of every agent, for decentralised actors with a centralised critic).
     :param kind: ``"off_policy"``: built by ``build`` and run on the shared loop (resumable, populations);
-        ``"sb3"``: an SB3 algorithm with its own rollout loop (``marl_mec.algos.sb3``); ``"planner"``: a
+        ``"sb3"``: an SB3 algorithm with its own rollout loop (``marl_mec.algos.sb3``); ``"benchmarl"``: a
+        BenchMARL algorithm with its own loop (``marl_mec.algos.benchmarl``, the extra); ``"planner"``: a
         non-learning policy, evaluated into the same run directory (``marl_mec.algos.reference``).
     :param build: ``(obs_dim, act_dim, hyperparameters, device, seeds, layout) -> Learner`` for off-policy learners,
         one member per seed (a population; a solo run is one seed); ``layout`` is the env's ``agent_layout()``
@@ -85,6 +86,25 @@ def _run_reference(cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[],
     return run_reference(cfg, rec, make_env)
 
 
+def _run_benchmarl(cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env]) -> dict[str, Any]:
+    from marl_mec.algos.benchmarl import require_benchmarl
+
+    require_benchmarl()
+    from marl_mec.algos.benchmarl.learner import train_benchmarl  # the benchmarl extra, imported only here
+
+    return train_benchmarl(cfg, rec, make_env)
+
+
+# BenchMARL's continuous-action algorithms (the benchmarl extra), each on the parallel env's groups uav and user
+BENCHMARL = {
+    "mappo": "BenchMARL MAPPO: PPO actors per group, a centralised critic on the state",
+    "ippo": "BenchMARL IPPO: PPO actors and critics per group, on the agents' own observations",
+    "masac": "BenchMARL MASAC: SAC actors per group, centralised Q critics on the state and joint action",
+    "isac": "BenchMARL ISAC: SAC per group on the agents' own observations",
+    "maddpg": "BenchMARL MADDPG: deterministic actors per group, centralised critics",
+    "iddpg": "BenchMARL IDDPG: DDPG per group on the agents' own observations",
+}
+
 ALGOS: dict[str, AlgoSpec] = {
     a.name: a
     for a in (
@@ -127,6 +147,10 @@ ALGOS: dict[str, AlgoSpec] = {
             None,
             _run_reference,
             "no learning: per-slot optimisation of compression, relay and CPU split, greedy robust flight",
+        ),
+        *(
+            AlgoSpec(f"benchmarl-{name}", "benchmarl", "agents", "benchmarl", None, _run_benchmarl, doc)
+            for name, doc in BENCHMARL.items()
         ),
     )
 }
@@ -176,11 +200,26 @@ def _rebuild_reference(saved: dict[str, Any], env: gym.Env) -> Policy:
     return reference_from_export(saved, env)
 
 
+def _rebuild_benchmarl(saved: dict[str, Any], env: gym.Env) -> Policy:
+    from marl_mec.algos.benchmarl import require_benchmarl
+
+    require_benchmarl()
+    from marl_mec.algos.benchmarl.learner import benchmarl_policy_from_export
+
+    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (saved["act_dim"],):
+        raise ValueError(
+            f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the policy was "
+            f"trained on ({saved['obs_dim']},)/({saved['act_dim']},)"
+        )
+    return benchmarl_policy_from_export(saved, env)
+
+
 POLICY_FILES: dict[str | None, PolicyFile] = {
     None: PolicyFile(("obs_dim", "act_dim"), "actor", _rebuild_actor),
     "sb3_single_agent": PolicyFile(("obs_dim", "act_dim", "hidden", "layers"), "actor", _rebuild_sb3),
     "sb3_shared_agents": PolicyFile(("obs_width", "act_width", "hidden", "layers"), "actor", _rebuild_shared),
     "reference": PolicyFile(("obs_dim", "act_dim"), "reference", _rebuild_reference),
+    "benchmarl": PolicyFile(("obs_dim", "act_dim"), "actor", _rebuild_benchmarl),
 }
 
 

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 from marl_mec import __version__
 from marl_mec.cli.bench import add_bench_verbs
+from marl_mec.cli.ecosystem import add_ecosystem_verbs
 from marl_mec.cli.verbs import add_config_args, add_verbs, resolve_config_arg
 from marl_mec.config import ConfigError, describe_fields, load_config
 from marl_mec.training.memory import hold_memory
@@ -67,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_bench_verbs(verbs)
     add_verbs(verbs)
+    add_ecosystem_verbs(verbs)
     return parser
 
 

@@ -71,7 +71,7 @@ def holds_run(run_dir: Path) -> bool:
     return (run_dir / "config.yaml").is_file() or (run_dir / "checkpoints").is_dir()
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
+def cmd_train(args: argparse.Namespace) -> int:
     from marl_mec.algos.registry import algo_spec
     from marl_mec.training.checkpoint import CheckpointError
     from marl_mec.training.loop import TrainingInterrupted
@@ -285,7 +285,7 @@ def add_verbs(verbs: Any) -> None:
         action="store_false",
         help="skip evaluating uniform random and the optimisation reference beside the trained policy",
     )
-    tr.set_defaults(func=_cmd_train)
+    tr.set_defaults(func=cmd_train)
 
     ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
     ev.add_argument("run_dir")

@@ -10,6 +10,7 @@ section), ``run`` (the run settings), ``loader`` (files, overrides, dumping). Ev
 
 from marl_mec.config.learners import (
     A2cConfig,
+    BenchmarlConfig,
     IppoConfig,
     MaRedqConfig,
     PpoConfig,
@@ -19,6 +20,7 @@ from marl_mec.config.learners import (
 from marl_mec.config.loader import (
     Config,
     config_from_dict,
+    configs_dir,
     dump_config,
     flat_keys,
     load_config,
@@ -38,6 +40,7 @@ __all__ = [
     "IppoConfig",
     "PpoConfig",
     "ReferenceConfig",
+    "BenchmarlConfig",
     "RunConfig",
     "ALGOS",
     "Config",
@@ -46,6 +49,7 @@ __all__ = [
     "describe_fields",
     "config_to_dict",
     "config_from_dict",
+    "configs_dir",
     "dump_config",
     "SCHEMES",
     "scenario_from",

@@ -116,3 +116,31 @@ class ReferenceConfig:
         120, lo=2, hi=10_000, doc="units the UAV CPU is split in (exact allocation by dynamic programming)"
     )
     move_points: int = param(7, lo=2, hi=51, doc="candidate displacements per axis within the robust speed radius")
+
+
+@dataclass(frozen=True)
+class BenchmarlConfig:
+    """The BenchMARL learners (``benchmarl-mappo``, ``benchmarl-masac``, ...; ``marl_mec.algos.benchmarl``): the
+    settings of BenchMARL's ``ExperimentConfig`` and MLP model that a run sets, at BenchMARL's defaults (each
+    algorithm's own settings are BenchMARL's defaults too). One batch of ``frames_per_batch`` environment steps is
+    collected from ``n_envs`` scenarios, then trained on; the budget ``run.total_steps`` is a whole number of
+    batches."""
+
+    frames_per_batch: int = param(
+        4000,
+        lo=1,
+        doc="environment steps collected per iteration (on- and off-policy); BenchMARL's default is 6000",
+        source="[decision] a divisor of every profile's budget",
+    )
+    n_envs: int = param(10, lo=1, hi=1024, doc="scenarios collected together (n_envs_per_worker)", source="BenchMARL")
+    lr: float = param(5e-5, lo=0, lo_open=True, doc="Adam learning rate", source="BenchMARL")
+    gamma: float = param(0.99, lo=0, hi=1, doc="discount factor", source="BenchMARL")
+    on_policy_minibatch_size: int = param(400, lo=1, doc="on-policy minibatch (frames)", source="BenchMARL")
+    on_policy_n_minibatch_iters: int = param(45, lo=1, doc="on-policy minibatches per iteration", source="BenchMARL")
+    off_policy_n_optimizer_steps: int = param(1000, lo=1, doc="off-policy updates per iteration", source="BenchMARL")
+    off_policy_train_batch_size: int = param(128, lo=1, doc="off-policy minibatch (frames)", source="BenchMARL")
+    off_policy_memory_size: int = param(1_000_000, lo=1, doc="replay capacity (frames)", source="BenchMARL")
+    off_policy_init_random_frames: int = param(0, lo=0, doc="uniform-random frames first", source="BenchMARL")
+    hidden_sizes: int = param(256, lo=1, hi=4096, doc="units per hidden layer (MLP, tanh)", source="BenchMARL")
+    num_hidden_layers: int = param(2, lo=1, hi=8, doc="hidden layers", source="BenchMARL")
+    share_policy_params: bool = param(True, doc="one policy per agent group (uav, user)", source="BenchMARL")

@@ -151,5 +151,12 @@ def scenario_from(config: ScenarioConfig | Config | str | Path | None = None, **
     return build_dataclass(ScenarioConfig, data, "scenario.")
 
 
+def configs_dir(name: str) -> Path:
+    """``configs/<name>`` of this checkout (the package installed from a checkout), else of the working directory
+    (an installed wheel run from a clone): where named study files and BenchMARL task configs live."""
+    here = Path(__file__).resolve().parents[2] / "configs" / name
+    return here if here.is_dir() else Path.cwd() / "configs" / name
+
+
 def dump_config(cfg: Config) -> str:
     return yaml.safe_dump(config_to_dict(cfg), sort_keys=False)

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from marl_mec.config.learners import A2cConfig, IppoConfig, MaRedqConfig, PpoConfig, RedqConfig, ReferenceConfig
+from marl_mec.config.learners import (
+    A2cConfig,
+    BenchmarlConfig,
+    IppoConfig,
+    MaRedqConfig,
+    PpoConfig,
+    RedqConfig,
+    ReferenceConfig,
+)
 from marl_mec.config.schema import param
 
 ALGOS = (
@@ -14,6 +22,12 @@ ALGOS = (
     "ppo",
     "a2c",
     "reference",
+    "benchmarl-mappo",
+    "benchmarl-ippo",
+    "benchmarl-masac",
+    "benchmarl-isac",
+    "benchmarl-maddpg",
+    "benchmarl-iddpg",
 )  # the learner registry (marl_mec.algos.registry) must list exactly these
 
 
@@ -40,3 +54,4 @@ class RunConfig:
     ppo: PpoConfig = field(default_factory=PpoConfig)
     a2c: A2cConfig = field(default_factory=A2cConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    benchmarl: BenchmarlConfig = field(default_factory=BenchmarlConfig)

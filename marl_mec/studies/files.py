@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from marl_mec.config import ALGOS, SCHEMES, ConfigError, param, yaml_load
+from marl_mec.config import ALGOS, SCHEMES, ConfigError, configs_dir, param, yaml_load
 from marl_mec.config.schema import build_dataclass
 
 PLOTS = ("convergence", "lines", "bars", "trajectory")
@@ -35,8 +35,7 @@ def studies_dir() -> Path:
     env = os.environ.get("MARL_MEC_STUDIES")
     if env:
         return Path(env)
-    here = Path(__file__).resolve().parents[2] / "configs" / "studies"
-    return here if here.is_dir() else Path.cwd() / "configs" / "studies"
+    return configs_dir("studies")
 
 
 # ------------------------------------------------------------------------------------------------ schema

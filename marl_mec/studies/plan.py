@@ -146,7 +146,12 @@ def step_cost(job: Job, cache: dict[str, float]) -> tuple[str, float]:
             elif kind == "planner":
                 cache[key] = _run_s(job, ["run.eval_episodes=1"])
             else:
-                steps = min(cfg.run.total_steps, MEASURE_STEPS)
+                # a BenchMARL learner trains in whole batches: one of them is its timed run
+                steps = (
+                    cfg.run.benchmarl.frames_per_batch
+                    if kind == "benchmarl"
+                    else min(cfg.run.total_steps, MEASURE_STEPS)
+                )
                 cache[key] = (
                     _run_s(job, [f"run.total_steps={steps}", f"run.eval_every={steps}", "run.eval_episodes=1"]) / steps
                 )
