@@ -57,14 +57,16 @@ def compare_jobs(
     names: Sequence[str | Path], profile: str | Path, seeds: int | None, out: Path, base: str | Path | None
 ) -> tuple[dict[str, Job], dict[tuple[str, int], Path]]:
     """The batch's jobs by run directory, and each (variant, seed)'s run directory. A variant whose settings equal
-    another's (REDQ at G = 20 in "utd" and REDQ in "formulations") is one run."""
+    another's (REDQ at G = 20 in "utd" and REDQ in "formulations") is one run. In the order they run: seed 0 of
+    every variant, then seed 1, ..."""
     _profile(profile)  # validates the profile and every comparison file before any work
     jobs: dict[str, Job] = {}
     by_settings: dict[str, str] = {}
     dirs: dict[tuple[str, int], Path] = {}
     for name in names:
-        for m in files.comparison(name).variants:
-            for s in range(n_seeds_of(profile, name, seeds)):
+        # seed-major: a batch cut short holds every variant at its first seeds rather than some variants at all
+        for s in range(n_seeds_of(profile, name, seeds)):
+            for m in files.comparison(name).variants:
                 job = Job(
                     str(out / f"{m}_seed{s}"),
                     tuple(run_overrides(profile, m, s, name)),
