@@ -12,6 +12,7 @@ nav:
   - The two formulations: formulations.md
   - Step information: info.md
   - Learners: learners.md
+  - BenchMARL and marl-eval: benchmarl.md
   - Runs and checkpoints: runs.md
   - Populations, batches, statistics: populations.md
   - Reproducing the paper: reproducing.md

@@ -13,8 +13,8 @@ from torchrl.envs import PettingZooWrapper, check_env_specs  # noqa: E402
 from torchrl.envs.utils import step_mdp  # noqa: E402
 
 from marl_mec.algos.benchmarl.learner import BenchmarlPolicy, build_experiment  # noqa: E402
-from marl_mec.algos.benchmarl.task import MarlMecTask, MarlMecTaskClass, make_torchrl_env, task_names  # noqa: E402
-from marl_mec.algos.benchmarl.torchrl_env import MecTorchEnv  # noqa: E402
+from marl_mec.algos.benchmarl.task import MarlMecTask, MarlMecTaskClass, task_names  # noqa: E402
+from marl_mec.algos.benchmarl.torchrl_env import MecTorchEnv, make_torchrl_env  # noqa: E402
 from marl_mec.cli import main  # noqa: E402
 from marl_mec.config import load_config, scenario_from  # noqa: E402
 from marl_mec.envs import MecVectorEnv, parallel_env  # noqa: E402

@@ -65,3 +65,37 @@ def bench_env(
         "batch": batch,
         "repeats": repeats,
     }
+
+
+def bench_torchrl(num_users: int = 15, envs: int = 10, repeats: int = 5, steps: int = 200) -> dict[str, float | int]:
+    """Environment steps/s of the two TorchRL views of the parallel env, interleaved within each repeat:
+    ``MecTorchEnv`` (``envs`` scenarios of the batched core in one TorchRL env, what the BenchMARL tasks collect
+    from) and TorchRL's ``SerialEnv`` of ``envs`` ``PettingZooWrapper``\\ s (what a TorchRL user builds by hand),
+    under TorchRL's random policy. Needs TorchRL (the dev or benchmarl extra)."""
+    from torchrl.envs import SerialEnv
+
+    from marl_mec.algos.benchmarl.torchrl_env import MecTorchEnv, make_torchrl_env
+    from marl_mec.config import scenario_from
+
+    sc = scenario_from(None, num_users=num_users)
+    batched = MecTorchEnv(sc, envs, seed=0)
+    serial = SerialEnv(envs, lambda: make_torchrl_env(sc))
+    serial.set_seed(0)
+
+    def rate(env: object) -> float:
+        t0 = time.perf_counter()
+        env.rollout(steps, break_when_any_done=False)  # type: ignore[attr-defined]
+        return steps * envs / (time.perf_counter() - t0)
+
+    rates: dict[str, list[float]] = {"batched": [], "serial": []}
+    for _ in range(repeats):
+        rates["batched"].append(rate(batched))
+        rates["serial"].append(rate(serial))
+    serial.close()
+    b, s = statistics.median(rates["batched"]), statistics.median(rates["serial"])
+    return {
+        "torchrl_batched_steps_per_s": float(b),
+        "torchrl_serial_wrappers_steps_per_s": float(s),
+        "torchrl_batched_speedup": float(b / s),
+        "torchrl_envs": envs,
+    }

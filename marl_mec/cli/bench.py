@@ -37,9 +37,18 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
     out = _out(args, "env")
     result = bench_env(
         num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps, num_uavs=args.num_uavs
-    ) | {"machine": machine()}
+    )
+    try:
+        import torchrl  # noqa: F401
+    except ImportError:
+        print("marl-mec: note: TorchRL is not installed; the TorchRL views are not timed", file=sys.stderr)
+    else:
+        from marl_mec.bench.env import bench_torchrl
+
+        result |= bench_torchrl(num_users=args.num_users, repeats=args.repeats)
+    result |= {"machine": machine()}
     table = "\n".join(
-        f"{k:<28} {v:,.0f}" if isinstance(v, float) else f"{k:<28} {v}" for k, v in result.items() if k != "machine"
+        f"{k:<36} {v:,.0f}" if isinstance(v, float) else f"{k:<36} {v}" for k, v in result.items() if k != "machine"
     )
     return _save(args, out, result, table)
 
@@ -187,7 +196,9 @@ def add_bench_verbs(verbs: Any) -> None:
     bench = verbs.add_parser("bench", help="benchmarks that print their figures")
     bench_verbs = bench.add_subparsers(dest="what", metavar="WHAT")
     bench_verbs.required = True
-    be = bench_verbs.add_parser("env", help="steps/s of the single, parallel and vector envs")
+    be = bench_verbs.add_parser(
+        "env", help="steps/s of the single, parallel and vector envs, and of the TorchRL views (batched and wrapped)"
+    )
     be.add_argument("--num-users", type=int_at_least("--num-users", 1), default=15)
     be.add_argument("--num-uavs", type=int_at_least("--num-uavs", 1), default=1)
     be.add_argument("--batch", type=int_at_least("--batch", 1), default=1024)

@@ -1,7 +1,7 @@
 """The BenchMARL task family ``marl_mec``: the parallel env (every user and every UAV an agent, the shared reward)
 as a BenchMARL task. BenchMARL collects from ``MecTorchEnv``, B scenarios of the batched core in one TorchRL env
 (the keys and specs of TorchRL's ``PettingZooWrapper`` over the parallel env, 30 times faster than a ``SerialEnv``
-of wrappers at K = 15); ``make_torchrl_env`` gives the wrapper itself, for one env.
+of wrappers at K = 15); ``torchrl_env.make_torchrl_env`` gives the wrapper itself, for one env.
 
 - **Groups**: ``uav`` (M agents, each acting the 3-D displacement and the K CPU weights) and ``user`` (K agents, each
   acting its compression ratio and relay share): TorchRL groups the agents by their names' prefix.
@@ -22,24 +22,18 @@ In a BenchMARL script::
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from benchmarl.environments.common import Task, TaskClass
 from torchrl.data import Composite
-from torchrl.envs import EnvBase, PettingZooWrapper
+from torchrl.envs import EnvBase
 
+from marl_mec.algos.benchmarl.torchrl_env import MecTorchEnv
 from marl_mec.config import ConfigError, ScenarioConfig, configs_dir, scenario_from, yaml_load
-from marl_mec.envs import parallel_env
 
 ENV_NAME = "marl_mec"
-
-# TorchRL's PettingZooWrapper warns that it was tested with one PettingZoo release only; this project tests its
-# parallel env under the wrapper with the PettingZoo it installs (tests/test_benchmarl.py), so the warning says
-# nothing about this env and is silenced where the wrapper is built, and nowhere else.
-_WRAPPER_WARNINGS = (r"PettingZoo in TorchRL is tested using version",)
 
 
 def tasks_dir() -> Path:
@@ -80,17 +74,6 @@ def scenario(config: dict[str, Any], name: str) -> ScenarioConfig:
         raise ConfigError(f"task {name}: {exc}") from None
 
 
-def make_torchrl_env(sc: ScenarioConfig, seed: int | None = None, device: Any = "cpu") -> EnvBase:
-    """TorchRL's ``PettingZooWrapper`` over the scenario's parallel env, with the state (one env; BenchMARL batches
-    several in a ``SerialEnv``)."""
-    with warnings.catch_warnings():
-        for message in _WRAPPER_WARNINGS:
-            warnings.filterwarnings("ignore", message=message)
-        return PettingZooWrapper(
-            parallel_env(sc), return_state=True, use_mask=False, categorical_actions=True, seed=seed, device=device
-        )
-
-
 class MarlMecTaskClass(TaskClass):  # type: ignore[misc]
     """A task of the family: ``config`` holds scenario fields (the paper's values for the rest).
 
@@ -104,8 +87,6 @@ class MarlMecTaskClass(TaskClass):  # type: ignore[misc]
     def get_env_fun(
         self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
     ) -> Callable[[], EnvBase]:
-        from marl_mec.algos.benchmarl.torchrl_env import MecTorchEnv
-
         sc = self.scenario
         return lambda: MecTorchEnv(sc, num_envs, seed=seed, device=device)
 

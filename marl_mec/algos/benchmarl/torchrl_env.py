@@ -10,16 +10,22 @@ All B episodes have N slots and end together, so a reset resets all of them.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, PettingZooWrapper
 
 from marl_mec.config import ScenarioConfig
-from marl_mec.envs import MecVectorEnv
+from marl_mec.envs import MecVectorEnv, parallel_env
+
+# TorchRL's PettingZooWrapper warns that it was tested with one PettingZoo release only; this project tests its
+# parallel env under the wrapper with the PettingZoo it installs (tests/test_benchmarl.py), so the warning says
+# nothing about this env and is silenced where the wrapper is built, and nowhere else.
+_WRAPPER_WARNINGS = (r"PettingZoo in TorchRL is tested using version",)
 
 
 class MecTorchEnv(EnvBase):  # type: ignore[misc]
@@ -129,3 +135,14 @@ class MecTorchEnv(EnvBase):  # type: ignore[misc]
             out[name] = {"reward": r[:, None, None].expand(B, g["n_agents"], 1).clone()}
         self._flags(bool(truncated.all()), out)
         return self._observation(joint, out)
+
+
+def make_torchrl_env(sc: ScenarioConfig, seed: int | None = None, device: Any = "cpu") -> EnvBase:
+    """TorchRL's ``PettingZooWrapper`` over the scenario's parallel env, with the state (one env; BenchMARL batches
+    several in a ``SerialEnv``)."""
+    with warnings.catch_warnings():
+        for message in _WRAPPER_WARNINGS:
+            warnings.filterwarnings("ignore", message=message)
+        return PettingZooWrapper(
+            parallel_env(sc), return_state=True, use_mask=False, categorical_actions=True, seed=seed, device=device
+        )
