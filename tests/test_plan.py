@@ -93,3 +93,38 @@ def test_variants_that_differ_only_in_their_budget_are_different_runs_and_a_shor
     long = jobs[str(dirs[("long", 0)])]._replace(run_dir=short.run_dir)  # the longer budget, in the shorter's folder
     train(job_config(short), short.run_dir)
     assert finished(short) and not finished(long)  # the shorter run would be extended, not reused
+
+
+def test_a_shorter_run_copied_into_the_longer_variant_is_extended_to_the_same_numbers(tmp_path, capsys):
+    """The staged calibration: G = 5 at 12k copied to G = 5 at 20k and resumed equals G = 5 at 20k from the start
+    (nothing in a run depends on its budget before it ends); ``--only`` trains the short variant alone."""
+    import json
+
+    spec = tmp_path / "budgets.yaml"
+    spec.write_text(
+        "variants:\n"
+        "  short: {label: short, algo: redq, settings: [run.total_steps=150]}\n"
+        "  long: {label: long, algo: redq, settings: [run.total_steps=300]}\n"
+    )
+    staged, fresh = tmp_path / "staged", tmp_path / "fresh"
+    args = ["compare", str(spec), "--profile", "smoke", "--workers", "1", "--population", "1"]
+    assert main([*args, "--out", str(staged), "--only", "short"]) == 0
+    assert sorted(p.name for p in staged.glob("*_seed*")) == ["short_seed0", "short_seed1"]
+    for s in (0, 1):
+        shutil.copytree(staged / f"short_seed{s}", staged / f"long_seed{s}")
+    assert main([*args, "--out", str(staged)]) == 0
+    assert main([*args, "--out", str(fresh), "--only", "long"]) == 0
+    for s in (0, 1):
+        a = json.loads((staged / f"long_seed{s}" / "summary.json").read_text())
+        b = json.loads((fresh / f"long_seed{s}" / "summary.json").read_text())
+        assert a["steps"] == b["steps"] == 300 and a["actor_checksum"] == b["actor_checksum"]
+        assert _evaluations(staged / f"long_seed{s}") == _evaluations(fresh / f"long_seed{s}")
+    capsys.readouterr()
+    assert main([*args, "--out", str(staged), "--only", "longer"]) == 2
+    assert "--only: 'longer' is not a variant" in capsys.readouterr().err
+
+
+def _evaluations(run_dir: Path) -> list[list[str]]:
+    """``eval.csv``'s rows without the wall-clock column (the second)."""
+    rows = (run_dir / "eval.csv").read_text().splitlines()[1:]
+    return [[r.split(",")[0], *r.split(",")[2:]] for r in rows]

@@ -334,6 +334,13 @@ def add_verbs(verbs: Any) -> None:
         help="train nothing: the tables and figures of the runs finished so far (the others marked missing)",
     )
     cf.add_argument("--config", default=None, help="base config for the scenario (default: the paper's)")
+    cf.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        metavar="VARIANT",
+        help="train these variants alone (a batch in stages); the tables still hold every variant, missing ones marked",
+    )
     cf.set_defaults(func=_cmd_compare)
 
     from marl_mec.studies.jobs import BACKENDS
@@ -388,11 +395,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     stems = [files.stem(w) for w in what]
     out = Path(args.out or f"runs/compare_{'_'.join(stems)}_{files.stem(args.profile)}")
     if args.plan:
-        from marl_mec.studies.compare import compare_jobs
+        from marl_mec.studies.compare import compare_jobs, only_jobs
 
-        jobs, _ = compare_jobs(what, args.profile, args.seeds, out, args.config)
+        jobs, dirs = compare_jobs(what, args.profile, args.seeds, out, args.config)
         return _print_plan(
-            [(f"compare {' '.join(stems)} ({files.stem(args.profile)})", list(jobs.values()))], out, args
+            [(f"compare {' '.join(stems)} ({files.stem(args.profile)})", only_jobs(what, jobs, dirs, args.only))],
+            out,
+            args,
         )
     ensure_dir(out, "--out")
     result = compare(
@@ -405,6 +414,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         population=args.population,
         supersede=args.supersede,
         train=args.train,
+        only=args.only,
     )
     for name in stems:
         print((out if len(what) == 1 else out / name).joinpath("table.md").read_text())

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from marl_mec.config import Config, load_config
+from marl_mec.config import Config, ConfigError, load_config
 from marl_mec.evaluation.evaluate import random_reference
 from marl_mec.studies import files
 from marl_mec.studies.jobs import Job, run_jobs
@@ -80,6 +80,23 @@ def compare_jobs(
     return jobs, dirs
 
 
+def only_jobs(
+    names: Sequence[str | Path], jobs: dict[str, Job], dirs: dict[tuple[str, int], Path], only: Sequence[str] | None
+) -> list[Job]:
+    """The batch's jobs, or those of the variants in ``only`` (``--only``: a batch in stages, e.g. the short variants
+    first); ``ConfigError`` for a name that is no variant of the comparisons."""
+    if not only:
+        return list(jobs.values())
+    variants = sorted({m for name in names for m in files.comparison(name).variants})
+    unknown = [m for m in only if m not in variants]
+    if unknown:
+        raise ConfigError(
+            f"--only: {unknown[0]!r} is not a variant of {', '.join(map(str, names))} (variants: {', '.join(variants)})"
+        )
+    picked = dict.fromkeys(str(d) for (m, _), d in dirs.items() if m in only)
+    return [jobs[d] for d in picked]
+
+
 def compare(
     comparison: str | Sequence[str] = "formulations",
     profile: str | Path = "smoke",
@@ -90,20 +107,23 @@ def compare(
     population: int | None = None,
     supersede: bool = False,
     train: bool = True,
+    only: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Train every variant of every comparison for every seed in one batch (reusing finished runs, resuming
     interrupted ones; ``train`` False: only the tables of the runs finished so far), then write ``curves.png``/``.pdf``,
     ``table.csv`` and ``table.md`` per comparison: into
     ``out`` for one comparison, into ``out/<comparison>/`` for several. Returns the table rows and the jobs that
-    failed twice (their rows are marked missing)."""
+    failed twice (their rows are marked missing). ``only``: train those variants alone (the tables hold them all).
+    """
     names = [comparison] if isinstance(comparison, str | Path) else list(comparison)
     specs = {files.stem(n): files.comparison(n) for n in names}
     out = Path(out)
     jobs, dirs = compare_jobs(names, profile, seeds, out, base)
+    selected = only_jobs(names, jobs, dirs, only)
     failed: list[Job] = []
     if train:
         failed = run_jobs(
-            list(jobs.values()),
+            selected,
             workers,
             desc=f"compare {' '.join(specs)} ({files.stem(profile)})",
             population=population,
