@@ -103,6 +103,56 @@ def test_per_slot_optimum_matches_a_brute_force_grid(where, deadline):
     assert (free.delay[np.arange(2), cheapest] > sc.deadline_s).any()
 
 
+def grid_plan_slot(policy, position, bits, density):
+    """The per-slot optimum by evaluating every (user, CPU units, gamma) on the grids: the reference's first
+    implementation, kept as the oracle of its closed-form one."""
+    S, F_max, K = policy.cfg.cpu_units, policy.scenario.uav_cpu_hz, policy.K
+    up, relay = policy.rates(position[None])
+    cpu = (policy.units * (F_max / S))[None, :, None]
+    costs, _ = policy.costs(
+        bits[:, None, None], density[:, None, None], up[0][:, None, None], relay[0][:, None, None], cpu
+    )
+    score = policy.score(costs)
+    best_g = score.argmin(-1)
+    value = np.take_along_axis(score, best_g[..., None], -1)[..., 0]
+    units = allocate(value, S)
+    k = np.arange(K)
+    return units, best_g[k, units], value
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {},
+        {"deadline_s": 0.4},  # most users late with few units: the infeasible ranking decides
+        {"scheme": "no_compression"},
+        TIGHT,
+        {"num_users": 6, "uav_cpu_hz": 1.0e9, "deadline_s": 0.6, "task_bits_range": (2.0e6, 2.25e6)},
+    ],
+)
+def test_the_closed_form_slot_solver_equals_the_grid_of_every_choice(overrides):
+    """The minimal CPU share per (user, gamma) in closed form gives the grid's decisions exactly: the same units, the
+    same gamma, the same scores, on random slots of scenarios where the deadline binds and where it does not."""
+    sc = ScenarioConfig(**overrides)
+    policy = ReferencePolicy(sc, ReferenceConfig(gamma_points=61, cpu_units=40))
+    core, rng = policy.core, np.random.default_rng(3)
+    late = 0
+    for _ in range(12):
+        position = core.box_lo + rng.random(3) * core.box_span
+        bits = core.bits_lo + rng.random(policy.K) * (core.bits_hi - core.bits_lo)
+        density = core.dens_lo + rng.random(policy.K) * (core.dens_hi - core.dens_lo)
+        plan = policy.plan_slot(position, bits, density)
+        units, g, value = grid_plan_slot(policy, position, bits, density)
+        np.testing.assert_array_equal(plan["units"], units)
+        np.testing.assert_array_equal(plan["gamma"], policy.gammas[g])
+        np.testing.assert_array_equal(plan["score"], value[np.arange(policy.K), units])
+        up, relay = policy.rates(position[None])
+        np.testing.assert_array_equal(policy.slot_values(bits, density, up[0], relay[0])[0], value)  # every V_k(s)
+        late += int((value >= INFEASIBLE_J).sum())
+    if overrides.get("deadline_s") == 0.4:
+        assert late > 0, "the tight case must reach the infeasible ranking"
+
+
 def test_a_finer_grid_does_not_beat_the_reference_by_more_than_its_resolution():
     sc = ScenarioConfig(**TIGHT)
     coarse = ReferencePolicy(sc).plan_slot(

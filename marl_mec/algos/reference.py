@@ -121,16 +121,17 @@ class ReferencePolicy:
         CPU units per user and each user's predicted energy, delay and score."""
         S, F_max = self.cfg.cpu_units, self.scenario.uav_cpu_hz
         up, relay = self.rates(position[None])
-        cpu = (self.units * (F_max / S))[None, :, None]  # (1, S+1, 1)
-        costs, alpha = self.costs(
-            bits[:, None, None], density[:, None, None], up[0][:, None, None], relay[0][:, None, None], cpu
-        )
-        score = self.score(costs)  # (K, S+1, G)
-        best_g = score.argmin(-1)  # (K, S+1)
-        value = np.take_along_axis(score, best_g[..., None], -1)[..., 0]  # V_k(s), non-increasing in s
+        value, first, energy = self.slot_values(bits, density, up[0], relay[0])
         units = allocate(value, S)
         k = np.arange(self.K)
-        g = best_g[k, units]
+        # the cheapest gamma feasible at the units given (the first on the grid among equals), else the least late
+        feasible = first <= units[:, None]  # (K, G)
+        cheapest = np.where(feasible, energy, np.inf).argmin(-1)
+        if not feasible.any(-1).all():
+            cpu = (units * (F_max / S))[:, None]
+            late = self.score(self.costs(bits[:, None], density[:, None], up[0][:, None], relay[0][:, None], cpu)[0])
+            cheapest = np.where(feasible.any(-1), cheapest, late.argmin(-1))
+        g = cheapest
         # The env splits the CPU in proportion to the weights (units left over by ties go to everyone): at that
         # split the chosen gamma keeps its energy and is no slower; alpha rebalances for it.
         total = units.sum()
@@ -146,6 +147,61 @@ class ReferencePolicy:
             "delay": pick(costs.delay),
             "score": value[k, units],
         }
+
+    def slot_values(
+        self, bits: Array, density: Array, rate_up: Array, rate_relay: Array
+    ) -> tuple[Array, NDArray[np.int64], Array]:
+        """``V_k(s)`` of the slot (K, S + 1): each user's score with s CPU units at its best gamma (its least energy
+        among the gammas that meet the deadline, else INFEASIBLE_J + its least delay), with the units from which
+        each gamma meets the deadline (K, G; S + 1: never) and each gamma's energy (K, G).
+
+        The relay share that balances the branches gives a delay ``t_pre(gamma) + a b / (a + b)`` with
+        ``a = C D / F`` falling in F, so each gamma meets the deadline from one CPU share on: ``F >= C D (b - R) /
+        (R b)`` with ``R`` the time left after compression and upload (any F when ``b <= R``, none when ``R <= 0``).
+        That share, rounded to the grid of units and confirmed by the model at the units around it, replaces
+        evaluating every (units, gamma) pair; only the users' units where no gamma is in time are evaluated on the
+        gamma grid (for their delays)."""
+        c, S = self.scenario, self.cfg.cpu_units
+        unit = c.uav_cpu_hz / S
+        g = self.gammas
+        D, C = bits[:, None], density[:, None]
+        t_lr, e_lr = model.local_compression(
+            D, model.compression_density(g, c.compression_eps), c.user_cpu_hz, c.kappa_user
+        )
+        t_off, e_off = model.offload(g, D, rate_up[:, None], c.user_tx_power_w)
+        energy = model.user_energy(e_lr, e_off)  # (K, G): the CPU share changes the delay only
+        b = model.relay(1.0, g, D, rate_relay[:, None], c.uav_tx_power_w)[0] + model.bs_computing(
+            1.0, C, D, c.bs_cpu_hz
+        )
+        left = c.deadline_s - (t_lr + t_off)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            share = np.where(left <= 0, np.inf, np.where(b <= left, 0.0, C * D * (b - left) / (left * b)))
+            guess = np.clip(np.ceil(share / unit), 0, S + 1)
+        guess = np.where(np.isfinite(guess), guess, S + 1).astype(np.int64)
+        # the model decides at the grid points around the rounded share (its arithmetic, not the formula's)
+        first = np.full_like(guess, S + 1)
+        for offset in (1, 0, -1):
+            at = np.clip(guess + offset, 0, S)
+            costs, _ = self.costs(bits[:, None], density[:, None], rate_up[:, None], rate_relay[:, None], at * unit)
+            ok = (costs.delay <= c.deadline_s) & (guess + offset >= 0) & (guess + offset <= S)
+            first = np.where(ok, guess + offset, first)
+        K = self.K
+        value = np.full((K, S + 1), np.inf)
+        rows = np.broadcast_to(np.arange(K)[:, None], first.shape)
+        reach = first <= S
+        np.minimum.at(value, (rows[reach], first[reach]), energy[reach])
+        value = np.minimum.accumulate(value, axis=1)
+        late_k, late_s = np.nonzero(np.isinf(value))
+        if late_k.size:  # no gamma in time with these units: ranked by the least delay, after every feasible choice
+            costs, _ = self.costs(
+                bits[late_k, None],
+                density[late_k, None],
+                rate_up[late_k, None],
+                rate_relay[:, None],
+                (late_s * unit)[:, None],
+            )
+            value[late_k, late_s] = self.score(costs).min(-1)
+        return value, first, energy
 
     def plan_move(self, position: Array) -> Array:
         """The displacement (3,) whose next planned position is cheapest for mean tasks and an equal CPU split."""
