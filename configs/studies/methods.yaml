@@ -8,3 +8,4 @@ no_compression: {algo: redq, scheme: no_compression, label: without compression}
 untreated: {algo: redq, scheme: untreated, label: untreated jitter}
 conventional: {algo: redq, scheme: conventional, label: conventional (no jitter)}
 reference: {algo: reference, scheme: robust, label: optimisation reference}
+hybrid: {algo: hybrid, scheme: robust, label: "hybrid (learned flight, solved slots)"}

@@ -231,17 +231,41 @@ class ReferencePolicy:
         x = np.asarray(obs, dtype=np.float64)
         if x.ndim == 2:
             return np.stack([self.act(row) for row in x])
-        c, K = self.scenario, self.K
-        position, bits, density = self.decode(x)
-        plan = self.plan_slot(position, bits, density)
+        position, _, _ = self.decode(x)
         move = self.plan_move(position)
-        u = np.empty(3 * K + 3)  # the model's decisions in [0, 1]
-        u[:3] = (move / c.max_step_m + 1.0) / 2.0  # d^ = (2u - 1) v_max delta, inside the ball already
-        u[3 : 3 + K] = plan["units"] / self.cfg.cpu_units
-        u[3 + K : 3 + 2 * K] = plan["alpha"]
+        flight = to_actions(np.clip((move / self.scenario.max_step_m + 1.0) / 2.0, 0.0, 1.0))  # inside the ball
+        return np.concatenate([flight, self.slot_actions(x)])
+
+    def slot_actions(self, obs: np.ndarray) -> np.ndarray:
+        """The slot's decisions but the flight, in the envs' [-1, 1] actions (3K: the CPU weights, the relay shares,
+        the compression ratios), planned at the state's planned position; (B, 3K) for a batch of states."""
+        x = np.asarray(obs, dtype=np.float64)
+        if x.ndim == 2:
+            return np.stack([self.slot_actions(row) for row in x])
+        c, K = self.scenario, self.K
+        plan = self.plan_slot(*self.decode(x))
+        u = np.empty(3 * K)  # the model's decisions in [0, 1]
+        u[:K] = plan["units"] / self.cfg.cpu_units
+        u[K : 2 * K] = plan["alpha"]
         span = 1.0 - c.gamma_min
-        u[3 + 2 * K :] = (plan["gamma"] - c.gamma_min) / span if span > 0 else 1.0
-        return to_actions(np.clip(u, 0.0, 1.0))  # the envs' [-1, 1] actions
+        u[2 * K :] = (plan["gamma"] - c.gamma_min) / span if span > 0 else 1.0
+        return to_actions(np.clip(u, 0.0, 1.0))
+
+
+class HybridPolicy:
+    """The hybrid learner's acting policy: its actor flies (the UAV's displacement, 3 numbers in [-1, 1]) and the
+    slot solver decides the rest of the slot on the same state (``ReferencePolicy.slot_actions``).
+
+    :param flight: a policy acting the displacement on the paper's state.
+    :param solver: the reference of the scenario, for its slot solver.
+    """
+
+    def __init__(self, flight: Any, solver: ReferencePolicy) -> None:
+        self.flight, self.solver = flight, solver
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        move = np.asarray(self.flight.act(obs, deterministic=deterministic))
+        return np.concatenate([move, self.solver.slot_actions(obs)], axis=-1)
 
 
 def allocate(value: Array, units: int) -> NDArray[np.int64]:

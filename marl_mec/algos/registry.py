@@ -18,7 +18,7 @@ import torch
 from marl_mec.algos.base import Learner, Reporter
 from marl_mec.algos.policy import ActorPolicy, Policy
 from marl_mec.algos.redq import REDQ
-from marl_mec.config import ConfigError
+from marl_mec.config import ConfigError, ReferenceConfig
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,8 @@ class AlgoSpec:
         settings, opens the run directory (``open_reporter() -> Reporter``), trains (or plans) and reports into
         it, evaluating on ``make_env()``, and closes it.
     :param doc: one line for ``--help``.
+    :param solves_slots: the learner acts the UAV's displacement alone and the reference's slot solver makes the
+        rest of each slot's decisions, in training (the collector) and in acting (``HybridPolicy``).
     """
 
     name: str
@@ -49,6 +51,7 @@ class AlgoSpec:
     build: Callable[[int, int, Any, torch.device, list[int], dict[str, Any] | None], Learner] | None
     run: Callable[[Any, Callable[[], Reporter], Callable[[], gym.Env]], dict[str, Any]] | None
     doc: str
+    solves_slots: bool = False
 
 
 def _build_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seeds: list[int], layout: Any) -> Learner:
@@ -148,6 +151,16 @@ ALGOS: dict[str, AlgoSpec] = {
             _run_reference,
             "no learning: per-slot optimisation of compression, relay and CPU split, greedy robust flight",
         ),
+        AlgoSpec(
+            "hybrid",
+            "hybrid",
+            "state",
+            "off_policy",
+            _build_redq,
+            None,
+            "REDQ learning the UAV's flight, every slot's users' decisions and CPU split by the reference's solver",
+            solves_slots=True,
+        ),
         *(
             AlgoSpec(f"benchmarl-{name}", "benchmarl", "agents", "benchmarl", None, _run_benchmarl, doc)
             for name, doc in BENCHMARL.items()
@@ -214,12 +227,28 @@ def _rebuild_benchmarl(saved: dict[str, Any], env: gym.Env) -> Policy:
     return benchmarl_policy_from_export(saved, env)
 
 
+def _rebuild_hybrid(saved: dict[str, Any], env: gym.Env) -> Policy:
+    from marl_mec.algos.actors import actor_from_export
+    from marl_mec.algos.reference import HybridPolicy, ReferencePolicy
+    from marl_mec.envs.actions import action_box
+
+    scenario = env.unwrapped.scenario
+    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (3 * scenario.num_users + 3,):
+        raise ValueError(
+            f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the policy was "
+            f"trained on ({saved['obs_dim']},) observations, flying 3 of the actions"
+        )
+    flight = ActorPolicy(actor_from_export(saved), action_box((saved["act_dim"],)))
+    return HybridPolicy(flight, ReferencePolicy(scenario, ReferenceConfig(**saved["reference"])))
+
+
 POLICY_FILES: dict[str | None, PolicyFile] = {
     None: PolicyFile(("obs_dim", "act_dim"), "actor", _rebuild_actor),
     "sb3_single_agent": PolicyFile(("obs_dim", "act_dim", "hidden", "layers"), "actor", _rebuild_sb3),
     "sb3_shared_agents": PolicyFile(("obs_width", "act_width", "hidden", "layers"), "actor", _rebuild_shared),
     "reference": PolicyFile(("obs_dim", "act_dim"), "reference", _rebuild_reference),
     "benchmarl": PolicyFile(("obs_dim", "act_dim"), "actor", _rebuild_benchmarl),
+    "hybrid": PolicyFile(("obs_dim", "act_dim"), "actor", _rebuild_hybrid),
 }
 
 

@@ -11,6 +11,7 @@ section), ``run`` (the run settings), ``loader`` (files, overrides, dumping). Ev
 from marl_mec.config.learners import (
     A2cConfig,
     BenchmarlConfig,
+    HybridConfig,
     IppoConfig,
     MaRedqConfig,
     PpoConfig,
@@ -41,6 +42,7 @@ __all__ = [
     "PpoConfig",
     "ReferenceConfig",
     "BenchmarlConfig",
+    "HybridConfig",
     "RunConfig",
     "ALGOS",
     "Config",

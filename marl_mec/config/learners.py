@@ -60,6 +60,12 @@ class MaRedqConfig(RedqConfig):
 
 
 @dataclass(frozen=True)
+class HybridConfig(RedqConfig):
+    """The hybrid learner (``--algo hybrid``): REDQ of these settings learning the UAV's displacement alone, every
+    slot's other decisions solved by the reference's slot solver (its grids: ``run.reference``)."""
+
+
+@dataclass(frozen=True)
 class OnPolicyConfig:
     """What SB3's on-policy learners share: Gaussian ``MlpPolicy`` of the paper's sizes over ``copies`` scenarios
     stepped together. Budgets are environment steps."""

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from marl_mec.config.learners import (
     A2cConfig,
     BenchmarlConfig,
+    HybridConfig,
     IppoConfig,
     MaRedqConfig,
     PpoConfig,
@@ -22,6 +23,7 @@ ALGOS = (
     "ppo",
     "a2c",
     "reference",
+    "hybrid",
     "benchmarl-mappo",
     "benchmarl-ippo",
     "benchmarl-masac",
@@ -54,4 +56,5 @@ class RunConfig:
     ppo: PpoConfig = field(default_factory=PpoConfig)
     a2c: A2cConfig = field(default_factory=A2cConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    hybrid: HybridConfig = field(default_factory=HybridConfig)
     benchmarl: BenchmarlConfig = field(default_factory=BenchmarlConfig)

@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 
+from marl_mec.envs.actions import action_box, as_observation
 from marl_mec.envs.vector import MecVectorEnv
 from marl_mec.training.env_state import EpisodeLog, env_state, restore_env
 
@@ -57,6 +58,28 @@ class CoreCollector:
 
     def close(self) -> None:
         self.env.close()
+
+
+class SlotSolvingCollector(CoreCollector):
+    """The hybrid learner's view of the batched core: it acts the UAV's displacement (3 numbers in [-1, 1]); each
+    row's slot solver (``ReferencePolicy.slot_actions``, one per row's scenario) makes the rest of the slot's
+    decisions on the state the learner saw, and the core steps the whole action. One UAV.
+
+    :param env: the batched core, observing the paper's state.
+    :param solvers: one reference per row (a population's members each with their own scenario values).
+    """
+
+    def __init__(self, env: MecVectorEnv, solvers: list[Any]) -> None:
+        super().__init__(env)
+        if len(solvers) != env.num_envs:
+            raise ValueError(f"{len(solvers)} slot solvers for {env.num_envs} rows")
+        self.solvers = solvers
+        self.action_space = action_box((3,))
+
+    def step(self, actions: np.ndarray) -> Step:
+        state = as_observation(self.env.core.observe("state"))  # what the learner acted on
+        rest = np.stack([solver.slot_actions(row) for solver, row in zip(self.solvers, state, strict=True)])
+        return super().step(np.concatenate([np.asarray(actions, dtype=np.float64), rest], axis=1))
 
 
 class GymCollector:

@@ -22,7 +22,7 @@ import torch
 from marl_mec import __version__
 from marl_mec.algos.base import Learner, Stats, params_checksum
 from marl_mec.algos.buffer import ReplayBuffer
-from marl_mec.algos.policy import ActorPolicy, BoxScaling
+from marl_mec.algos.policy import ActorPolicy, BoxScaling, Policy
 from marl_mec.algos.precision import resolve_device
 from marl_mec.algos.registry import algo_spec, hyperparameters
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, flat_keys
@@ -146,11 +146,27 @@ class Trainer:
     def _new_buffer(self) -> ReplayBuffer:
         return ReplayBuffer(self.obs_dim, self.act_dim, self.hp.buffer_size, self.device, population=self.P)
 
-    def member_policy(self, p: int) -> ActorPolicy:
-        """Member p's deterministic policy as its ``actor.pt`` will hold it (a solo actor of its weights)."""
+    def member_policy(self, p: int) -> Policy:
+        """Member p's deterministic policy as its ``actor.pt`` will hold it (a solo actor of its weights; with the
+        slot solver of its scenario for a learner that flies only)."""
         from marl_mec.algos.actors import actor_from_export
 
-        return ActorPolicy(actor_from_export(self.learner.export(p)), self.collector.action_space)
+        policy = ActorPolicy(actor_from_export(self.learner.export(p)), self.collector.action_space)
+        if not self.spec.solves_slots:
+            return policy
+        from marl_mec.algos.reference import HybridPolicy, ReferencePolicy
+
+        c = self.cfgs[p]
+        return HybridPolicy(policy, ReferencePolicy(c.scenario, c.run.reference))
+
+    def policy_file(self, p: int) -> dict[str, Any]:
+        """Member p's ``actor.pt``: its actor's export (and, for a learner that flies only, the solver's grids)."""
+        exported = self.learner.export(p)
+        if self.spec.solves_slots:
+            from dataclasses import asdict
+
+            exported |= {"kind": "hybrid", "reference": asdict(self.cfgs[p].run.reference)}
+        return exported
 
     # ------------------------------------------------------------------------------------- checkpoint
     def _payload(self) -> dict[str, Any]:
@@ -358,7 +374,7 @@ class Trainer:
         self.checkpoint()
         summaries = []
         for p, rec in enumerate(recs):
-            exported = learner.export(p)
+            exported = self.policy_file(p)
             rec.export(exported)
             summaries.append(
                 rec.summary(

@@ -13,7 +13,7 @@ import gymnasium as gym
 from marl_mec.algos.precision import compile_blocker, resolve_device, resolve_precision
 from marl_mec.algos.registry import algo_spec
 from marl_mec.config import Config, ConfigError, config_to_dict, flat_keys
-from marl_mec.training.collect import CoreCollector, GymCollector
+from marl_mec.training.collect import CoreCollector, GymCollector, SlotSolvingCollector
 
 
 def make_env(cfg: Config, observation: str | None = None) -> gym.Env:
@@ -39,6 +39,13 @@ def make_collector(cfg: Config, members: Sequence[Config] | None = None) -> Core
     if run.env == "marl_mec":
         rows = [m.scenario for m in members for _ in range(run.num_envs)]
         env = MecVectorEnv(len(rows), cfg.scenario, observation=algo_spec(run.algo).observation, rows=rows)
+        if algo_spec(run.algo).solves_slots:
+            from marl_mec.algos.reference import ReferencePolicy
+
+            solvers = {}  # one solver per distinct scenario (a population's members may differ in row values)
+            for m in members:
+                solvers.setdefault(repr(m.scenario), ReferencePolicy(m.scenario, m.run.reference))
+            return SlotSolvingCollector(env, [solvers[repr(m.scenario)] for m in members for _ in range(run.num_envs)])
         return CoreCollector(env)
     if run.num_envs != 1 or len(members) != 1:
         raise ConfigError(

@@ -1,0 +1,103 @@
+"""The hybrid learner (``--algo hybrid``): REDQ flies the UAV, the reference's slot solver makes every other
+decision of each slot, in training and in acting; its runs resume bit for bit and evaluate again identically."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from marl_mec.algos.reference import HybridPolicy, ReferencePolicy
+from marl_mec.cli import main
+from marl_mec.config import ConfigError, load_config
+from marl_mec.envs import MecVectorEnv
+from marl_mec.training.recorder import read_eval_csv
+from marl_mec.training.resolve import make_collector
+from marl_mec.training.run import train
+
+TINY = [
+    "run.algo=hybrid",
+    "scenario.num_users=3",
+    "scenario.num_slots=10",
+    "run.eval_episodes=2",
+    "run.log_every=20",
+    "run.progress=false",
+    "hybrid.random_steps=60",
+    "hybrid.utd_ratio=2",
+    "hybrid.batch_size=32",
+    "hybrid.hidden_sizes=32",
+    "hybrid.buffer_size=1000",
+    "hybrid.num_critics=4",
+    "reference.gamma_points=21",
+    "reference.cpu_units=12",
+]
+
+
+def tiny(steps, *extra):
+    return load_config(None, [*TINY, f"run.total_steps={steps}", *extra])
+
+
+def test_the_learner_acts_only_through_the_displacement():
+    """In training the collector steps (the learner's 3 numbers, the solver's decisions on the state it saw): the
+    same transitions as the whole action built from the reference's slot solver by hand, rows of a population each
+    with the solver of its own scenario."""
+    cfg = tiny(100, "run.num_envs=2")
+    members = [cfg, cfg.with_overrides(["scenario.scheme=no_compression", "run.seed=1"])]
+    collector = make_collector(cfg, members)
+    assert collector.action_space.shape == (3,)
+    by_hand = MecVectorEnv(4, cfg.scenario, observation="state", rows=[m.scenario for m in members for _ in range(2)])
+    solvers = [ReferencePolicy(m.scenario, m.run.reference) for m in members for _ in range(2)]
+    obs = collector.reset(seed=7)
+    mine, _ = by_hand.reset(seed=7)
+    rng = np.random.default_rng(0)
+    for _ in range(12):  # across the end of an episode
+        np.testing.assert_array_equal(obs, mine)
+        move = rng.uniform(-1, 1, (4, 3))
+        whole = np.concatenate([move, np.stack([s.slot_actions(o) for s, o in zip(solvers, mine)])], axis=1)
+        out = collector.step(move)
+        nxt, reward, _, truncated, _ = by_hand.step(whole)
+        np.testing.assert_array_equal(out.reward, reward)
+        np.testing.assert_array_equal(out.next_obs, nxt)
+        obs, mine = out.obs, (by_hand.reset()[0] if truncated.all() else nxt)
+    # the solvers differ where the members' scenarios do: member 1 plans without compression
+    assert collector.solvers[0] is collector.solvers[1] and collector.solvers[2] is not collector.solvers[0]
+
+
+def test_the_acting_policy_is_the_actor_s_flight_and_the_solver_s_slot():
+    cfg = tiny(100)
+
+    class Flight:
+        def act(self, obs, deterministic=True):
+            return np.full((*np.shape(obs)[:-1], 3), 0.25)
+
+    solver = ReferencePolicy(cfg.scenario, cfg.run.reference)
+    policy = HybridPolicy(Flight(), solver)
+    obs = MecVectorEnv(3, cfg.scenario).reset(seed=2)[0]
+    acts = policy.act(obs)
+    assert acts.shape == (3, 3 * 3 + 3)
+    np.testing.assert_array_equal(acts[:, :3], 0.25)
+    np.testing.assert_array_equal(acts[:, 3:], solver.slot_actions(obs))
+    # the reference is the same solver with its greedy flight
+    np.testing.assert_array_equal(solver.act(obs[0])[3:], solver.slot_actions(obs[0]))
+
+
+def test_a_hybrid_run_resumes_bit_for_bit_and_evaluates_again_identically(tmp_path, capsys):
+    full = train(tiny(200, "run.eval_every=100", "run.checkpoint_every=100"), tmp_path / "full")
+    train(tiny(100, "run.eval_every=100", "run.checkpoint_every=100"), tmp_path / "part")
+    resumed = train(
+        tiny(200, "run.eval_every=100", "run.checkpoint_every=100"), tmp_path / "part", resume=tmp_path / "part"
+    )
+    assert resumed["steps"] == 200 and resumed["actor_checksum"] == full["actor_checksum"]
+    assert resumed["critic_updates"] == full["critic_updates"] > 0
+    rows = lambda d: [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(d / "eval.csv")]  # noqa: E731
+    assert rows(tmp_path / "part") == rows(tmp_path / "full")
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "full"), "--episodes", "2"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["energy_J_mean"] == pytest.approx(full["energy_J_mean"], rel=1e-12)
+
+
+def test_the_hybrid_plans_for_one_uav():
+    with pytest.raises(ConfigError, match="num_uavs"):
+        make_collector(tiny(100, "scenario.num_uavs=2", "scenario.num_users=4"))
