@@ -101,3 +101,32 @@ def test_a_hybrid_run_resumes_bit_for_bit_and_evaluates_again_identically(tmp_pa
 def test_the_hybrid_plans_for_one_uav():
     with pytest.raises(ConfigError, match="num_uavs"):
         make_collector(tiny(100, "scenario.num_uavs=2", "scenario.num_users=4"))
+
+
+@pytest.mark.slow
+def test_the_hybrid_learns_a_flight_and_its_control_does_not(tmp_path):
+    """On K = 3 users and 10 slots the flight decides much of the energy (the reference's greedy flight: 0.21 J,
+    hovering: 0.30 J). In 1,500 steps the hybrid's evaluation falls below the hover it starts from; the negative
+    control, the same run with learning rates of 1e-12, stays where it started."""
+    base = [
+        "scenario.num_users=3",
+        "scenario.num_slots=10",
+        "run.eval_episodes=5",
+        "run.progress=false",
+        "run.total_steps=1500",
+        "run.eval_every=500",
+        "hybrid.random_steps=200",
+        "hybrid.utd_ratio=2",
+        "hybrid.batch_size=64",
+        "hybrid.hidden_sizes=64",
+        "hybrid.num_critics=4",
+        "reference.gamma_points=41",
+        "reference.cpu_units=20",
+    ]
+    frozen = ["hybrid.actor_lr=1e-12", "hybrid.critic_lr=1e-12", "hybrid.alpha_lr=1e-12"]
+    learned = train(load_config(None, ["run.algo=hybrid", *base]), tmp_path / "learned")
+    control = train(load_config(None, ["run.algo=hybrid", *base, *frozen]), tmp_path / "control")
+    curve = [r["energy_J_mean"] for r in read_eval_csv(tmp_path / "learned" / "eval.csv")]
+    flat = [r["energy_J_mean"] for r in read_eval_csv(tmp_path / "control" / "eval.csv")]
+    assert learned["energy_J_mean"] < 0.95 * control["energy_J_mean"]
+    assert curve[-1] < curve[0] and max(flat) - min(flat) < 1e-6 * flat[0]
