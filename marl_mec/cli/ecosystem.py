@@ -8,7 +8,7 @@ import json
 import sys
 from typing import Any
 
-from marl_mec.cli.verbs import cmd_train, int_at_least
+from marl_mec.cli.verbs import add_run_output_args, cmd_train, int_at_least
 
 
 def _cmd_benchmarl(args: argparse.Namespace) -> int:
@@ -81,13 +81,7 @@ def add_ecosystem_verbs(verbs: Any) -> None:
         help="override a setting, e.g. --set run.benchmarl.lr=0.0003 (repeatable)",
     )
     bm.add_argument("--threads", type=int_at_least("--threads", 0), default=None)
-    bm.add_argument("--no-progress", action="store_true", help="no progress bar")
-    bm.add_argument(
-        "--no-baselines",
-        dest="baselines",
-        action="store_false",
-        help="skip evaluating uniform random and the optimisation reference beside the trained policy",
-    )
+    add_run_output_args(bm)
     bm.set_defaults(func=_cmd_benchmarl)
 
     ex = verbs.add_parser("export", help="run directories in another tool's format")

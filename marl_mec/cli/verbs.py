@@ -250,6 +250,17 @@ def add_batch_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_run_output_args(p: argparse.ArgumentParser) -> None:
+    """``--no-progress`` and ``--no-baselines`` of a verb that trains one run (``train``, ``benchmarl``)."""
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-baselines",
+        dest="baselines",
+        action="store_false",
+        help="skip evaluating uniform random and the optimisation reference beside the trained policy",
+    )
+
+
 def add_verbs(verbs: Any) -> None:
     tr = verbs.add_parser("train", help="train a learner; writes a run directory (TensorBoard, CSV, checkpoints)")
     add_config_args(tr)
@@ -278,13 +289,7 @@ def add_verbs(verbs: Any) -> None:
         metavar="RUN_DIR",
         help="continue a run (or a population's RUN_DIR) from its latest checkpoint",
     )
-    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
-    tr.add_argument(
-        "--no-baselines",
-        dest="baselines",
-        action="store_false",
-        help="skip evaluating uniform random and the optimisation reference beside the trained policy",
-    )
+    add_run_output_args(tr)
     tr.set_defaults(func=cmd_train)
 
     ev = verbs.add_parser("evaluate", help="re-evaluate a trained run, optionally under another scheme or jitter")
