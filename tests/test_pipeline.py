@@ -336,3 +336,18 @@ def test_resume_equals_uninterrupted_on_a_gymnasium_env(tmp_path):
     assert load_checkpoint(tmp_path / "part")["env"]["kind"] == "replay"
     resumed = train(tiny(260, **sets), tmp_path / "part", resume=tmp_path / "part")
     assert resumed["actor_checksum"] == full["actor_checksum"] and resumed["return_mean"] == full["return_mean"]
+
+
+@pytest.mark.parametrize("algo", ["redq", "ppo"])
+def test_a_time_budget_ends_the_run_on_a_whole_step_evaluated_and_finished(tmp_path, algo):
+    """``run.time_budget_s``: the run ends on the step it is on once the budget is spent, evaluates there, says so in
+    its summary, and a batch takes it for finished (it is not resumed towards run.total_steps)."""
+    from marl_mec.studies.units import Job, finished
+
+    total = 30_000  # far more than 1.5 s of either learner here, and few enough that a run that ignored the budget ends
+    settings = [*TINY, f"run.algo={algo}", f"run.total_steps={total}", "run.eval_every=100", "run.time_budget_s=1.5"]
+    summary = train(load_config(None, settings), tmp_path / "run")
+    assert summary["out_of_time"] is True and summary["time_budget_s"] == 1.5
+    assert 0 < summary["steps"] < total and summary["wall_s"] >= 1.5
+    assert eval_rows(tmp_path / "run")[-1]["step"] == summary["steps"]  # evaluated where it ended
+    assert finished(Job(str(tmp_path / "run"), tuple(settings), None))

@@ -62,6 +62,12 @@ class Reporter(Protocol):
     def close(self) -> None: ...
 
 
+def out_of_time(run: Any, wall_s: float) -> bool:
+    """Whether ``run.time_budget_s`` (when set) is spent after ``wall_s`` seconds of training: every learner's loop
+    then ends on the step it is on, evaluates there and says so in its summary (``out_of_time``)."""
+    return bool(run.time_budget_s) and wall_s >= run.time_budget_s
+
+
 def params_checksum(module: nn.Module | dict[str, torch.Tensor]) -> str:
     """SHA-256 of a module's parameters (or of a state dict): equal runs give equal checksums."""
     h = hashlib.sha256()

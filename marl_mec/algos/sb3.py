@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import VecEnv
 
-from marl_mec.algos.base import Reporter, params_checksum
+from marl_mec.algos.base import Reporter, out_of_time, params_checksum
 from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError
 from marl_mec.envs.actions import action_box, observation_box
@@ -231,7 +231,7 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
     rec = open_reporter()
     rows: list[dict[str, float]] = []
     t0 = time.perf_counter()
-    state = {"episodes": 0, "next_eval": run.eval_every, "returns": np.zeros(hp.copies)}
+    state = {"episodes": 0, "next_eval": run.eval_every, "returns": np.zeros(hp.copies), "out_of_time": False}
     bar = tqdm(total=run.total_steps, disable=not run.progress, unit="step", dynamic_ncols=True)
 
     class Report(BaseCallback):  # type: ignore[misc]
@@ -253,7 +253,8 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
                     step,
                 )
                 state["returns"][ended] = 0.0
-            done = step >= run.total_steps
+            state["out_of_time"] = out_of_time(run, time.perf_counter() - t0)
+            done = step >= run.total_steps or state["out_of_time"]
             if step >= state["next_eval"] or done:
                 state["next_eval"] = (step // run.eval_every + 1) * run.eval_every
                 self.evaluate(step)
@@ -328,6 +329,8 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
             "agent_steps": model.num_timesteps,
             "train_episodes": state["episodes"],
             "wall_s": time.perf_counter() - t0,
+            "time_budget_s": run.time_budget_s,
+            "out_of_time": state["out_of_time"],
             "threads": torch.get_num_threads(),
             "device": str(device),
             "actor_checksum": params_checksum(model.policy),

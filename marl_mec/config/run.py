@@ -40,6 +40,13 @@ class RunConfig:
     algo: str = param("redq", choices=ALGOS, doc="learner (marl_mec.algos.registry)")
     env: str = param("marl_mec", doc="'marl_mec' (the scenario above, single-agent MDP) or a Gymnasium id")
     total_steps: int = param(40000, lo=1, doc="environment steps")
+    time_budget_s: float = param(
+        0.0,
+        lo=0,
+        unit="s",
+        doc="wall-clock seconds of training (collection, updates, evaluations) after which the run ends on the step "
+        "it is on, evaluated there, its summary saying how many steps it took (0: none; run.total_steps still caps)",
+    )
     seed: int = param(0, lo=0, hi=2**31 - 1, doc="run seed")
     eval_every: int = param(5000, lo=1, doc="environment steps between evaluations")
     eval_episodes: int = param(5, lo=1, hi=1000, doc="evaluation episodes")

@@ -86,14 +86,20 @@ def finished(job: Job) -> bool:
     if not summary.is_file() or settings_diff(job) != []:
         return False
     try:
-        steps = json.loads(summary.read_text()).get("steps")
+        facts = json.loads(summary.read_text())
     except (OSError, ValueError):
         return False
+    steps = facts.get("steps")
     cfg = job_config(job)
     from marl_mec.algos.registry import algo_spec
 
-    # the reference trains nothing (its steps are 0): its budget is its evaluation
-    return algo_spec(cfg.run.algo).kind == "planner" or (steps is not None and steps >= cfg.run.total_steps)
+    # the reference trains nothing (its steps are 0): its budget is its evaluation; a run of a time budget ends when
+    # the budget is spent, whatever its steps
+    return (
+        algo_spec(cfg.run.algo).kind == "planner"
+        or bool(facts.get("out_of_time"))
+        or (steps is not None and steps >= cfg.run.total_steps)
+    )
 
 
 def has_files(d: Path) -> bool:

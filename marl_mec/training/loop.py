@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from marl_mec import __version__
-from marl_mec.algos.base import Learner, Stats, params_checksum
+from marl_mec.algos.base import Learner, Stats, out_of_time, params_checksum
 from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy, BoxScaling, Policy
 from marl_mec.algos.precision import resolve_device
@@ -59,6 +59,7 @@ class LoopState:
     wall_s: float = 0.0
     eval_rows: list[list[dict[str, float]]] = field(default_factory=list)  # [P][evaluations]
     last_eval_energy: list[float] = field(default_factory=list)  # [P]
+    out_of_time: bool = False  # run.time_budget_s spent: the run ended on this step
 
 
 # Changing these does not change what a run computes, so a resumed run may differ in them.
@@ -305,7 +306,7 @@ class Trainer:
         last: Stats | None = None
         sps_t, sps_step = time.perf_counter(), st.step
         try:
-            while st.step < run.total_steps:
+            while st.step < run.total_steps and not st.out_of_time:
                 if self._signal is not None:
                     st.wall_s = wall_at_start + time.perf_counter() - t_start
                     path = self.checkpoint()
@@ -350,7 +351,8 @@ class Trainer:
                         if stats is not None:
                             rec.stats({k: v[p] for k, v in stats.items()}, step)
                     bar.set_postfix(SPS=f"{sps * P:.0f}", eval_J=_fmt_energies(st.last_eval_energy), refresh=False)
-                if crossed(before, step, run.eval_every) or step >= run.total_steps:
+                st.out_of_time = out_of_time(run, wall_at_start + time.perf_counter() - t_start)
+                if crossed(before, step, run.eval_every) or step >= run.total_steps or st.out_of_time:
                     st.wall_s = wall_at_start + time.perf_counter() - t_start
                     for p, (rec, c) in enumerate(zip(recs, self.cfgs, strict=True)):
                         summ = rec.evaluate(
@@ -382,6 +384,8 @@ class Trainer:
                         "steps": st.step,
                         "train_episodes": st.episodes,
                         "wall_s": st.wall_s,
+                        "time_budget_s": run.time_budget_s,
+                        "out_of_time": st.out_of_time,
                         "steps_this_session": st.step - step_at_start,
                         "threads": torch.get_num_threads(),
                         "device": str(self.device),

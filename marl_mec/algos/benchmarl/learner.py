@@ -73,6 +73,11 @@ def check_settings(cfg: Config) -> None:
         raise ConfigError(
             f"run.env: {run.env!r}; BenchMARL learners train on the marl_mec env only (allowed: marl_mec)"
         )
+    if run.time_budget_s:
+        raise ConfigError(
+            f"run.time_budget_s: {run.time_budget_s}; BenchMARL's loop runs its iterations to the end, so a BenchMARL "
+            "learner's budget is run.total_steps alone (allowed [0, 0])"
+        )
     if run.num_envs != 1:
         raise ConfigError(
             f"run.num_envs: {run.num_envs}; BenchMARL collects run.benchmarl.n_envs scenarios itself, so leave "
