@@ -3,7 +3,7 @@
 ``import marl_mec`` registers ``marl_mec/UavMec-v0`` with Gymnasium (``gymnasium.make``) and PettingZoo.
 """
 
-__version__ = "0.5.0"
+__version__ = "0.6.0"
 
 __all__ = ["__version__"]
 
