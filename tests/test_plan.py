@@ -128,3 +128,37 @@ def _evaluations(run_dir: Path) -> list[list[str]]:
     """``eval.csv``'s rows without the wall-clock column (the second)."""
     rows = (run_dir / "eval.csv").read_text().splitlines()[1:]
     return [[r.split(",")[0], *r.split(",")[2:]] for r in rows]
+
+
+def test_headline_seeds_add_seeds_at_the_headline_point_only_and_seeds_given_hold_everywhere(tmp_path, capsys):
+    import yaml
+
+    from marl_mec.studies import files
+    from marl_mec.studies.paper import paper_plan_jobs
+
+    smoke = yaml.safe_load((files.configs_dir("studies") / "profiles" / "smoke.yaml").read_text())
+    smoke["reproduce"]["headline_seeds"] = 3
+    prof = tmp_path / "more.yaml"
+    prof.write_text(yaml.safe_dump(smoke))
+    out = tmp_path / "rep"
+
+    def seeds_by_point(seeds):
+        ((_, jobs_),) = [b for b in paper_plan_jobs("users", prof, seeds, out) if b[0] == "figures"]
+        counts: dict[str, int] = {}
+        for j in jobs_:
+            point = Path(j.run_dir).name.rsplit("_seed", 1)[0]
+            counts[point] = counts.get(point, 0) + 1
+        return counts
+
+    counts = seeds_by_point(None)
+    k0 = smoke["reproduce"]["default_users"]
+    for m in ("redq", "ppo", "a2c", "random_move", "no_compression"):
+        assert counts[f"{m}_K{k0}_eps2_Ddefault"] == 3, m  # the headline point: 3 seeds
+        assert counts[f"{m}_K4_eps2_Ddefault"] == 2, m  # elsewhere the profile's 2
+    assert counts[f"reference_K{k0}_eps2_Ddefault"] == 1
+    assert set(seeds_by_point(1).values()) == {1}  # --seeds 1: one seed everywhere, the headline point included
+    # the plan prints them
+    assert main(["reproduce", "users", "--profile", str(prof), "--out", str(out), "--plan"]) == 0
+    text = capsys.readouterr().out
+    assert f"runs/redq_K{k0}_eps2_Ddefault_seed2" in text and "runs/redq_K4_eps2_Ddefault_seed2" not in text
+    assert not out.exists()

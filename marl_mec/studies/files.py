@@ -101,6 +101,12 @@ class ReproduceProfile:
     """Budgets and grids of the paper's figures."""
 
     seeds: int = param(2, lo=1, hi=100, doc="training seeds per point")
+    headline_seeds: int = param(
+        0,
+        lo=0,
+        hi=100,
+        doc="training seeds at the headline point (K = default_users, default jitter and tasks); 0: seeds",
+    )
     default_users: int = param(15, lo=1, hi=1000, doc="K of the figures that do not sweep K")
     users: tuple[int, ...] = param((15,), lo=1, hi=1000, doc="the K grid")
     jitters: tuple[float, ...] = param((2.0,), lo=0.0, doc="the jitter grid", unit="m")

@@ -45,7 +45,9 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
     lines = [
         f"# Reproduction, profile `{batch.profile}`",
         "",
-        f"{batch.seeds} training seeds per learner, {cfg.run.total_steps:,} environment steps each; every policy "
+        f"{batch.seeds} training seeds per learner"
+        + (f" ({batch.headline_seeds} at K = {k0}, the headline point)" if batch.headline_seeds != batch.seeds else "")
+        + f", {cfg.run.total_steps:,} environment steps each; every policy "
         f"evaluated on the same {cfg.run.eval_episodes} evaluation seeds; [lo, hi] is the 95% percentile bootstrap "
         "interval over training seeds. An ordering A < B gives the saving, the difference of means with its "
         'bootstrap interval and the probability of improvement P(A < B); it is "significant" only where the '

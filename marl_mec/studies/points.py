@@ -59,9 +59,13 @@ class Batch:
         self.profile, self.out, self.tuned = Path(profile).stem, out, tuned
         self.p: ReproduceProfile = files.section(files.profile(profile), "reproduce", profile)
         self.seeds = seeds or self.p.seeds
+        # Seeds given on the command line hold at every point; the profile's headline seeds only where it names them.
+        self.headline_seeds = self.seeds if seeds else max(self.seeds, self.p.headline_seeds)
 
     def n_seeds(self, point: Point) -> int:
-        return 1 if point.method == "reference" else self.seeds  # the reference does not learn: one run
+        if point.method == "reference":
+            return 1  # the reference does not learn: one run
+        return self.headline_seeds if point == Point(point.method, self.p.default_users) else self.seeds
 
     def run_dir(self, point: Point, seed: int) -> Path:
         return self.out / "runs" / f"{point.name}_seed{seed}"
