@@ -266,3 +266,37 @@ def test_an_out_that_cannot_be_created_is_a_one_line_error(tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("marl-mec: error: --") and "cannot create" in err and len(err.splitlines()) == 1
+
+
+def test_a_claim_against_the_reference_is_judged_with_the_reference_held_fixed(tmp_path, capsys):
+    """A learner against a floor: the reference is one value on the evaluation seeds, so the claim's interval is
+    over the learner's training seeds alone, and a name that is neither a variant nor a floor is a usage error."""
+    import csv
+
+    from marl_mec.cli.main import main
+
+    spec = tmp_path / "against_reference.yaml"
+    spec.write_text(
+        "variants:\n"
+        "  redq: {label: REDQ, algo: redq, settings: []}\n"
+        "claims:\n"
+        "- {better: redq, worse: reference}\n"
+        "- {better: redq, worse: random}\n"
+    )
+    out = tmp_path / "out"
+    assert main(["compare", str(spec), "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
+    rows = {r["b"]: r for r in csv.DictReader((out / "orderings.csv").open())}
+    table = {r["method"]: r for r in csv.DictReader((out / "table.csv").open())}
+    redq = [float(v) for v in table["redq"]["energy_J_per_seed"].split()]
+    for floor in ("reference", "random"):
+        diffs = [e - float(table[floor]["energy_J_mean"]) for e in redq]
+        # with the floor held fixed the bootstrap interval lies within the seeds' own differences (the floor's
+        # value enters as written, to 4 decimals)
+        lo, hi = float(rows[floor]["diff_lo"]), float(rows[floor]["diff_hi"])
+        assert min(diffs) - 1e-4 <= lo <= hi <= max(diffs) + 1e-4
+        assert float(rows[floor]["diff"]) == pytest.approx(sum(diffs) / len(diffs), abs=1e-4)
+    assert "REDQ < optimisation reference" in (out / "table.md").read_text()
+    spec.write_text(spec.read_text().replace("worse: random", "worse: nobody"))
+    capsys.readouterr()
+    assert main(["compare", str(spec), "--profile", "smoke", "--out", str(out), "--no-train"]) == 2
+    assert "claims[1].worse: 'nobody' is not one of its variants ['redq'] nor a floor" in capsys.readouterr().err

@@ -66,6 +66,15 @@ def test_two_seeds_a_side_are_never_significant():
     assert o["diff_hi"] < 0 and not o["significant"]
 
 
+def test_against_a_floor_only_the_learning_side_needs_the_seeds():
+    # The reference does not learn: one value on the shared evaluation seeds, held fixed.
+    o = sig.ordering([1.0, 1.1, 1.2], [2.0], fixed_b=True)
+    assert o["diff_hi"] < 0 and o["significant"]
+    assert not sig.ordering([1.0, 1.1, 1.2], [2.0])["significant"]  # a learner's single seed is not a floor
+    assert not sig.ordering([1.0, 1.1], [2.0], fixed_b=True)["significant"]  # two seeds of A are still too few
+    assert not sig.ordering([1.0, 2.5, 3.0], [2.0], fixed_b=True)["significant"]  # its interval holds 0
+
+
 def test_over_seeds_rows_carry_the_statistics_and_the_missing_seeds():
     runs = [
         {

@@ -124,11 +124,15 @@ def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: flo
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def ordering(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE) -> dict[str, Any]:
+def ordering(
+    a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE, fixed_b: bool = False
+) -> dict[str, Any]:
     """The claim "A < B" (less energy) over training seeds: the difference of means mean(A) - mean(B) with its
     bootstrap interval, the relative saving 1 - mean(A)/mean(B) in %, P(A < B) with its interval, whether it
     holds by the mean, and whether it is significant: the interval of the difference lies below 0, with at least
-    ``SIGNIFICANCE_MIN_SEEDS`` seeds a side."""
+    ``SIGNIFICANCE_MIN_SEEDS`` seeds a side. ``fixed_b``: B does not learn (the optimisation reference, uniform
+    random actions), one value on the shared evaluation seeds with no spread over training seeds to sample, so only
+    A needs the seeds."""
     x, y = _clean(a), _clean(b)
     if x.size == 0 or y.size == 0:
         nan = math.nan
@@ -158,7 +162,9 @@ def ordering(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDE
         "poi_lo": p_lo,
         "poi_hi": p_hi,
         "holds": bool(diff < 0),
-        "significant": bool(hi < 0 and min(x.size, y.size) >= SIGNIFICANCE_MIN_SEEDS),
+        "significant": bool(
+            hi < 0 and min(x.size, SIGNIFICANCE_MIN_SEEDS if fixed_b else y.size) >= SIGNIFICANCE_MIN_SEEDS
+        ),
         "seeds_a": int(x.size),
         "seeds_b": int(y.size),
     }

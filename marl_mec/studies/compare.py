@@ -197,7 +197,7 @@ def table(
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        floor_row = r["method"] in ("random", "reference")
+        floor_row = r["method"] in files.FLOORS
         if not floor_row and r["seeds"] == 0:
             lines.append(f"| {labels[r['method']]} | 0 (**{r['missing']} missing**) | — | — | — | — | — | — | — | — |")
             continue
@@ -225,7 +225,7 @@ def table(
         "|---|---|---|---|",
     ]
     for a, b, paper in ((c.better, c.worse, c.paper) for c in spec.claims):
-        o = ordering(per_seed(by[a]), per_seed(by[b]))
+        o = ordering(per_seed(by.get(a, {})), per_seed(by.get(b, {})), fixed_b=b in files.FLOORS)  # n/a: no floor here
         claims.append({"a": a, "b": b, "paper": paper} | o)
         lines.append(f"| {labels[a]} < {labels[b]} | {paper or '—'} | {describe(o)} | {verdict(o)} |")
     if claims:

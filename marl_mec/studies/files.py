@@ -156,10 +156,15 @@ class Variant:
     settings: tuple[str, ...] = param((), doc="its own --set overrides")
 
 
+# The non-learning rows every comparison's table carries (one value each on the shared evaluation seeds): a claim
+# may name them as the worse side.
+FLOORS = ("random", "reference")
+
+
 @dataclass(frozen=True)
 class Claim:
     better: str = param("", doc="the variant claimed to use less energy")
-    worse: str = param("", doc="the variant it is compared with")
+    worse: str = param("", doc="the variant it is compared with, or a floor: random, reference")
     paper: str = param("", doc="the paper's figure, where it gives one")
 
 
@@ -188,9 +193,15 @@ class Comparison:
                 f"{list(self.variants)}"
             )
         for i, c in enumerate(self.claims):
-            for side in (c.better, c.worse):
-                if side not in self.variants:
-                    raise ConfigError(f"{prefix}claims[{i}]: {side!r} is not one of its variants {list(self.variants)}")
+            if c.better not in self.variants:
+                raise ConfigError(
+                    f"{prefix}claims[{i}].better: {c.better!r} is not one of its variants {list(self.variants)}"
+                )
+            if c.worse not in self.variants and c.worse not in FLOORS:
+                raise ConfigError(
+                    f"{prefix}claims[{i}].worse: {c.worse!r} is not one of its variants {list(self.variants)} "
+                    f"nor a floor {list(FLOORS)}"
+                )
 
 
 # ---------------------------------------------------------------------------------------------- loading
