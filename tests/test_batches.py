@@ -270,13 +270,15 @@ def test_an_out_that_cannot_be_created_is_a_one_line_error(tmp_path, capsys):
 
 def test_a_claim_against_the_reference_is_judged_with_the_reference_held_fixed(tmp_path, capsys):
     """A learner against a floor: the reference is one value on the evaluation seeds, so the claim's interval is
-    over the learner's training seeds alone, and a name that is neither a variant nor a floor is a usage error."""
+    over the learner's training seeds alone, and a name that is neither a variant nor a floor is a usage error;
+    ``curves: [steps, seconds]`` draws the curves against both."""
     import csv
 
     from marl_mec.cli.main import main
 
     spec = tmp_path / "against_reference.yaml"
     spec.write_text(
+        "curves: [steps, seconds]\n"
         "variants:\n"
         "  redq: {label: REDQ, algo: redq, settings: []}\n"
         "claims:\n"
@@ -296,6 +298,8 @@ def test_a_claim_against_the_reference_is_judged_with_the_reference_held_fixed(t
         assert min(diffs) - 1e-4 <= lo <= hi <= max(diffs) + 1e-4
         assert float(rows[floor]["diff"]) == pytest.approx(sum(diffs) / len(diffs), abs=1e-4)
     assert "REDQ < optimisation reference" in (out / "table.md").read_text()
+    for stem in ("curves", "curves_seconds"):  # the curves against steps and against training seconds
+        assert (out / f"{stem}.png").stat().st_size > 3000 and (out / f"{stem}.pdf").is_file()
     spec.write_text(spec.read_text().replace("worse: random", "worse: nobody"))
     capsys.readouterr()
     assert main(["compare", str(spec), "--profile", "smoke", "--out", str(out), "--no-train"]) == 2

@@ -162,3 +162,22 @@ def test_headline_seeds_add_seeds_at_the_headline_point_only_and_seeds_given_hol
     text = capsys.readouterr().out
     assert f"runs/redq_K{k0}_eps2_Ddefault_seed2" in text and "runs/redq_K4_eps2_Ddefault_seed2" not in text
     assert not out.exists()
+
+
+def test_runs_at_equal_compute_train_alone_and_cost_at_most_their_seconds(tmp_path):
+    """A wall-clock budget is a run's own: such runs are never packed into a population (its members would share
+    the seconds), and the plan costs them at most their budget, whatever their cap in steps."""
+    spec = tmp_path / "budgets.yaml"
+    spec.write_text(
+        "variants:\n"
+        "  steps: {label: steps, algo: redq, settings: []}\n"
+        "  seconds: {label: seconds, algo: redq, settings: [run.time_budget_s=3, run.total_steps=10000000]}\n"
+    )
+    out = tmp_path / "batch"
+    jobs, dirs = compare_jobs([str(spec)], "smoke", None, out, None)
+    result = plan_batch(list(jobs.values()), out, 1, 2)
+    unit = {Path(r.job.run_dir).name: r.unit for r in result["jobs"]}
+    assert unit["steps_seed0"] == unit["steps_seed1"] != "solo"  # packed, as same-shaped off-policy runs are
+    assert unit["seconds_seed0"] == unit["seconds_seed1"] == "solo"
+    cost = {Path(r.job.run_dir).name: r.cost_s for r in result["jobs"]}
+    assert 0 < cost["seconds_seed0"] <= 3.0 and cost["seconds_seed1"] <= 3.0

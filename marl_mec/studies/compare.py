@@ -140,7 +140,9 @@ def compare(
             from marl_mec.studies.calibration import calibration_report
 
             calibration_report(specs[files.stem(name)], dirs, n, where)
-        curves(dirs, n, name, where, [r for r in rows[name] if r["method"] in ("random", "reference")])
+        floors = [r for r in rows[name] if r["method"] in files.FLOORS]
+        for x in specs[files.stem(name)].curves:
+            curves(dirs, n, name, where, floors, x)
     return {
         "profile": files.stem(profile),
         "rows": {files.stem(k): v for k, v in rows.items()},
@@ -248,9 +250,13 @@ def curves(
     comparison: str | Path = "formulations",
     where: Path = Path(),
     floors: Sequence[dict[str, Any]] = (),
+    x: str = "steps",
 ) -> list[Path]:
-    """Evaluation energy against environment steps: mean and 95% bootstrap band over the training seeds that
-    finished, per variant (its seed count in the legend); the floors (uniform random, the reference) as lines."""
+    """Evaluation energy against environment steps (``x`` "steps", ``curves.png``) or against the training's
+    wall-clock seconds, one thread: core-seconds (``x`` "seconds", ``curves_seconds.png``): mean and 95% bootstrap
+    band over the training seeds that finished, per variant (its seed count in the legend); the floors (uniform
+    random, the reference) as lines. The x axis is logarithmic where the variants' spans differ by more than 20x
+    (learners at equal compute take steps at rates 100x apart)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -262,6 +268,7 @@ def curves(
 
     spec = files.comparison(comparison)
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    spans: list[float] = []
     for i, (m, label) in enumerate((m, v.label) for m, v in spec.variants.items()):
         runs = [
             read_eval_csv(dirs[(m, s)] / "eval.csv")
@@ -270,15 +277,25 @@ def curves(
         ]
         if not runs:
             continue
-        steps = [r["step"] for r in runs[0]]
-        per_step = [[run[j]["energy_J_mean"] for run in runs if j < len(run)] for j in range(len(steps))]
+        # a run out of time ends before its budget in steps: each evaluation over the seeds that reached it
+        longest = max(runs, key=len)
+        per_step = [[run[j]["energy_J_mean"] for run in runs if j < len(run)] for j in range(len(longest))]
+        if x == "steps":
+            xs = [r["step"] for r in longest]
+        else:
+            xs = [float(np.mean([run[j]["wall_s"] for run in runs if j < len(run)])) for j in range(len(longest))]
+        spans.append(max(xs))
         mean = np.array([np.mean(v) for v in per_step])
         band = np.array([bootstrap_ci(v) for v in per_step])
-        ax.plot(steps, mean, "o-", ms=3, color=f"C{i}", label=f"{label} ({len(runs)} seeds)")
-        ax.fill_between(steps, band[:, 0], band[:, 1], color=f"C{i}", alpha=0.2)
+        ax.plot(xs, mean, "o-", ms=3, color=f"C{i}", label=f"{label} ({len(runs)} seeds)")
+        ax.fill_between(xs, band[:, 0], band[:, 1], color=f"C{i}", alpha=0.2)
     for r, style in zip(floors, (":", "--"), strict=False):
         name = RANDOM_LABEL if r["method"] == "random" else "optimisation reference"
         ax.axhline(r["energy_J_mean"], ls=style, color="k", lw=1, label=name)
+    if spans and max(spans) > 20 * min(spans):
+        ax.set_xscale("log")
     ax.set_ylabel("total user energy per episode (J)")
     ax.set_title(f"{spec.title} (mean, 95% bootstrap band over seeds)", fontsize=9)
-    return finish_figure(fig, ax, where / "curves")
+    if x == "steps":
+        return finish_figure(fig, ax, where / "curves")
+    return finish_figure(fig, ax, where / "curves_seconds", xlabel="training wall-clock seconds (one thread)")

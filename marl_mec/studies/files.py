@@ -183,6 +183,11 @@ class Comparison:
     variants: dict[str, Variant] = param({}, doc="the variants by name")
     claims: tuple[Claim, ...] = param((), doc="claimed orderings")
     calibrate: Calibrate | None = param(None, doc="judge the variants as cheaper recipes of one of them")
+    curves: tuple[str, ...] = param(
+        ("steps",),
+        choices=("steps", "seconds"),
+        doc="the curves' x axes: environment steps (curves.png), training seconds (curves_seconds.png)",
+    )
 
     def _validate(self, prefix: str) -> None:
         if not self.variants:

@@ -195,6 +195,8 @@ def plan_batch(
         if status != "reuse":
             what, per = step_cost(j, cache)
             cost = per * (cfg.run.eval_episodes if what == "episode" else _costed_steps(cfg, left))
+            if cfg.run.time_budget_s:  # a run at equal compute ends once its seconds are spent, whatever its steps
+                cost = min(cost, cfg.run.time_budget_s)
         rows.append(PlannedJob(j, status, left, _unit_name(u, root), cost))
     return {
         "jobs": rows,

@@ -65,11 +65,11 @@ def _algo(run_dir: Path) -> str:
     return str(run.get("algo", "policy"))
 
 
-def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8) -> list[Path]:
+def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8, xlabel: str = "environment steps") -> list[Path]:
     """Grid, legend, tight layout; saved as ``stem.png`` and ``stem.pdf``, then closed."""
     import matplotlib.pyplot as plt
 
-    ax.set_xlabel("environment steps")
+    ax.set_xlabel(xlabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=legend_size)
     fig.tight_layout()

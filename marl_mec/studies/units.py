@@ -144,7 +144,11 @@ def plan(jobs: Sequence[Job], root: Path, workers: int, population: int | None) 
         except ConfigError:  # a bad job runs alone, fails in its worker and is reported with the others
             units.append((at[j], Unit((j,))))
             continue
-        if algo_spec(cfg.run.algo).kind == "off_policy" and cfg.run.env == "marl_mec" and population != 1:
+        # A run with a wall-clock budget trains alone: in a population its members would share its seconds.
+        packable = (
+            algo_spec(cfg.run.algo).kind == "off_policy" and cfg.run.env == "marl_mec" and not cfg.run.time_budget_s
+        )
+        if packable and population != 1:
             groups.setdefault(json.dumps(population_key(cfg), sort_keys=True, default=str), []).append(j)
         else:
             units.append((at[j], Unit((j,))))

@@ -24,6 +24,6 @@ reproduce:
   learners: {}
 compare:
   seeds: 5
-  seeds_by_comparison: {utd: 3}
+  seeds_by_comparison: {utd: 3, compute: 3}
   common: [run.total_steps=20000, run.eval_every=2000, run.eval_episodes=10, run.checkpoint_every=2000, run.log_every=500]
   learners: {}
