@@ -16,6 +16,7 @@ import torch
 from torch import Tensor, nn
 
 from marl_mec.algos.networks import EnsembleSquashedGaussianActor, legacy_actor_state
+from marl_mec.envs.core import group_action_positions, group_observations
 
 
 class ActorGroup(nn.Module):
@@ -105,7 +106,7 @@ class JointActor(nn.Module):
                 for name, g in spec["groups"].items()
             }
         )
-        order = np.concatenate([np.asarray(g["act_index"], dtype=np.int64).ravel() for g in spec["groups"].values()])
+        order = np.concatenate([group_action_positions(g) for g in spec["groups"].values()])
         if sorted(order.tolist()) != list(range(spec["act_dim"])):
             raise ValueError(f"actor spec: the groups' action indices do not cover 0..{spec['act_dim'] - 1} once each")
         self.register_buffer("gather", torch.as_tensor(np.argsort(order)), persistent=False)
@@ -126,10 +127,7 @@ class JointActor(nn.Module):
         parts, logps = [], []
         for name, group in self.groups.items():
             g = self.spec["groups"][name]
-            o = obs[..., g["obs_offset"] : g["obs_offset"] + g["n_agents"] * g["obs_dim"]].reshape(
-                P, B, g["n_agents"], g["obs_dim"]
-            )
-            a, logp = group(o, deterministic, with_log_prob, generators)
+            a, logp = group(group_observations(obs, g), deterministic, with_log_prob, generators)
             parts.append(a.reshape(P, B, -1))
             logps.append(logp)
         flat = torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]

@@ -24,6 +24,7 @@ from marl_mec.algos.base import Reporter, out_of_time, params_checksum
 from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError
 from marl_mec.envs.actions import action_box, observation_box
+from marl_mec.envs.core import group_action_positions, group_observations
 
 
 class CoreVecEnv(VecEnv):  # type: ignore[misc]
@@ -169,8 +170,8 @@ class SharedAgentPolicy:
         out = np.zeros((B, self.n_agents, self.obs_width + self.n_agents), dtype=np.float32)
         i = 0
         for g in self.layout["groups"].values():
-            n, d, off = g["n_agents"], g["obs_dim"], g["obs_offset"]
-            out[:, i : i + n, :d] = joint[:, off : off + n * d].reshape(B, n, d)
+            n = g["n_agents"]
+            out[:, i : i + n, : g["obs_dim"]] = group_observations(joint, g)
             i += n
         out[:, :, self.obs_width :] = self._indicator
         return out.reshape(B * self.n_agents, -1)
@@ -186,7 +187,7 @@ class SharedAgentPolicy:
         i = 0
         for g in self.layout["groups"].values():
             n, a = g["n_agents"], g["act_dim"]
-            flat[:, np.asarray(g["act_index"]).ravel()] = acts[:, i : i + n, :a].reshape(B, n * a)
+            flat[:, group_action_positions(g)] = acts[:, i : i + n, :a].reshape(B, n * a)
             i += n
         return flat[0] if single else flat
 

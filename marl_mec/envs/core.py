@@ -642,3 +642,15 @@ class MecCore:
         flat[:, self.action_index["uav"]] = uav
         flat[:, self.action_index["user"]] = user
         return flat
+
+
+def group_observations(joint: Any, group: dict[str, Any]) -> Any:
+    """One agent group's observations, ``(..., n_agents, obs_dim)``, out of joint observations ``(..., D)`` laid out
+    as ``agent_layout()["groups"][name]`` says (``group``); numpy arrays and torch tensors alike."""
+    n, d, off = group["n_agents"], group["obs_dim"], group["obs_offset"]
+    return joint[..., off : off + n * d].reshape(*joint.shape[:-1], n, d)
+
+
+def group_action_positions(group: dict[str, Any]) -> np.ndarray:
+    """Where one agent group's actions, agent after agent, go in the flat joint action."""
+    return np.asarray(group["act_index"], dtype=np.int64).ravel()

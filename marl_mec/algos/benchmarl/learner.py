@@ -34,6 +34,7 @@ from marl_mec.algos.base import Reporter, params_checksum
 from marl_mec.algos.benchmarl.task import MarlMecTaskClass
 from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict
+from marl_mec.envs.core import group_action_positions, group_observations
 
 # ``--algo benchmarl-<name>``: BenchMARL's algorithm config class; all of them act in continuous spaces.
 ALGORITHMS = {
@@ -161,14 +162,7 @@ class BenchmarlPolicy:
         B = joint.shape[0]
         td = TensorDict(
             {
-                name: TensorDict(
-                    {
-                        "observation": joint[
-                            :, g["obs_offset"] : g["obs_offset"] + g["n_agents"] * g["obs_dim"]
-                        ].reshape(B, g["n_agents"], g["obs_dim"])
-                    },
-                    batch_size=[B, g["n_agents"]],
-                )
+                name: TensorDict({"observation": group_observations(joint, g)}, batch_size=[B, g["n_agents"]])
                 for name, g in self.groups.items()
             },
             batch_size=[B],
@@ -179,7 +173,7 @@ class BenchmarlPolicy:
         flat = np.empty((B, self.act_dim))
         for name, g in self.groups.items():
             acts = out[name, "action"].reshape(B, g["n_agents"] * g["act_dim"]).double().numpy()
-            flat[:, np.asarray(g["act_index"]).ravel()] = acts
+            flat[:, group_action_positions(g)] = acts
         return flat[0] if single else flat
 
 

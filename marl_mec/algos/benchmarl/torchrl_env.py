@@ -21,6 +21,7 @@ from torchrl.envs import EnvBase, PettingZooWrapper
 
 from marl_mec.config import ScenarioConfig
 from marl_mec.envs import MecVectorEnv, parallel_env
+from marl_mec.envs.core import group_action_positions, group_observations
 
 # TorchRL's PettingZooWrapper warns that it was tested with one PettingZoo release only; this project tests its
 # parallel env under the wrapper with the PettingZoo it installs (tests/test_benchmarl.py), so the warning says
@@ -80,7 +81,7 @@ class MecTorchEnv(EnvBase):  # type: ignore[misc]
             shape=(B,),
         )
         self._seed = seed
-        self._act_index = {name: np.asarray(g["act_index"]).ravel() for name, g in self.groups.items()}
+        self._act_index = {name: group_action_positions(g) for name, g in self.groups.items()}
 
     # --------------------------------------------------------------------------------------------- TorchRL
     def _set_seed(self, seed: int | None) -> None:
@@ -90,8 +91,7 @@ class MecTorchEnv(EnvBase):  # type: ignore[misc]
         B = self.batch_size[0]
         t = torch.as_tensor(joint, dtype=torch.float32, device=self.device)
         for name, g in self.groups.items():
-            n, d, off = g["n_agents"], g["obs_dim"], g["obs_offset"]
-            out.setdefault(name, {})["observation"] = t[:, off : off + n * d].reshape(B, n, d)
+            out.setdefault(name, {})["observation"] = group_observations(t, g)
         out["state"] = t[:, : self.state_dim]
         return TensorDict(
             {
