@@ -1,7 +1,9 @@
 # `marl-mec compare calibration --profile converged`: cheaper REDQ recipes against the converged study's REDQ
 # (G = 20 critic updates a step, 20,000 steps; its five runs are the ones committed in reports/converged, trained
 # in bfloat16, so that variant pins the precision they were made with and is reused, not trained again). The
-# candidates run at the learner's default precision (auto). Its report: reports/calibration/.
+# candidates run at the learner's default precision (auto). G = 10 at 20,000 steps was added on 2026-12-21, once
+# G = 5 at 20,000 steps had missed both the 2% and the deadlines (its first 12,000 steps are G = 10 at 12k's, so
+# those runs, checkpoints and all, are extended). Its report: reports/calibration/.
 description: "REDQ recipes cheaper than G = 20 x 20,000 steps against the converged runs"
 title: cheaper REDQ recipes against the converged one
 variants:
@@ -21,6 +23,10 @@ variants:
     label: REDQ, G = 10, 12k steps
     algo: redq
     settings: [redq.utd_ratio=10, run.total_steps=12000]
+  g10_20k:
+    label: REDQ, G = 10, 20k steps
+    algo: redq
+    settings: [redq.utd_ratio=10]
   g20_20k:
     label: REDQ, G = 20, 20k steps (converged)
     algo: redq
@@ -30,4 +36,5 @@ claims:
 - {better: g20_20k, worse: g5_12k, paper: ''}
 - {better: g20_20k, worse: g5_20k, paper: ''}
 - {better: g20_20k, worse: g10_12k, paper: ''}
+- {better: g20_20k, worse: g10_20k, paper: ''}
 calibrate: {against: g20_20k, tolerance: 0.02}
