@@ -162,3 +162,24 @@ def test_the_iqm_trims_a_quarter_from_each_end():
     # 25% of 20 is 5 from each end: the squares of 6 ... 15, (1240 - 55) / 10; a 20% trim would keep 5 ... 16
     # ((1496 - 30) / 12 = 122.17), a 30% trim 7 ... 14 ((1015 - 91) / 8 = 115.5)
     assert sig.iqm(squares) == pytest.approx(118.5)
+
+
+def test_steps_to_final_is_the_first_evaluation_from_which_the_mean_curve_stays_within_the_tolerance(tmp_path):
+    from marl_mec.studies.tables import steps_to_final
+
+    def run(name, energies):
+        d = tmp_path / name
+        d.mkdir()
+        rows = ["step,wall_s,return_mean,return_ci95,energy_J_mean,energy_J_ci95"]
+        rows += [f"{1000 * (i + 1)},{i},0,0,{e},0" for i, e in enumerate(energies)]
+        (d / "eval.csv").write_text("\n".join(rows) + "\n")
+        (d / "summary.json").write_text("{}")
+        return d
+
+    # mean curve 20, 10.5, 9.9, 10.3, 10.0: within 2% of 10.0 (9.8 to 10.2) from the third on, but 10.3 leaves it
+    a = run("a", [20.0, 10.0, 9.8, 10.4, 10.0])
+    b = run("b", [20.0, 11.0, 10.0, 10.2, 10.0])
+    assert steps_to_final([a, b]) == 5000.0
+    assert steps_to_final([a, b], tolerance=0.05) == 2000.0  # 10.5 is within 5%
+    assert steps_to_final([run("c", [3.0])]) == 1000.0
+    assert steps_to_final([tmp_path / "none"]) != steps_to_final([tmp_path / "none"])  # NaN: no finished run

@@ -14,6 +14,7 @@ its profiles too (``configs/studies/profiles/``).
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ from marl_mec.config import Config, ConfigError, load_config
 from marl_mec.evaluation.evaluate import random_reference
 from marl_mec.studies import files
 from marl_mec.studies.jobs import Job, run_jobs
-from marl_mec.studies.tables import over_seeds, per_seed, reference_row, summaries, write_csv
+from marl_mec.studies.tables import over_seeds, per_seed, reference_row, steps_to_final, summaries, write_csv
 from marl_mec.studies.units import job_config, relevant
 
 RANDOM_LABEL = "uniform random"
@@ -187,7 +188,12 @@ def table(
     spec = files.comparison(comparison)
     variants = spec.variants
     labels = {m: v.label for m, v in variants.items()} | {"random": RANDOM_LABEL, "reference": "optimisation reference"}
-    rows = [{"method": m} | over_seeds(summaries([dirs[(m, s)] for s in range(n_seeds)]), n_seeds) for m in variants]
+    rows = [
+        {"method": m}
+        | over_seeds(summaries(runs := [dirs[(m, s)] for s in range(n_seeds)]), n_seeds)
+        | {"steps_to_2pct_of_final": steps_to_final(runs)}
+        for m in variants
+    ]
     rows += _floors(profile, comparison, base)
     write_csv(where / "table.csv", rows)
     by = {r["method"]: r for r in rows}
@@ -195,19 +201,23 @@ def table(
     ref = by.get("reference", {}).get("energy_J_mean", float("nan"))
     lines = [
         "| method | seeds | final energy (J): mean [95% bootstrap CI] | IQM | vs random | vs reference | "
-        "deadline violations | outage | wall time / run | critic updates |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "deadline violations | outage | wall time / run | critic updates | steps to within 2% of final |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         floor_row = r["method"] in files.FLOORS
         if not floor_row and r["seeds"] == 0:
-            lines.append(f"| {labels[r['method']]} | 0 (**{r['missing']} missing**) | — | — | — | — | — | — | — | — |")
+            lines.append(
+                f"| {labels[r['method']]} | 0 (**{r['missing']} missing**) | — | — | — | — | — | — | — | — | — |"
+            )
             continue
         seeds = "—" if floor_row else f"{r['seeds']}" + (f" (**{r['missing']} missing**)" if r["missing"] else "")
         ci = f"[{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}]" + (" (over episodes)" if floor_row else "")
         iqm = "—" if r["energy_J_iqm"] != r["energy_J_iqm"] else f"{r['energy_J_iqm']:.2f}"
         upd = "—" if floor_row or r["critic_updates"] != r["critic_updates"] else f"{r['critic_updates']:,.0f}"
         share = r.get("wall_s_per_member", r["wall_s_mean"])
+        reach = r.get("steps_to_2pct_of_final", math.nan)
+        to_final = "—" if floor_row or reach != reach else f"{reach:,.0f}"
         wall = (
             "—"
             if floor_row
@@ -217,7 +227,7 @@ def table(
         lines.append(
             f"| {labels[r['method']]} | {seeds} | {r['energy_J_mean']:.2f} {ci} | {iqm} | "
             f"{r['energy_J_mean'] / floor:.2f}× | {r['energy_J_mean'] / ref:.2f}× | "
-            f"{100 * r['deadline_violation_rate']:.1f}% | {100 * r['outage_rate']:.1f}% | {wall} | {upd} |"
+            f"{100 * r['deadline_violation_rate']:.1f}% | {100 * r['outage_rate']:.1f}% | {wall} | {upd} | {to_final} |"
         )
     claims = []
     lines += [
@@ -239,7 +249,10 @@ def table(
         "bootstrap intervals over training seeds (the floors': Student-t over evaluation episodes); IQM where seeds "
         '>= 5; "significant": the interval of the difference excludes 0. Wall time: the training process\'s (each '
         "run's share in brackets where a population trained several runs in one process); runs trained side by side "
-        "or packed differently are compared by critic updates, not by wall time.\n\n" + "\n".join(lines) + "\n"
+        "or packed differently are compared by critic updates, not by wall time. Steps to within 2% of final: the "
+        "first evaluation from which the mean curve over seeds stays within 2% of its last value.\n\n"
+        + "\n".join(lines)
+        + "\n"
     )
     return rows
 

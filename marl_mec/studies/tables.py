@@ -21,6 +21,22 @@ def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
     ]
 
 
+def steps_to_final(run_dirs: Sequence[str | Path], tolerance: float = 0.02) -> float:
+    """How soon a learner gets where it ends: the first evaluation step from which the evaluation energy, mean over
+    the finished runs, stays within ``tolerance`` of its final value (over the evaluations every run reached; NaN
+    with none)."""
+    from marl_mec.training.recorder import read_eval_csv
+
+    runs = [read_eval_csv(Path(d) / "eval.csv") for d in run_dirs if (Path(d) / "summary.json").is_file()]
+    n = min((len(r) for r in runs), default=0)
+    if n == 0:
+        return math.nan
+    mean = np.array([np.mean([r[j]["energy_J_mean"] for r in runs]) for j in range(n)])
+    outside = np.flatnonzero(np.abs(mean - mean[-1]) > tolerance * abs(mean[-1]))
+    first = int(outside[-1] + 1) if outside.size else 0
+    return float(runs[0][first]["step"])
+
+
 def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> dict[str, Any]:
     """One method's runs (one per training seed): final energy with its mean, 95% bootstrap interval and IQM over
     the seeds (``marl_mec.evaluation.significance``), outage with its interval, the mean violation rates and wall
