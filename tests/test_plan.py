@@ -17,6 +17,14 @@ def _status(result, run_dir: Path) -> str:
     return next(r.status for r in result["jobs"] if Path(r.job.run_dir) == run_dir)
 
 
+def _comparison(tmp_path: Path, **settings: str) -> Path:
+    """A comparison file of REDQ variants, each named with its settings (a YAML list's inside)."""
+    spec = tmp_path / "budgets.yaml"
+    lines = [f"  {name}: {{label: {name}, algo: redq, settings: [{items}]}}" for name, items in settings.items()]
+    spec.write_text("variants:\n" + "\n".join(lines) + "\n")
+    return spec
+
+
 def test_plan_of_compare_smoke_trains_nothing_and_costs_every_run(tmp_path, capsys):
     out = tmp_path / "batch"
     assert (
@@ -80,12 +88,7 @@ def test_plan_of_reproduce_smoke_lists_the_sweep_and_the_figures(tmp_path, capsy
 def test_variants_that_differ_only_in_their_budget_are_different_runs_and_a_shorter_run_is_not_finished(tmp_path):
     from marl_mec.studies.units import finished
 
-    spec = tmp_path / "budgets.yaml"
-    spec.write_text(
-        "variants:\n"
-        "  short: {label: short, algo: redq, settings: [run.total_steps=200]}\n"
-        "  long: {label: long, algo: redq, settings: [run.total_steps=300]}\n"
-    )
+    spec = _comparison(tmp_path, short="run.total_steps=200", long="run.total_steps=300")
     out = tmp_path / "b"
     jobs, dirs = compare_jobs([str(spec)], "smoke", None, out, None)
     assert dirs[("short", 0)] != dirs[("long", 0)]  # the same settings but the budget: two runs
@@ -100,12 +103,7 @@ def test_a_shorter_run_copied_into_the_longer_variant_is_extended_to_the_same_nu
     (nothing in a run depends on its budget before it ends); ``--only`` trains the short variant alone."""
     import json
 
-    spec = tmp_path / "budgets.yaml"
-    spec.write_text(
-        "variants:\n"
-        "  short: {label: short, algo: redq, settings: [run.total_steps=150]}\n"
-        "  long: {label: long, algo: redq, settings: [run.total_steps=300]}\n"
-    )
+    spec = _comparison(tmp_path, short="run.total_steps=150", long="run.total_steps=300")
     staged, fresh = tmp_path / "staged", tmp_path / "fresh"
     args = ["compare", str(spec), "--profile", "smoke", "--workers", "1", "--population", "1"]
     assert main([*args, "--out", str(staged), "--only", "short"]) == 0
@@ -167,12 +165,7 @@ def test_headline_seeds_add_seeds_at_the_headline_point_only_and_seeds_given_hol
 def test_runs_at_equal_compute_train_alone_and_cost_at_most_their_seconds(tmp_path):
     """A wall-clock budget is a run's own: such runs are never packed into a population (its members would share
     the seconds), and the plan costs them at most their budget, whatever their cap in steps."""
-    spec = tmp_path / "budgets.yaml"
-    spec.write_text(
-        "variants:\n"
-        "  steps: {label: steps, algo: redq, settings: []}\n"
-        "  seconds: {label: seconds, algo: redq, settings: [run.time_budget_s=3, run.total_steps=10000000]}\n"
-    )
+    spec = _comparison(tmp_path, steps="", seconds="run.time_budget_s=3, run.total_steps=10000000")
     out = tmp_path / "batch"
     jobs, dirs = compare_jobs([str(spec)], "smoke", None, out, None)
     result = plan_batch(list(jobs.values()), out, 1, 2)
