@@ -103,7 +103,15 @@ def _bench_files() -> str:
     return "\n".join(bench_markdown(f) for f in bench_files(root))
 
 
-REPORTS = ("converged", "calibration", "reproduce_quick", "compare_formulations_quick", "reproduce_uavs_quick")
+REPORTS = (
+    "converged",
+    "calibration",
+    "hybrid",
+    "benchmarl",
+    "reproduce_quick",
+    "compare_formulations_quick",
+    "reproduce_uavs_quick",
+)
 
 
 def on_files(files: Any, config: Any) -> Any:
