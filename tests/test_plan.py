@@ -101,6 +101,7 @@ def test_variants_that_differ_only_in_their_budget_are_different_runs_and_a_shor
 def test_a_shorter_run_copied_into_the_longer_variant_is_extended_to_the_same_numbers(tmp_path, capsys):
     """The staged calibration: G = 5 at 12k copied to G = 5 at 20k and resumed equals G = 5 at 20k from the start
     (nothing in a run depends on its budget before it ends); ``--only`` trains the short variant alone."""
+    import csv
     import json
 
     spec = _comparison(tmp_path, short="run.total_steps=150", long="run.total_steps=300")
@@ -110,6 +111,10 @@ def test_a_shorter_run_copied_into_the_longer_variant_is_extended_to_the_same_nu
     assert sorted(p.name for p in staged.glob("*_seed*")) == ["short_seed0", "short_seed1"]
     for s in (0, 1):
         shutil.copytree(staged / f"short_seed{s}", staged / f"long_seed{s}")
+    # copied but not yet extended: its summary.json is the short run's, so the tables leave it out
+    assert main([*args, "--out", str(staged), "--no-train"]) == 0
+    rows = {r["method"]: r for r in csv.DictReader((staged / "table.csv").open())}
+    assert (rows["short"]["seeds"], rows["long"]["seeds"], rows["long"]["missing"]) == ("2", "0", "2")
     assert main([*args, "--out", str(staged)]) == 0
     assert main([*args, "--out", str(fresh), "--only", "long"]) == 0
     for s in (0, 1):

@@ -55,11 +55,11 @@ def tail_slope(rows: Sequence[dict[str, float]], total_steps: int, share: float 
     return float(np.polyfit(x, y, 1)[0])
 
 
-def variant_row(name: str, label: str, run_dirs: Sequence[Path]) -> dict[str, Any]:
-    """One variant's columns (see the module's description) from its finished runs."""
+def variant_row(name: str, label: str, run_dirs: Sequence[Path | None]) -> dict[str, Any]:
+    """One variant's columns (see the module's description) from its finished runs (``None``: a seed not finished)."""
     from marl_mec.evaluation.significance import point
 
-    done = [d for d in run_dirs if (d / "summary.json").is_file()]
+    done = [d for d in run_dirs if d is not None and (d / "summary.json").is_file()]
     runs = summaries(done)
     evals = [_eval_rows(d) for d in done]
     final = [s["energy_J_mean"] for s in runs]
@@ -135,7 +135,7 @@ def calibration_report(spec: Any, dirs: dict[tuple[str, int], Path], n_seeds: in
     """``calibration.csv`` and ``calibration.md`` in ``where`` for the comparison ``spec`` (its ``calibrate``
     section); returns the rows and the choice."""
     cal = spec.calibrate
-    rows = [variant_row(m, v.label, [dirs[(m, s)] for s in range(n_seeds)]) for m, v in spec.variants.items()]
+    rows = [variant_row(m, v.label, [dirs.get((m, s)) for s in range(n_seeds)]) for m, v in spec.variants.items()]
     result = judge(rows, cal.against, cal.tolerance)
     write_csv(where / "calibration.csv", rows)
     (where / "calibration.md").write_text(_markdown(rows, result, cal, n_seeds))

@@ -26,7 +26,7 @@ from marl_mec.evaluation.evaluate import random_reference
 from marl_mec.studies import files
 from marl_mec.studies.jobs import Job, run_jobs
 from marl_mec.studies.tables import over_seeds, per_seed, reference_row, steps_to_final, summaries, write_csv
-from marl_mec.studies.units import job_config, relevant
+from marl_mec.studies.units import finished, job_config, relevant
 
 RANDOM_LABEL = "uniform random"
 
@@ -131,19 +131,22 @@ def compare(
             supersede=supersede,
             root=out,
         )
+    # Only runs that trained their variant's whole budget enter the tables: a shorter run copied into a longer
+    # variant to be extended has a summary.json of its own budget until it is.
+    done = {k: d for k, d in dirs.items() if finished(jobs[str(d)])}
     rows = {}
     for name in names:
         where = out if len(names) == 1 else out / files.stem(name)
         where.mkdir(parents=True, exist_ok=True)
         n = n_seeds_of(profile, name, seeds)
-        rows[name] = table(dirs, n, profile, base, name, where)
+        rows[name] = table(done, n, profile, base, name, where)
         if specs[files.stem(name)].calibrate is not None:
             from marl_mec.studies.calibration import calibration_report
 
-            calibration_report(specs[files.stem(name)], dirs, n, where)
+            calibration_report(specs[files.stem(name)], done, n, where)
         floors = [r for r in rows[name] if r["method"] in files.FLOORS]
         for x in specs[files.stem(name)].curves:
-            curves(dirs, n, name, where, floors, x)
+            curves(done, n, name, where, floors, x)
     return {
         "profile": files.stem(profile),
         "rows": {files.stem(k): v for k, v in rows.items()},
@@ -190,7 +193,7 @@ def table(
     labels = {m: v.label for m, v in variants.items()} | {"random": RANDOM_LABEL, "reference": "optimisation reference"}
     rows = [
         {"method": m}
-        | over_seeds(summaries(runs := [dirs[(m, s)] for s in range(n_seeds)]), n_seeds)
+        | over_seeds(summaries(runs := [dirs[(m, s)] for s in range(n_seeds) if (m, s) in dirs]), n_seeds)
         | {"steps_to_2pct_of_final": steps_to_final(runs)}
         for m in variants
     ]
@@ -286,7 +289,7 @@ def curves(
         runs = [
             read_eval_csv(dirs[(m, s)] / "eval.csv")
             for s in range(n_seeds)
-            if (dirs[(m, s)] / "summary.json").is_file()
+            if (m, s) in dirs and (dirs[(m, s)] / "summary.json").is_file()
         ]
         if not runs:
             continue
