@@ -25,7 +25,16 @@ from marl_mec.config import Config, ConfigError, load_config
 from marl_mec.evaluation.evaluate import random_reference
 from marl_mec.studies import files
 from marl_mec.studies.jobs import Job, run_jobs
-from marl_mec.studies.tables import over_seeds, per_seed, reference_row, steps_to_final, summaries, write_csv
+from marl_mec.studies.tables import (
+    finished_evaluations,
+    over_seeds,
+    per_evaluation,
+    per_seed,
+    reference_row,
+    steps_to_final,
+    summaries,
+    write_csv,
+)
 from marl_mec.studies.units import finished, job_config, relevant
 
 RANDOM_LABEL = "uniform random"
@@ -280,26 +289,19 @@ def curves(
 
     from marl_mec.evaluation.significance import bootstrap_ci
     from marl_mec.studies.plots import finish_figure
-    from marl_mec.training.recorder import read_eval_csv
 
     spec = files.comparison(comparison)
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     spans: list[float] = []
     for i, (m, label) in enumerate((m, v.label) for m, v in spec.variants.items()):
-        runs = [
-            read_eval_csv(dirs[(m, s)] / "eval.csv")
-            for s in range(n_seeds)
-            if (m, s) in dirs and (dirs[(m, s)] / "summary.json").is_file()
-        ]
+        runs = finished_evaluations([dirs[(m, s)] for s in range(n_seeds) if (m, s) in dirs])
         if not runs:
             continue
-        # a run out of time ends before its budget in steps: each evaluation over the seeds that reached it
-        longest = max(runs, key=len)
-        per_step = [[run[j]["energy_J_mean"] for run in runs if j < len(run)] for j in range(len(longest))]
+        per_step = per_evaluation(runs)
         if x == "steps":
-            xs = [r["step"] for r in longest]
+            xs = [r["step"] for r in max(runs, key=len)]
         else:
-            xs = [float(np.mean([run[j]["wall_s"] for run in runs if j < len(run)])) for j in range(len(longest))]
+            xs = [float(np.mean(v)) for v in per_evaluation(runs, "wall_s")]
         spans.append(max(xs))
         mean = np.array([np.mean(v) for v in per_step])
         band = np.array([bootstrap_ci(v) for v in per_step])

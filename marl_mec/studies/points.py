@@ -12,7 +12,7 @@ from marl_mec.evaluation import significance
 from marl_mec.studies import files
 from marl_mec.studies.files import Figure, ReproduceProfile
 from marl_mec.studies.jobs import Job
-from marl_mec.studies.tables import over_seeds, summaries
+from marl_mec.studies.tables import finished_evaluations, over_seeds, per_evaluation, summaries
 
 DEFAULT_JITTER = 2.0
 
@@ -94,18 +94,10 @@ class Batch:
 
     def curves(self, point: Point) -> list[dict[str, Any]]:
         """Evaluation energy against environment steps, mean and 95% bootstrap interval over the seeds."""
-        from marl_mec.training.recorder import read_eval_csv
-
-        runs = [
-            read_eval_csv(self.run_dir(point, s) / "eval.csv")
-            for s in range(self.n_seeds(point))
-            if (self.run_dir(point, s) / "summary.json").is_file()
-        ]
-        if not runs:
-            return []
+        runs = finished_evaluations([self.run_dir(point, s) for s in range(self.n_seeds(point))])
         rows = []
-        for j, first in enumerate(runs[0]):
-            st = significance.point([run[j]["energy_J_mean"] for run in runs if j < len(run)])
+        for values, first in zip(per_evaluation(runs), max(runs, key=len, default=[]), strict=True):
+            st = significance.point(values)
             rows.append(
                 {
                     "method": point.method,

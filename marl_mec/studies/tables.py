@@ -21,17 +21,31 @@ def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
     ]
 
 
+def finished_evaluations(run_dirs: Sequence[str | Path]) -> list[list[dict[str, Any]]]:
+    """The ``eval.csv`` rows of each run that finished (``summary.json`` written)."""
+    from marl_mec.training.recorder import read_eval_csv
+
+    return [read_eval_csv(Path(d) / "eval.csv") for d in run_dirs if (Path(d) / "summary.json").is_file()]
+
+
+def per_evaluation(
+    runs: Sequence[Sequence[dict[str, Any]]], key: str = "energy_J_mean", every_run: bool = False
+) -> list[list[float]]:
+    """Each evaluation's ``key`` over the runs (a run out of time ends before its budget): over the runs that reached
+    it, for the longest run's evaluations, or, with ``every_run``, only for the evaluations every run reached."""
+    n = min((len(r) for r in runs), default=0) if every_run else max((len(r) for r in runs), default=0)
+    return [[float(run[j][key]) for run in runs if j < len(run)] for j in range(n)]
+
+
 def steps_to_final(run_dirs: Sequence[str | Path], tolerance: float = 0.02) -> float:
     """How soon a learner gets where it ends: the first evaluation step from which the evaluation energy, mean over
     the finished runs, stays within ``tolerance`` of its final value (over the evaluations every run reached; NaN
     with none)."""
-    from marl_mec.training.recorder import read_eval_csv
-
-    runs = [read_eval_csv(Path(d) / "eval.csv") for d in run_dirs if (Path(d) / "summary.json").is_file()]
-    n = min((len(r) for r in runs), default=0)
-    if n == 0:
+    runs = finished_evaluations(run_dirs)
+    values = per_evaluation(runs, every_run=True)
+    if not values:
         return math.nan
-    mean = np.array([np.mean([r[j]["energy_J_mean"] for r in runs]) for j in range(n)])
+    mean = np.array([np.mean(v) for v in values])
     outside = np.flatnonzero(np.abs(mean - mean[-1]) > tolerance * abs(mean[-1]))
     first = int(outside[-1] + 1) if outside.size else 0
     return float(runs[0][first]["step"])
