@@ -70,8 +70,10 @@ def test_a_recipe_that_misses_deadlines_or_whose_bound_is_too_high_does_not_qual
     assert rows[1]["qualifies"] is False and rows[1]["deadlines_ok"] is False
     assert rows[2]["qualifies"] is False and rows[2]["within_by_mean"] is False
     assert rows[3]["qualifies"] is False and rows[3]["within_by_mean"] is True and rows[3]["final_diff_hi"] > 0.2
-    # none qualified: the cheapest within 2% by its means (and keeping deadlines), said so
-    assert out == {"choice": "wide", "qualified": False, "complete": True}
+    # none qualified: the cheapest within 2% by its means, whatever its deadlines (the report says them)
+    assert out == {"choice": "misses", "qualified": False, "complete": True}
+    rows.pop(1)
+    assert judge(rows, "ref", 0.02) == {"choice": "wide", "qualified": False, "complete": True}
 
 
 def test_the_last_three_evaluations_are_judged_too():

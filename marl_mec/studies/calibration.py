@@ -15,7 +15,8 @@ Per variant, over its training seeds (95% percentile-bootstrap intervals, ``marl
 The rule: a recipe qualifies when the upper bounds of both differences (final and last three) are at most
 ``tolerance`` x the reference's mean, and its deadline-violation rate is not above the upper bound of the
 reference's interval; the chosen recipe is the cheapest that qualifies (by critic updates). If none does, the
-cheapest whose two means are within the tolerance, and the report says that no recipe qualified.
+cheapest whose two means are within the tolerance (whatever its deadlines: the report says that no recipe qualified,
+and that recipe's deadline-violation rate beside the reference's interval).
 """
 
 from __future__ import annotations
@@ -122,7 +123,7 @@ def judge(rows: Sequence[dict[str, Any]], against: str, tolerance: float) -> dic
         r["qualifies"] = bool(bounds and r["deadlines_ok"])
     candidates = sorted((r for r in rows if r is not ref and r["seeds"] > 0), key=lambda r: r["critic_updates"])
     qualified = [r for r in candidates if r["qualifies"]]
-    by_mean = [r for r in candidates if r["within_by_mean"] and r["deadlines_ok"]]
+    by_mean = [r for r in candidates if r["within_by_mean"]]
     complete = all(r["missing"] == 0 for r in rows)
     if qualified:
         return {"choice": qualified[0]["variant"], "qualified": True, "complete": complete}
@@ -202,9 +203,12 @@ def _markdown(rows: Sequence[dict[str, Any]], result: dict[str, Any], cal: Any, 
             "above the reference's interval."
         )
     else:
+        r = next(r for r in rows if r["variant"] == result["choice"])
+        keeps = "within" if r["deadlines_ok"] else "**above**"
         lines.append(
-            f"**Choice{state}: {label[result['choice']]}. No recipe qualified** by the upper bounds of its "
-            f"differences; this is the cheapest whose means are within +{100 * cal.tolerance:g}% of the "
-            "reference's (and whose deadline-violation rate is not above the reference's interval)."
+            f"**Choice{state}: {label[result['choice']]}. No recipe qualified**: this is the cheapest whose means "
+            f"are within +{100 * cal.tolerance:g}% of the reference's, not by the upper bounds of its differences. "
+            f"Its deadline-violation rate, {100 * r['deadline_mean']:.2f}%, is {keeps} the reference's interval "
+            f"[{100 * ref['deadline_ci_lo']:.2f}, {100 * ref['deadline_ci_hi']:.2f}]%."
         )
     return "\n".join(lines) + "\n"
