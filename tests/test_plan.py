@@ -3,6 +3,8 @@ batch packs it and costed from a measurement on this machine, with nothing train
 
 from __future__ import annotations
 
+import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -179,3 +181,34 @@ def test_runs_at_equal_compute_train_alone_and_cost_at_most_their_seconds(tmp_pa
     assert unit["seconds_seed0"] == unit["seconds_seed1"] == "solo"
     cost = {Path(r.job.run_dir).name: r.cost_s for r in result["jobs"]}
     assert 0 < cost["seconds_seed0"] <= 3.0 and cost["seconds_seed1"] <= 3.0
+
+
+def test_only_trains_the_methods_named_and_sweeps_only_their_learners(tmp_path, capsys):
+    from marl_mec.studies.paper import paper_plan_jobs
+
+    out = tmp_path / "rep"
+    batches = dict(paper_plan_jobs("users", "smoke", None, out, only=["ppo", "reference"]))
+    trained = {Path(j.run_dir).name.split("_K")[0] for j in batches["figures"]}
+    assert trained == {"ppo", "reference"}
+    assert {Path(j.run_dir).name.split("_")[0] for j in batches["sweep"]} == {"ppo"}  # A2C is not swept
+    assert dict(paper_plan_jobs("users", "smoke", None, out, only=["redq"]))["sweep"] == []
+    everything = dict(paper_plan_jobs("users", "smoke", None, out))["figures"]
+    assert len(everything) > len(batches["figures"]) and set(batches["figures"]) <= set(everything)
+    assert main(["reproduce", "users", "--profile", "smoke", "--out", str(out), "--only", "ppo", "sac"]) == 2
+    err = capsys.readouterr().err
+    assert "--only: 'sac' is not a method of users" in err and "random_move" in err
+    assert not out.exists()
+
+
+def test_a_stage_keeps_the_settings_an_earlier_stage_swept(tmp_path, capsys):
+    out = tmp_path / "rep"
+    common = ["reproduce", "users", "--profile", "smoke", "--out", str(out), "--workers", "2"]
+    assert main([*common, "--only", "reference", "ppo"]) == 0
+    tuned = json.loads((out / "tuned.json").read_text())
+    assert set(tuned) == {"ppo"}
+    assert (out / "runs" / "reference_K4_eps2_Ddefault_seed0" / "summary.json").is_file()
+    assert not list((out / "runs").glob("redq_*"))
+    rows = list(csv.DictReader((out / "users.csv").open()))
+    assert {r["method"] for r in rows if float(r["seeds"] or 0) > 0} == {"ppo", "reference"}
+    assert main([*common, "--only", "reference"]) == 0  # nothing swept: PPO's chosen settings stay
+    assert json.loads((out / "tuned.json").read_text()) == tuned

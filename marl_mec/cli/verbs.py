@@ -381,6 +381,14 @@ def add_verbs(verbs: Any) -> None:
         help="local: a process pool, one torch thread a run; ray: Ray Tune trials (pip install 'marl-mec[sweep]')",
     )
     rp.add_argument("--ray-address", default=None, help="backend ray: a cluster's address (default: a local Ray)")
+    rp.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        metavar="METHOD",
+        help="train the points of these methods alone (configs/studies/methods.yaml; a campaign in stages, e.g. "
+        "ppo a2c reference first); the figures and headline.md hold every point, unfinished ones marked missing",
+    )
     add_batch_args(rp)
     rp.set_defaults(func=_cmd_reproduce)
 
@@ -461,7 +469,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     files.section(files.profile(args.profile), "uavs" if args.what == "uavs" else "reproduce", args.profile)
     if args.what not in ("uavs", "all"):
         files.figure(args.what)  # checked before anything is written
+    if args.what == "uavs" and args.only:
+        raise ConfigError("--only: not with uavs (its methods are the profile's uavs.methods)")
     out = Path(args.out or f"runs/reproduce_{files.stem(args.profile)}")
+    if args.only:
+        from marl_mec.studies.paper import paper_batch
+
+        paper_batch(args.what, args.profile, args.seeds, out, args.only)  # the names checked before anything is written
     if args.plan:
         if args.what == "uavs":
             from marl_mec.studies.uavs import uav_jobs
@@ -470,7 +484,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         else:
             from marl_mec.studies.paper import paper_plan_jobs
 
-            batches = paper_plan_jobs(args.what, args.profile, args.seeds, out)
+            batches = paper_plan_jobs(args.what, args.profile, args.seeds, out, args.only)
         return _print_plan(
             [(f"reproduce {args.what} ({files.stem(args.profile)}): {name}", jobs) for name, jobs in batches], out, args
         )
@@ -498,7 +512,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         return _report_failed(result["failed"])
     from marl_mec.studies.paper import reproduce_paper
 
-    result = reproduce_paper(args.what, args.profile, **batch)
+    result = reproduce_paper(args.what, args.profile, only=args.only, **batch)
     print(result["headline"])
     print(f"figures (PNG, PDF), their CSVs, sweep.csv and headline.md in {out}", file=sys.stderr)
     return _report_failed(result["failed"])

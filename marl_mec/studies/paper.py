@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from marl_mec.config import ConfigError
 from marl_mec.studies import files
 from marl_mec.studies.figures import PLOTS
 from marl_mec.studies.headline import headline
@@ -98,31 +99,45 @@ def sweep(
 
 # ------------------------------------------------------------------------------------------------ entry
 def paper_batch(
-    figure: str | Path, profile: str | Path, seeds: int | None, out: Path
+    figure: str | Path, profile: str | Path, seeds: int | None, out: Path, only: Sequence[str] | None = None
 ) -> tuple[Batch, dict[str, files.Figure], list[Point], list[str]]:
-    """The reproduction's batch, its figures (``all``: every named figure, in their ``order``), their points and
-    the learners its sweep tunes; validates the profile and every figure before any work."""
+    """The reproduction's batch, its figures (``all``: every named figure, in their ``order``), the points it trains
+    (every figure's and their references, or, with ``only``, the points of those methods) and the learners its
+    sweep tunes (those among the points trained); validates the profile, every figure and ``only`` before any work."""
     batch = Batch(profile, seeds, out, {})
     names = files.all_figures() if str(figure) == "all" else [figure]
     figures = {files.stem(f): files.figure(f) for f in names}
-    points = [pt for spec in figures.values() for pt in figure_points(spec, batch.p)]
+    points = with_references([pt for spec in figures.values() for pt in figure_points(spec, batch.p)])
+    if only:
+        methods = sorted({pt.method for pt in points})
+        unknown = [m for m in only if m not in methods]
+        if unknown:
+            raise ConfigError(f"--only: {unknown[0]!r} is not a method of {figure} (methods: {', '.join(methods)})")
+        points = [pt for pt in points if pt.method in only]
     algos = {files.methods()[pt.method].algo for pt in points}
     return batch, figures, points, [a for a in batch.p.sweep_grid if a in algos]
 
 
+def _tuned(out: Path, swept: Sequence[str]) -> dict[str, list[str]]:
+    """The settings an earlier sweep chose (``out/tuned.json``), of the learners not swept this time."""
+    file = out / "tuned.json"
+    earlier = json.loads(file.read_text()) if file.is_file() else {}
+    return {algo: settings for algo, settings in earlier.items() if algo not in swept}
+
+
 def paper_plan_jobs(
-    figure: str | Path, profile: str | Path, seeds: int | None, out: Path
+    figure: str | Path, profile: str | Path, seeds: int | None, out: Path, only: Sequence[str] | None = None
 ) -> list[tuple[str, list[Job]]]:
     """The reproduction's jobs as its batches run them: the sweep's, then the figures' (their PPO and A2C
     settings from ``out/tuned.json`` where the sweep has run, else the grid's first point: the same cost)."""
-    batch, _, points, swept = paper_batch(figure, profile, seeds, out)
+    batch, _, points, swept = paper_batch(figure, profile, seeds, out, only)
     _, trials, sweep_jobs = sweep_trials(profile, out, swept) if swept else (batch, [], [])
     tuned_file = out / "tuned.json"
     if tuned_file.is_file():
         batch.tuned = json.loads(tuned_file.read_text())
     else:
         batch.tuned = {algo: settings for algo, _, settings, _ in reversed(trials)}
-    return [("sweep", sweep_jobs), ("figures", batch.jobs(with_references(points)))]
+    return [("sweep", sweep_jobs), ("figures", batch.jobs(points))]
 
 
 def reproduce_paper(
@@ -135,15 +150,18 @@ def reproduce_paper(
     ray_address: str | None = None,
     population: int | None = None,
     supersede: bool = False,
+    only: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Sweep the swept baselines, train (or reuse) every run of ``figure`` (a name, a path to a figure file, or
-    ``all``: every named figure, in their ``order``), then write the figures, their CSVs and ``headline.md`` into ``out``."""
-    batch, figures, points, swept = paper_batch(figure, profile, seeds, Path(out))
+    ``all``: every named figure, in their ``order``), then write the figures, their CSVs and ``headline.md`` into ``out``.
+    ``only``: train the points of those methods alone (a campaign in stages: the cheap learners first); the figures
+    and the headline hold every point, those not finished marked missing."""
+    batch, figures, points, swept = paper_batch(figure, profile, seeds, Path(out), only)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tuned = sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {}
+    tuned = _tuned(out, swept) | (sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {})
     batch.tuned = tuned
-    jobs = batch.jobs(with_references(points))
+    jobs = batch.jobs(points)
     failed = run_jobs(
         jobs,
         workers,
