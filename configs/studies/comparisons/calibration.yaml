@@ -3,7 +3,11 @@
 # in bfloat16, so that variant pins the precision they were made with and is reused, not trained again). The
 # candidates run at the learner's default precision (auto). G = 10 at 20,000 steps was added on 2026-12-21, once
 # G = 5 at 20,000 steps had missed both the 2% and the deadlines (its first 12,000 steps are G = 10 at 12k's, so
-# those runs, checkpoints and all, are extended). Its report: reports/calibration/.
+# those runs, checkpoints and all, are extended). G = 10 at 24,000 steps was added on 2026-12-21, once G = 10 at
+# 20,000 steps had ended +2.1% above G = 20 (its mean, against the 2% limit) and still falling: 63% of G = 20's
+# critic updates (its first 20,000 steps are G = 10 at 20k's, extended where their checkpoints are at hand). A recipe
+# of more steps sets the figures' budget in steps for every learner (PPO and A2C too: equal steps).
+# Its report: reports/calibration/.
 description: "REDQ recipes cheaper than G = 20 x 20,000 steps against the converged runs"
 title: cheaper REDQ recipes against the converged one
 variants:
@@ -27,6 +31,10 @@ variants:
     label: REDQ, G = 10, 20k steps
     algo: redq
     settings: [redq.utd_ratio=10]
+  g10_24k:
+    label: REDQ, G = 10, 24k steps
+    algo: redq
+    settings: [redq.utd_ratio=10, run.total_steps=24000]
   g20_20k:
     label: REDQ, G = 20, 20k steps (converged)
     algo: redq
@@ -37,4 +45,5 @@ claims:
 - {better: g20_20k, worse: g5_20k, paper: ''}
 - {better: g20_20k, worse: g10_12k, paper: ''}
 - {better: g20_20k, worse: g10_20k, paper: ''}
+- {better: g20_20k, worse: g10_24k, paper: ''}
 calibrate: {against: g20_20k, tolerance: 0.02}
