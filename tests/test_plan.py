@@ -210,5 +210,11 @@ def test_a_stage_keeps_the_settings_an_earlier_stage_swept(tmp_path, capsys):
     assert not list((out / "runs").glob("redq_*"))
     rows = list(csv.DictReader((out / "users.csv").open()))
     assert {r["method"] for r in rows if float(r["seeds"] or 0) > 0} == {"ppo", "reference"}
+    # claims over every K are not judged while points are missing (not a "no")
+    claims = {
+        r.split(" | ")[0].lstrip("| "): r for r in (out / "headline.md").read_text().splitlines() if "every K" in r
+    }
+    for text in ("REDQ < PPO < A2C at every K", "random move is the worst at every K"):
+        assert claims[text].endswith("| n/a |") and "points not finished, e.g. redq at K = " in claims[text]
     assert main([*common, "--only", "reference"]) == 0  # nothing swept: PPO's chosen settings stay
     assert json.loads((out / "tuned.json").read_text()) == tuned

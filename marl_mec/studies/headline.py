@@ -80,15 +80,21 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
             where = f"K = {k}" + ("" if k == paper_k else f" (paper: K = {paper_k})")
             for other, name, ref_pct in ((ppo, "PPO", paper_pct[0]), (a2c, "A2C", paper_pct[1])):
                 ordered(f"REDQ uses less energy than {name}, {where}", f"{ref_pct}% less", redq, other)
-        order, worst, gaps = [], [], []
+        order, worst, gaps, missing = [], [], [], []
         for k in p.users:
             r = {m: row(Point(m, k)) for m in ("redq", "ppo", "a2c", "random_move", "no_compression")}
+            missing += [f"{m} at K = {k}" for m, x in r.items() if x["energy_J_mean"] != x["energy_J_mean"]]
             order.append(r["redq"]["energy_J_mean"] < r["ppo"]["energy_J_mean"] < r["a2c"]["energy_J_mean"])
             worst.append(max(r, key=lambda m: r[m]["energy_J_mean"]) == "random_move")
             gaps.append(r["no_compression"]["energy_J_mean"] - r["redq"]["energy_J_mean"])
         ks = list(p.users)
-        claim("REDQ < PPO < A2C at every K", "holds", f"holds at {sum(order)} of {len(ks)} K", all(order))
-        claim("random move is the worst at every K", "holds", f"worst at {sum(worst)} of {len(ks)} K", all(worst))
+        # an ordering over every K is judged only once every point of it is in (a missing point is not a "no")
+        gone = f" ({len(missing)} points not finished, e.g. {missing[0]})" if missing else ""
+        judged = (lambda held: None) if missing else all  # noqa: E731
+        claim("REDQ < PPO < A2C at every K", "holds", f"holds at {sum(order)} of {len(ks)} K{gone}", judged(order))
+        claim(
+            "random move is the worst at every K", "holds", f"worst at {sum(worst)} of {len(ks)} K{gone}", judged(worst)
+        )
         slope = _slope(ks, gaps)
         claim(
             "compression saves more as K grows",
