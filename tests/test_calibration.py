@@ -80,3 +80,31 @@ def test_the_last_three_evaluations_are_judged_too():
     late_miss = [x + 0.5 for x in REF]  # final fine, but the runs' last three evaluations are 5% worse
     rows = [row("ref", REF, REF, [0.003] * 5, 300_000), row("unstable", REF, late_miss, [0.003] * 5, 30_000)]
     assert judge(rows, "ref", 0.02)["choice"] is None and rows[1]["qualifies"] is False
+
+
+def test_the_figures_profile_runs_the_recipe_the_committed_calibration_chose():
+    """The ``figures`` profile's REDQ recipe (G and budget; the precision the candidates ran at), for the figures and
+    for ``reproduce uavs``, is the one the committed calibration's own runs choose by the rule above (none chosen:
+    the recipe calibrated against): edit one without the other and this fails."""
+    from pathlib import Path
+
+    from marl_mec.studies import files
+    from marl_mec.studies.calibration import variant_row
+    from marl_mec.training.recorder import read_run_config
+
+    reports = Path(__file__).resolve().parents[1] / "reports" / "calibration"
+    spec = files.comparison("calibration")
+    seeds = files.profile("converged").compare.seeds
+    dirs = {m: [reports / f"{m}_seed{s}" for s in range(seeds)] for m in spec.variants}
+    rows = [variant_row(m, v.label, dirs[m]) for m, v in spec.variants.items()]
+    result = judge(rows, spec.calibrate.against, spec.calibrate.tolerance)
+    assert result["complete"]
+    chosen = read_run_config(dirs[result["choice"] or spec.calibrate.against][0])
+    candidate = read_run_config(dirs[next(m for m in spec.variants if m != spec.calibrate.against)][0])
+    prof = files.profile("figures")
+    figures = dict(s.split("=", 1) for s in [*prof.reproduce.common, *prof.reproduce.learners["redq"]])
+    uavs = dict(s.split("=", 1) for s in prof.uavs.learner)
+    assert int(figures["run.total_steps"]) == chosen.run.total_steps
+    assert int(figures["redq.utd_ratio"]) == chosen.run.redq.utd_ratio == int(uavs["utd_ratio"])
+    assert figures["redq.precision"] == candidate.run.redq.precision == uavs["precision"]
+    assert dict(s.split("=", 1) for s in prof.uavs.common)["run.total_steps"] == figures["run.total_steps"]

@@ -204,11 +204,13 @@ def _markdown(rows: Sequence[dict[str, Any]], result: dict[str, Any], cal: Any, 
         )
     else:
         r = next(r for r in rows if r["variant"] == result["choice"])
+        bounds = all(r[f"{k}_diff_hi"] <= limit[k] for k in ("final", "last3"))
         keeps = "within" if r["deadlines_ok"] else "**above**"
         lines.append(
             f"**Choice{state}: {label[result['choice']]}. No recipe qualified**: this is the cheapest whose means "
-            f"are within +{100 * cal.tolerance:g}% of the reference's, not by the upper bounds of its differences. "
-            f"Its deadline-violation rate, {100 * r['deadline_mean']:.2f}%, is {keeps} the reference's interval "
+            f"are within +{100 * cal.tolerance:g}% of the reference's. The upper bounds of its differences are "
+            f"{'within' if bounds else '**over**'} the limit; its deadline-violation rate, "
+            f"{100 * r['deadline_mean']:.2f}%, is {keeps} the reference's interval "
             f"[{100 * ref['deadline_ci_lo']:.2f}, {100 * ref['deadline_ci_hi']:.2f}]%."
         )
     return "\n".join(lines) + "\n"
