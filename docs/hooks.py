@@ -106,6 +106,7 @@ def _bench_files() -> str:
 REPORTS = (
     "converged",
     "calibration",
+    "figures",
     "hybrid",
     "benchmarl",
     "reproduce_quick",
