@@ -119,7 +119,7 @@ def paper_batch(
 
 
 def _tuned(out: Path, swept: Sequence[str]) -> dict[str, list[str]]:
-    """The settings an earlier sweep chose (``out/tuned.json``), of the learners not swept this time."""
+    """The settings an earlier sweep chose (``out/tuned.json``), of the learners not in ``swept``."""
     file = out / "tuned.json"
     earlier = json.loads(file.read_text()) if file.is_file() else {}
     return {algo: settings for algo, settings in earlier.items() if algo not in swept}
@@ -132,11 +132,7 @@ def paper_plan_jobs(
     settings from ``out/tuned.json`` where the sweep has run, else the grid's first point: the same cost)."""
     batch, _, points, swept = paper_batch(figure, profile, seeds, out, only)
     _, trials, sweep_jobs = sweep_trials(profile, out, swept) if swept else (batch, [], [])
-    tuned_file = out / "tuned.json"
-    if tuned_file.is_file():
-        batch.tuned = json.loads(tuned_file.read_text())
-    else:
-        batch.tuned = {algo: settings for algo, _, settings, _ in reversed(trials)}
+    batch.tuned = {algo: settings for algo, _, settings, _ in reversed(trials)} | _tuned(out, ())
     return [("sweep", sweep_jobs), ("figures", batch.jobs(points))]
 
 
