@@ -117,7 +117,7 @@ def judge(rows: Sequence[dict[str, Any]], against: str, tolerance: float) -> dic
         if r is ref or r["seeds"] == 0:
             r["qualifies"] = None
             continue
-        bounds = all(r[f"{k}_diff_hi"] <= tolerance * ref[f"{k}_mean"] for k in ("final", "last3"))
+        r["bounds_ok"] = bounds = all(r[f"{k}_diff_hi"] <= tolerance * ref[f"{k}_mean"] for k in ("final", "last3"))
         r["within_by_mean"] = all(r[f"{k}_diff"] <= tolerance * ref[f"{k}_mean"] for k in ("final", "last3"))
         r["deadlines_ok"] = bool(r["deadline_mean"] <= ref["deadline_ci_hi"])
         r["qualifies"] = bool(bounds and r["deadlines_ok"])
@@ -204,12 +204,11 @@ def _markdown(rows: Sequence[dict[str, Any]], result: dict[str, Any], cal: Any, 
         )
     else:
         r = next(r for r in rows if r["variant"] == result["choice"])
-        bounds = all(r[f"{k}_diff_hi"] <= limit[k] for k in ("final", "last3"))
         keeps = "within" if r["deadlines_ok"] else "**above**"
         lines.append(
             f"**Choice{state}: {label[result['choice']]}. No recipe qualified**: this is the cheapest whose means "
             f"are within +{100 * cal.tolerance:g}% of the reference's. The upper bounds of its differences are "
-            f"{'within' if bounds else '**over**'} the limit; its deadline-violation rate, "
+            f"{'within' if r['bounds_ok'] else '**over**'} the limit; its deadline-violation rate, "
             f"{100 * r['deadline_mean']:.2f}%, is {keeps} the reference's interval "
             f"[{100 * ref['deadline_ci_lo']:.2f}, {100 * ref['deadline_ci_hi']:.2f}]%."
         )
