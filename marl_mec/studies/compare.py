@@ -288,7 +288,7 @@ def curves(
     import matplotlib.pyplot as plt
 
     from marl_mec.evaluation.significance import bootstrap_ci
-    from marl_mec.studies.plots import finish_figure
+    from marl_mec.studies.plots import finish_figure, series_style
 
     spec = files.comparison(comparison)
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
@@ -305,8 +305,9 @@ def curves(
         spans.append(max(xs))
         mean = np.array([np.mean(v) for v in per_step])
         band = np.array([bootstrap_ci(v) for v in per_step])
-        ax.plot(xs, mean, "o-", ms=3, color=f"C{i}", label=f"{label} ({len(runs)} seeds)")
-        ax.fill_between(xs, band[:, 0], band[:, 1], color=f"C{i}", alpha=0.2)
+        style = series_style(i)
+        ax.plot(xs, mean, marker="o", ms=3, **style, label=f"{label} ({len(runs)} seeds)")
+        ax.fill_between(xs, band[:, 0], band[:, 1], color=style["color"], alpha=0.2)
     for r, style in zip(floors, (":", "--"), strict=False):
         name = RANDOM_LABEL if r["method"] == "random" else "optimisation reference"
         ax.axhline(r["energy_J_mean"], ls=style, color="k", lw=1, label=name)

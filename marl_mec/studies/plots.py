@@ -65,16 +65,32 @@ def _algo(run_dir: Path) -> str:
     return str(run.get("algo", "policy"))
 
 
+def series_style(i: int) -> dict[str, str]:
+    """The colour and line style of a figure's ``i``-th series: matplotlib's ten cycle colours, then the same ten
+    dashed, then dotted, so that no two of up to 30 series look alike (a comparison holds up to a dozen variants)."""
+    return {"color": f"C{i % 10}", "linestyle": ("-", "--", ":")[(i // 10) % 3]}
+
+
+#: above this many legend entries the legend moves beside the axes, where it hides no curve
+LEGEND_INSIDE_MAX = 8
+
+
 def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8, xlabel: str = "environment steps") -> list[Path]:
-    """Grid, legend, tight layout; saved as ``stem.png`` and ``stem.pdf``, then closed."""
+    """Grid, legend (beside the axes when it has more than ``LEGEND_INSIDE_MAX`` entries), tight layout; saved as
+    ``stem.png`` and ``stem.pdf``, then closed."""
     import matplotlib.pyplot as plt
 
     ax.set_xlabel(xlabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=legend_size)
+    outside = len(ax.get_legend_handles_labels()[1]) > LEGEND_INSIDE_MAX
+    if outside:
+        fig.set_figwidth(fig.get_figwidth() + 3.2)  # room for the legend; the axes keep their width
+        ax.legend(fontsize=legend_size, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    else:
+        ax.legend(fontsize=legend_size)
     fig.tight_layout()
     out = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
     for p in out:
-        fig.savefig(p)
+        fig.savefig(p, **({"bbox_inches": "tight"} if outside else {}))
     plt.close(fig)
     return out

@@ -1,0 +1,42 @@
+"""Figures stay readable when a comparison holds many variants: distinct series styles and a legend that hides no
+curve."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.image import imread  # noqa: E402
+
+from marl_mec.studies.plots import LEGEND_INSIDE_MAX, finish_figure, series_style  # noqa: E402
+
+
+def test_no_two_of_thirty_series_share_a_colour_and_line_style():
+    styles = {tuple(sorted(series_style(i).items())) for i in range(30)}
+    assert len(styles) == 30
+    assert series_style(0) == {"color": "C0", "linestyle": "-"}  # the first ten are matplotlib's own cycle
+
+
+def _figure(n_series: int, stem):
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=50)
+    for i in range(n_series):
+        ax.plot([0, 1], [i, i + 1], **series_style(i), label=f"variant {i}")
+    legend_box, axes_box = {}, {}
+
+    def keep(event):  # the legend's and the axes' boxes as drawn, in display pixels
+        legend_box["x0"] = ax.get_legend().get_window_extent().x0
+        axes_box["x1"] = ax.get_window_extent().x1
+
+    fig.canvas.mpl_connect("draw_event", keep)
+    paths = finish_figure(fig, ax, stem)
+    return paths, legend_box["x0"], axes_box["x1"]
+
+
+def test_a_long_legend_moves_beside_the_axes_and_a_short_one_stays_inside(tmp_path):
+    (png_long, _), legend_x0, axes_x1 = _figure(LEGEND_INSIDE_MAX + 3, tmp_path / "long")
+    assert legend_x0 > axes_x1  # beside the axes: it covers no curve
+    (png_short, _), legend_x0, axes_x1 = _figure(3, tmp_path / "short")
+    assert legend_x0 < axes_x1
+    assert imread(png_long).shape[1] > imread(png_short).shape[1]  # the figure widened for it, the axes did not shrink
