@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 
 from marl_mec.cli.main import main
+from marl_mec.config import configs_dir
 from marl_mec.studies.compare import compare_jobs
 from marl_mec.studies.plan import plan_batch
 from marl_mec.studies.units import job_config, plan
@@ -218,3 +219,19 @@ def test_a_stage_keeps_the_settings_an_earlier_stage_swept(tmp_path, capsys):
         assert claims[text].endswith("| n/a |") and "points not finished, e.g. redq at K = " in claims[text]
     assert main([*common, "--only", "reference"]) == 0  # nothing swept: PPO's chosen settings stay
     assert json.loads((out / "tuned.json").read_text()) == tuned
+
+
+def test_a_figure_whose_scheme_has_no_optimiser_is_refused_naming_the_entry_to_add(tmp_path, monkeypatch, capsys):
+    studies = tmp_path / "studies"
+    shutil.copytree(configs_dir("studies"), studies)
+    methods = studies / "methods.yaml"
+    methods.write_text(
+        "".join(ln for ln in methods.read_text().splitlines(True) if not ln.startswith("reference_untr"))
+    )
+    monkeypatch.setenv("MARL_MEC_STUDIES", str(studies))
+    out = tmp_path / "out"
+    assert main(["reproduce", "jitter", "--profile", "smoke", "--out", str(out), "--plan"]) == 2
+    err = capsys.readouterr().err
+    assert "no optimisation reference for scheme 'untreated'" in err and "reference_untreated:" in err
+    assert not out.exists()
+    assert main(["reproduce", "task-size", "--profile", "smoke", "--out", str(out), "--plan"]) == 0  # others still run

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from marl_mec.cli import main
+from marl_mec.config import yaml_load
 from marl_mec.studies.jobs import Job, finished, run_jobs
 
 FILES = ["convergence", "users", "energy_vs_jitter", "outage_vs_jitter", "task_size", "trajectory"]
@@ -47,6 +48,24 @@ def test_reproduce_all_smoke_writes_every_figure_and_resumes(tmp_path, capsys):
         lo, mean, hi = float(r["energy_J_ci_lo"]), float(r["energy_J_mean"]), float(r["energy_J_ci_hi"])
         assert lo <= mean <= hi and len(r["energy_J_per_seed"].split()) == int(r["seeds"])
     assert "P(A<B)" in head and "bootstrap" in head
+    # The optimiser runs under every scheme at every point (one run), and each row is divided by its own scheme's.
+    for scheme in ("random_move", "no_compression", "untreated", "conventional"):
+        refs = sorted((out / "runs").glob(f"reference_{scheme}_K*_seed0"))
+        assert refs, scheme
+        for d in refs:
+            cfg = yaml_load((d / "config.yaml").read_text())
+            assert cfg["scenario"]["scheme"] == scheme and cfg["run"]["algo"] == "reference"
+    for r in users:
+        scheme = {"random_move": "random_move", "no_compression": "no_compression"}.get(r["method"])
+        if scheme is None:  # the paper's problem: its own reference is the robust one
+            assert r["scheme_reference_energy_J"] == r["reference_energy_J"]
+            continue
+        run = out / "runs" / f"reference_{scheme}_K{r['users']}_eps2_Ddefault_seed0"
+        own = json.loads((run / "summary.json").read_text())["energy_J_mean"]
+        assert float(r["scheme_reference_energy_J"]) == pytest.approx(own)
+        assert float(r["ratio_to_scheme_reference"]) == pytest.approx(float(r["energy_J_mean"]) / own)
+    assert "claims by the optimiser" in head and "random move costs more than a planned flight at every K" in head
+    assert "to its scheme's reference" in head
     sweep = list(csv.DictReader((out / "sweep.csv").open()))
     assert {r["algo"] for r in sweep} == {"ppo", "a2c"} and sum(r["chosen"] == "True" for r in sweep) == 2
     tuned = json.loads((out / "tuned.json").read_text())

@@ -74,9 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     hold_memory()  # before any learner allocates: torch reads its huge-page setting at its first large tensor
-    parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)  # the help texts read the study files: a broken one is an error
         resolve_config_arg(args)
         return int(args.func(args))
     except (ConfigError, UsageError) as exc:

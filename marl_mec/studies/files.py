@@ -243,6 +243,18 @@ def methods() -> dict[str, Method]:
     return {str(k): build_dataclass(Method, v, f"methods.yaml: {k}.") for k, v in data.items()}
 
 
+def reference_of(scheme: str, known: dict[str, Method] | None = None) -> str:
+    """The method of ``methods.yaml`` that is the optimisation reference on ``scheme`` (``algo: reference``)."""
+    known = methods() if known is None else known
+    for name, m in known.items():
+        if m.algo == "reference" and m.scheme == scheme:
+            return name
+    raise ConfigError(
+        f"methods.yaml: no optimisation reference for scheme {scheme!r}; add one, e.g. "
+        f"reference_{scheme}: {{algo: reference, scheme: {scheme}, label: ...}}"
+    )
+
+
 def all_figures() -> list[str]:
     """The named figures in their ``order`` (the paper's, for its own), then by name."""
     return sorted(names("figures"), key=lambda n: (figure(n).order, n))
@@ -254,6 +266,7 @@ def figure(name: str | Path) -> Figure:
     for m in fig.methods:
         if m not in known:
             raise ConfigError(f"figure {name}: method {m!r} is not one of {', '.join(known)} (methods.yaml)")
+        reference_of(known[m].scheme, known)  # every point gets the optimiser of its method's scheme
     return fig
 
 
@@ -283,5 +296,6 @@ def section(p: Profile, part: str, name: str | Path) -> Any:
 
 def describe(kind: str) -> str:
     """``name: description`` of every named study file of ``kind``, for --help."""
-    read = {"figures": figure, "profiles": profile, "comparisons": comparison}[kind]
+    # a figure's methods are checked where it is used, so that one broken entry leaves the others runnable
+    read = {"figures": lambda n: _read("figures", n, Figure), "profiles": profile, "comparisons": comparison}[kind]
     return "; ".join(f"{n}: {read(n).description}" if read(n).description else n for n in names(kind))

@@ -4,7 +4,7 @@ to the optimisation reference at every point of the figures."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -14,6 +14,14 @@ from marl_mec.evaluation import significance
 from marl_mec.studies.files import Figure
 from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_name
 from marl_mec.studies.tables import per_seed, summaries
+
+# The task sizes (bits) of the paper's task-size percentages.
+MID_TASK = (1.5e6, 1.75e6)
+
+# A claim's row: (the claim, the paper's words, ours, whether it holds: None when a point is missing).
+Claim = Callable[[str, str, str, "bool | None"], None]
+# A point's row of ``Batch.row`` by (method, users[, jitter[, task]]).
+At = Callable[..., dict[str, Any]]
 
 
 # -------------------------------------------------------------------------------------------- headline
@@ -80,13 +88,12 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
             where = f"K = {k}" + ("" if k == paper_k else f" (paper: K = {paper_k})")
             for other, name, ref_pct in ((ppo, "PPO", paper_pct[0]), (a2c, "A2C", paper_pct[1])):
                 ordered(f"REDQ uses less energy than {name}, {where}", f"{ref_pct}% less", redq, other)
-        order, worst, gaps, missing = [], [], [], []
+        order, worst, missing = [], [], []
         for k in p.users:
             r = {m: row(Point(m, k)) for m in ("redq", "ppo", "a2c", "random_move", "no_compression")}
             missing += [f"{m} at K = {k}" for m, x in r.items() if x["energy_J_mean"] != x["energy_J_mean"]]
             order.append(r["redq"]["energy_J_mean"] < r["ppo"]["energy_J_mean"] < r["a2c"]["energy_J_mean"])
             worst.append(max(r, key=lambda m: r[m]["energy_J_mean"]) == "random_move")
-            gaps.append(r["no_compression"]["energy_J_mean"] - r["redq"]["energy_J_mean"])
         ks = list(p.users)
         # an ordering over every K is judged only once every point of it is in (a missing point is not a "no")
         gone = f" ({len(missing)} points not finished, e.g. {missing[0]})" if missing else ""
@@ -95,54 +102,16 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         claim(
             "random move is the worst at every K", "holds", f"worst at {sum(worst)} of {len(ks)} K{gone}", judged(worst)
         )
-        slope = _slope(ks, gaps)
-        claim(
-            "compression saves more as K grows",
-            "grows",
-            "saving (no compression - REDQ): "
-            + ", ".join(f"K={k}: {g:.2f} J" for k, g in zip(ks, gaps, strict=True))
-            + f"; slope {slope:.3f} J/user",
-            slope > 0,
-        )
-    if "task-size" in figures:
-        mid = (1.5e6, 1.75e6)
-        if mid in p.tasks:
-            r = {m: row(Point(m, k0, DEFAULT_JITTER, mid)) for m in ("redq", "ppo", "a2c", "random_move")}
-            for m, ref_pct in (("ppo", 21.5), ("a2c", 33.9), ("random_move", 49.8)):
-                ordered(
-                    f"REDQ uses less than {method_name(m)}, D in [1.5, 1.75] Mbit, K = {k0}",
-                    f"{ref_pct}% less",
-                    r["redq"],
-                    r[m],
-                )
-        below = []
-        for d in p.tasks:
-            conv, prop = row(Point("conventional", k0, DEFAULT_JITTER, d)), row(Point("redq", k0, DEFAULT_JITTER, d))
-            below.append(100.0 * (1.0 - conv["energy_J_mean"] / prop["energy_J_mean"]))
-        claim(
-            "conventional (no jitter) slightly below proposed in energy",
-            "slightly below",
-            "conventional below by " + ", ".join(f"{b:.1f}%" for b in below),
-            all(b > 0 for b in below),
-        )
-    if "jitter" in figures:
-        prop = [row(Point("redq", k0, e)) for e in p.jitters]
-        untr = [row(Point("untreated", k0, e)) for e in p.jitters]
-        eps = list(p.jitters)
-        claim(
-            "proposed outage < 10% at every eps0",
-            "< 10%",
-            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, prop, strict=True)),
-            all(r["outage_rate"] < 0.10 for r in prop),
-        )
-        rise = _slope(eps, [r["outage_rate"] for r in untr])
-        claim(
-            "untreated outage rises with eps0",
-            "rises",
-            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, untr, strict=True))
-            + f"; slope {100 * rise:.2f} %/m",
-            rise > 0,
-        )
+    if "task-size" in figures and MID_TASK in p.tasks:
+        r = {m: row(Point(m, k0, DEFAULT_JITTER, MID_TASK)) for m in ("redq", "ppo", "a2c", "random_move")}
+        for m, ref_pct in (("ppo", 21.5), ("a2c", 33.9), ("random_move", 49.8)):
+            ordered(
+                f"REDQ uses less than {method_name(m)}, D in [1.5, 1.75] Mbit, K = {k0}",
+                f"{ref_pct}% less",
+                r["redq"],
+                r[m],
+            )
+    scheme_claims(p, figures, lambda m, *at: row(Point(m, *at)), "REDQ", claim)
     # The floor: no tuned baseline may lose to uniform random actions on the same seeds.
     from marl_mec.evaluation.evaluate import random_reference
 
@@ -161,29 +130,138 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         + ", ".join(f"{method_name(m)} {_fmt(r)}" for m, r in beat.items()),
         all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None,
     )
+    lines += optimiser_claims(batch, figures)
     # Every learner's distance from direct optimisation, at every point of the figures.
     lines += [
         "",
         "## Energy as a ratio to the optimisation reference (same scenario, same evaluation seeds)",
         "",
         f"The reference at K = {k0}: {ref0['energy_J_mean']:.2f} J (it does not learn: one run; its 95% interval "
-        f"over the evaluation episodes is ± {ref_ci:.2f} J).",
+        f"over the evaluation episodes is ± {ref_ci:.2f} J). The last column divides by the reference of the "
+        "method's own scheme (the optimiser flying random moves, not compressing, ignoring the jitter, or without "
+        "jitter), so a scheme's learner is measured against what its scheme allows.",
         "",
-        "| figure | method | points | ratio to reference: mean (min – max) |",
-        "|---|---|---|---|",
+        "| figure | method | points | ratio to reference: mean (min – max) | to its scheme's reference |",
+        "|---|---|---|---|---|",
     ]
+
+    def spread(values: list[float]) -> str:
+        return f"{np.mean(values):.2f} ({min(values):.2f} – {max(values):.2f})"
+
     for fig, spec in figures.items():
         if spec.plot == "trajectory":
             continue
         pts = figure_points(spec, p)
         for m in dict.fromkeys(pt.method for pt in pts):
-            ratios = [row(pt)["ratio_to_reference"] for pt in pts if pt.method == m]
-            ratios = [x for x in ratios if x == x]
-            if ratios:
+            rows = [row(pt) for pt in pts if pt.method == m]
+            rows = [r for r in rows if r["ratio_to_reference"] == r["ratio_to_reference"]]
+            if rows:
                 lines.append(
-                    f"| {fig} | {method_name(m)} | {len(ratios)} | {np.mean(ratios):.2f} "
-                    f"({min(ratios):.2f} – {max(ratios):.2f}) |"
+                    f"| {fig} | {method_name(m)} | {len(rows)} | {spread([r['ratio_to_reference'] for r in rows])} "
+                    f"| {spread([r['ratio_to_scheme_reference'] for r in rows])} |"
                 )
     text = "\n".join(lines) + "\n"
     (batch.out / "headline.md").write_text(text)
     return text
+
+
+def scheme_claims(p: Any, figures: dict[str, Figure], at: At, proposed: str, claim: Claim) -> None:
+    """The paper's claims about its schemes (compression over K, conventional against proposed, the outage over the
+    jitter) on the rows ``at(method, users, jitter, task)`` gives: the learners' or the optimiser's under each
+    scheme. ``proposed`` names the robust method in the text."""
+    k0 = p.default_users
+    if "users" in figures:
+        ks = list(p.users)
+        gaps = [at("no_compression", k)["energy_J_mean"] - at("redq", k)["energy_J_mean"] for k in ks]
+        slope = _slope(ks, gaps)
+        claim(
+            "compression saves more as K grows",
+            "grows",
+            f"saving (no compression - {proposed}): "
+            + ", ".join(f"K={k}: {g:.2f} J" for k, g in zip(ks, gaps, strict=True))
+            + f"; slope {slope:.3f} J/user",
+            slope > 0,
+        )
+    if "task-size" in figures:
+        below = [
+            100.0
+            * (
+                1.0
+                - at("conventional", k0, DEFAULT_JITTER, d)["energy_J_mean"]
+                / at("redq", k0, DEFAULT_JITTER, d)["energy_J_mean"]
+            )
+            for d in p.tasks
+        ]
+        claim(
+            "conventional (no jitter) slightly below proposed in energy",
+            "slightly below",
+            "conventional below by " + ", ".join(f"{b:.1f}%" for b in below),
+            all(b > 0 for b in below),
+        )
+    if "jitter" in figures:
+        eps = list(p.jitters)
+        prop = [at("redq", k0, e) for e in eps]
+        untr = [at("untreated", k0, e) for e in eps]
+        claim(
+            "proposed outage < 10% at every eps0",
+            "< 10%",
+            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, prop, strict=True)),
+            all(r["outage_rate"] < 0.10 for r in prop),
+        )
+        rise = _slope(eps, [r["outage_rate"] for r in untr])
+        claim(
+            "untreated outage rises with eps0",
+            "rises",
+            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, untr, strict=True))
+            + f"; slope {100 * rise:.2f} %/m",
+            rise > 0,
+        )
+
+
+def optimiser_claims(batch: Batch, figures: dict[str, Figure]) -> list[str]:
+    """The paper's claims about its schemes judged on the optimisation reference under each method's scheme (one
+    run a point, nothing learned): what the model allows each scheme, apart from how well a learner finds it."""
+    p, k0 = batch.p, batch.p.default_users
+    lines = [
+        "",
+        "## The schemes' claims by the optimiser (no learning)",
+        "",
+        "The same claims, judged on the optimisation reference run under each method's scheme at every point of the "
+        "figures (one run a point, evaluated on the same seeds; by the mean): what the model itself allows each "
+        "scheme, apart from how well a learner finds it.",
+        "",
+        "| claim | paper | the optimiser under each scheme | holds? |",
+        "|---|---|---|---|",
+    ]
+
+    def at(method: str, *where: Any) -> dict[str, Any]:  # the reference of the method's scheme at that point
+        return batch.row(Point(method, *where).scheme_reference())
+
+    def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
+        verdict = "n/a" if "nan" in ours or holds is None else ("yes" if holds else "**no**")
+        lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
+
+    def more(a: dict[str, Any], b: dict[str, Any]) -> float:
+        """How much more energy ``a`` uses than ``b``, in percent of ``b``."""
+        return 100.0 * (a["energy_J_mean"] / b["energy_J_mean"] - 1.0)
+
+    if "users" in figures:
+        ks = list(p.users)
+        rand = [more(at("random_move", k), at("redq", k)) for k in ks]
+        claim(
+            "random move costs more than a planned flight at every K",
+            "holds",
+            "random move above the reference by "
+            + ", ".join(f"K={k}: {x:+.1f}%" for k, x in zip(ks, rand, strict=True)),
+            all(x > 0 for x in rand),
+        )
+    if "task-size" in figures and MID_TASK in p.tasks:
+        a, b = at("redq", k0, DEFAULT_JITTER, MID_TASK), at("random_move", k0, DEFAULT_JITTER, MID_TASK)
+        claim(
+            f"a planned flight uses less than random move, D in [1.5, 1.75] Mbit, K = {k0}",
+            "49.8% less (REDQ)",
+            f"{-more(a, b):.1f}% less ({a['energy_J_mean']:.2f} J vs {b['energy_J_mean']:.2f} J)",
+            a["energy_J_mean"] < b["energy_J_mean"],
+        )
+    scheme_claims(p, figures, at, "reference", claim)
+    return lines

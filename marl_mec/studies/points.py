@@ -35,6 +35,11 @@ class Point:
         """The optimisation reference in this point's scenario, on the paper's (robust) problem."""
         return Point("reference", self.users, self.jitter, self.task)
 
+    def scheme_reference(self) -> Point:
+        """The optimisation reference in this point's scenario under its method's scheme (the robust one for the
+        learners of the paper's problem): the floor of that scheme, e.g. the optimiser flying random moves."""
+        return Point(files.reference_of(files.methods()[self.method].scheme), self.users, self.jitter, self.task)
+
     def overrides(self, p: ReproduceProfile, seed: int, tuned: dict[str, list[str]]) -> list[str]:
         method = files.methods()[self.method]
         algo, scheme = method.algo, method.scheme
@@ -63,7 +68,7 @@ class Batch:
         self.headline_seeds = self.seeds if seeds else max(self.seeds, self.p.headline_seeds)
 
     def n_seeds(self, point: Point) -> int:
-        if point.method == "reference":
+        if files.methods()[point.method].algo == "reference":
             return 1  # the reference does not learn: one run
         return self.headline_seeds if point == Point(point.method, self.p.default_users) else self.seeds
 
@@ -79,9 +84,11 @@ class Batch:
         return list(seen.values())
 
     def row(self, point: Point) -> dict[str, Any]:
-        """The point's final evaluation over its seeds, with its ratio to the reference of its scenario."""
+        """The point's final evaluation over its seeds, with its ratio to the reference of its scenario (the
+        paper's robust problem) and to the reference of its scheme."""
         r = over_seeds(summaries([self.run_dir(point, s) for s in range(self.n_seeds(point))]), self.n_seeds(point))
         ref = over_seeds(summaries([self.run_dir(point.reference(), 0)]))
+        own = over_seeds(summaries([self.run_dir(point.scheme_reference(), 0)]))
         task = "default" if point.task is None else f"[{point.task[0] / 1e6:g}, {point.task[1] / 1e6:g}]"
         return (
             {"method": point.method, "users": point.users, "jitter_m": point.jitter, "task_Mbit": task}
@@ -89,6 +96,8 @@ class Batch:
             | {
                 "reference_energy_J": ref["energy_J_mean"],
                 "ratio_to_reference": r["energy_J_mean"] / ref["energy_J_mean"],
+                "scheme_reference_energy_J": own["energy_J_mean"],
+                "ratio_to_scheme_reference": r["energy_J_mean"] / own["energy_J_mean"],
             }
         )
 
@@ -131,7 +140,8 @@ def x_of(fig: Figure) -> Any:
 
 
 def with_references(points: Sequence[Point]) -> list[Point]:
-    refs = {pt.reference() for pt in points}
+    """The points and, after them, the optimisation reference of each one's scenario and of its scheme."""
+    refs = {pt.reference() for pt in points} | {pt.scheme_reference() for pt in points}
     return [*points, *sorted(refs, key=lambda p: p.name)]
 
 
@@ -140,4 +150,4 @@ def method_name(method: str) -> str:
 
 
 def method_label(method: str, seeds: int) -> str:
-    return method_name(method) + ("" if method == "reference" else f" ({seeds} seeds)")
+    return method_name(method) + ("" if files.methods()[method].algo == "reference" else f" ({seeds} seeds)")
