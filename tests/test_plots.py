@@ -40,3 +40,13 @@ def test_a_long_legend_moves_beside_the_axes_and_a_short_one_stays_inside(tmp_pa
     (png_short, _), legend_x0, axes_x1 = _figure(3, tmp_path / "short")
     assert legend_x0 < axes_x1
     assert imread(png_long).shape[1] > imread(png_short).shape[1]  # the figure widened for it, the axes did not shrink
+
+
+def test_a_legend_gives_the_range_of_seeds_over_a_methods_points_not_the_fewest():
+    from marl_mec.studies.points import method_label, method_name
+
+    name = method_name("redq")
+    assert method_label("redq", [5, 3, 3, 0]) == f"{name} (3–5 seeds)"  # 5 at the headline point, one not yet run
+    assert method_label("redq", [3, 3]) == method_label("redq", 3) == f"{name} (3 seeds)"
+    assert method_label("redq", [0, 0]) == f"{name} (0 seeds)"
+    assert method_label("reference", [1, 1]) == method_name("reference")  # it does not learn: no seeds

@@ -101,7 +101,6 @@ def _lines(
     fig, ax = plt.subplots(figsize=(6.0, 4.0), dpi=120)
     for i, m in enumerate(methods):
         pts = [(x_of(pt), r) for pt, r in zip(points, rows, strict=True) if pt.method == m]
-        seeds = min(r["seeds"] for _, r in pts)
         ax.errorbar(
             [x for x, _ in pts],
             [r[f"{y}_mean" if y == "energy_J" else y] for _, r in pts],
@@ -109,7 +108,7 @@ def _lines(
             fmt="o-",
             capsize=3,
             color=f"C{i}",
-            label=method_label(m, seeds),
+            label=method_label(m, [r["seeds"] for _, r in pts]),
         )
     if ref_rows:
         refs_sorted = sorted(refs, key=lambda p: x_of(p))
@@ -170,7 +169,7 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
             yerr=error_bars(r),
             capsize=2,
             color=f"C{i}",
-            label=method_label(m, min(v["seeds"] for v in r)),
+            label=method_label(m, [v["seeds"] for v in r]),
         )
     if panel.reference:
         ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2, label=method_name("reference"))

@@ -149,5 +149,12 @@ def method_name(method: str) -> str:
     return files.methods()[method].label
 
 
-def method_label(method: str, seeds: int) -> str:
-    return method_name(method) + ("" if files.methods()[method].algo == "reference" else f" ({seeds} seeds)")
+def method_label(method: str, seeds: int | Sequence[int]) -> str:
+    """The method's name in a legend with its training seeds: one count, or the range over the points that have
+    finished runs where they differ (5 at the headline point, 3 elsewhere; fewer while a campaign runs)."""
+    if files.methods()[method].algo == "reference":
+        return method_name(method)
+    counts = sorted({int(n) for n in ([seeds] if isinstance(seeds, int) else seeds) if n})
+    if len(counts) > 1:
+        return f"{method_name(method)} ({counts[0]}–{counts[-1]} seeds)"
+    return f"{method_name(method)} ({counts[0] if counts else 0} seeds)"
