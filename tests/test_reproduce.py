@@ -41,9 +41,12 @@ def test_reproduce_all_smoke_writes_every_figure_and_resumes(tmp_path, capsys):
         assert claim in head, claim
     assert "ratio to reference" in head and "| users | PPO |" in head
     users = list(csv.DictReader((out / "users.csv").open()))
-    assert {r["method"] for r in users} == {"redq", "ppo", "a2c", "random_move", "no_compression", "reference"}
+    assert {r["method"] for r in users} == {
+        *("redq", "ppo", "a2c", "random_move", "no_compression", "reference"),
+        *("reference_random_move", "reference_no_compression"),  # each scheme's optimiser, drawn dotted
+    }
     assert all(float(r["ratio_to_reference"]) > 0 for r in users)
-    assert all(int(r["seeds"]) == 2 for r in users if r["method"] != "reference")
+    assert all(int(r["seeds"]) == 2 for r in users if not r["method"].startswith("reference"))
     for r in users:  # the statistics columns: bootstrap interval over seeds around the mean, per-seed values
         lo, mean, hi = float(r["energy_J_ci_lo"]), float(r["energy_J_mean"]), float(r["energy_J_ci_hi"])
         assert lo <= mean <= hi and len(r["energy_J_per_seed"].split()) == int(r["seeds"])
@@ -56,8 +59,8 @@ def test_reproduce_all_smoke_writes_every_figure_and_resumes(tmp_path, capsys):
             cfg = yaml_load((d / "config.yaml").read_text())
             assert cfg["scenario"]["scheme"] == scheme and cfg["run"]["algo"] == "reference"
     for r in users:
-        scheme = {"random_move": "random_move", "no_compression": "no_compression"}.get(r["method"])
-        if scheme is None:  # the paper's problem: its own reference is the robust one
+        scheme = r["method"].removeprefix("reference_")  # a scheme's optimiser is its own scheme's reference
+        if scheme not in ("random_move", "no_compression"):  # the paper's problem: its own reference is the robust one
             assert r["scheme_reference_energy_J"] == r["reference_energy_J"]
             continue
         run = out / "runs" / f"reference_{scheme}_K{r['users']}_eps2_Ddefault_seed0"

@@ -91,13 +91,16 @@ def _lines(
     ylabel: str = "total user energy per episode (J)",
     reference: bool = True,
 ) -> list[dict[str, Any]]:
-    """One line per method over the points' x, with 95% intervals over seeds (the reference dashed)."""
+    """One line per method over the points' x, with 95% intervals over seeds (the reference dashed, the optimiser
+    of each other scheme dotted in its method's colour)."""
     plt = _plt()
     rows = [batch.row(pt) for pt in points]
     methods = list(dict.fromkeys(pt.method for pt in points))
     refs = {pt.reference() for pt in points}
     ref_rows = [batch.row(r) for r in sorted(refs, key=lambda p: x_of(p))] if reference else []
-    write_csv(batch.out / f"{name}.csv", rows + ref_rows)
+    own = scheme_references(points) if reference else {}
+    own_rows = {m: [batch.row(r) for r in sorted(pts, key=x_of)] for m, pts in own.items()}
+    write_csv(batch.out / f"{name}.csv", rows + ref_rows + [r for rs in own_rows.values() for r in rs])
     fig, ax = plt.subplots(figsize=(6.0, 4.0), dpi=120)
     for i, m in enumerate(methods):
         pts = [(x_of(pt), r) for pt, r in zip(points, rows, strict=True) if pt.method == m]
@@ -119,12 +122,31 @@ def _lines(
             lw=1,
             label=method_name("reference"),
         )
+    for m, pts in own.items():
+        ax.plot(
+            [x_of(p) for p in sorted(pts, key=x_of)],
+            [r[f"{y}_mean" if y == "energy_J" else y] for r in own_rows[m]],
+            ":",
+            lw=1.2,
+            color=f"C{methods.index(m)}",
+            label=method_name(pts[0].method),
+        )
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.set_title(f"{title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, batch.out / name)
     return rows + ref_rows
+
+
+def scheme_references(points: list[Point]) -> dict[str, list[Point]]:
+    """For each method of the points whose scheme is not the paper's problem, the optimiser of its scheme at each of
+    its points (in the points' order)."""
+    own: dict[str, list[Point]] = {}
+    for pt in points:
+        if pt.scheme_reference() != pt.reference():
+            own.setdefault(pt.method, []).append(pt.scheme_reference())
+    return own
 
 
 def plot_lines(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
@@ -156,7 +178,9 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
     tasks = list(dict.fromkeys(pt.task for pt in points))
     methods = list(dict.fromkeys(pt.method for pt in points))
     refs = [batch.row(Point("reference", points[0].users, DEFAULT_JITTER, d)) for d in tasks]
-    write_csv(batch.out / f"{panel.name}.csv", rows + refs)
+    own = scheme_references(points) if panel.reference else {}
+    own_rows = {m: [batch.row(r) for r in pts] for m, pts in own.items()}  # in the points' order: by task size
+    write_csv(batch.out / f"{panel.name}.csv", rows + refs + [r for rs in own_rows.values() for r in rs])
     fig, ax = plt.subplots(figsize=(7.2, 4.2), dpi=120)
     width = 0.8 / len(methods)
     x = np.arange(len(tasks))
@@ -173,6 +197,18 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
         )
     if panel.reference:
         ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2, label=method_name("reference"))
+    for m, pts in own.items():  # a scheme's optimum marked on its method's bar
+        i = methods.index(m)
+        ax.plot(
+            x + (i - (len(methods) - 1) / 2) * width,
+            [r["energy_J_mean"] for r in own_rows[m]],
+            "_",
+            ms=10,
+            mew=2,
+            color="k",
+            markeredgecolor=f"C{i}",
+            label=method_name(pts[0].method),
+        )
     ax.set_xticks(x, [f"[{d[0] / 1e6:g}, {d[1] / 1e6:g}]" for d in tasks])
     ax.set(xlabel=spec.xlabel, ylabel=panel.ylabel)
     ax.set_title(f"{panel.title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)

@@ -8,4 +8,4 @@ methods: [redq, untreated]
 xlabel: jitter std eps0 (m)
 panels:
   - {name: energy_vs_jitter, title: energy vs jitter}
-  - {name: outage_vs_jitter, title: outage vs jitter, y: outage_rate, ylabel: outage probability (fraction of slots), reference: false}
+  - {name: outage_vs_jitter, title: outage vs jitter, y: outage_rate, ylabel: outage probability (fraction of slots)}
