@@ -236,9 +236,13 @@ def names(kind: str) -> list[str]:
     return sorted(p.stem for p in (studies_dir() / kind).glob("*.yaml"))
 
 
-@functools.cache
 def methods() -> dict[str, Method]:
-    path = studies_dir() / "methods.yaml"
+    """The methods of the study files in use (``studies_dir``, which ``$MARL_MEC_STUDIES`` may move)."""
+    return _methods(studies_dir() / "methods.yaml")
+
+
+@functools.cache
+def _methods(path: Path) -> dict[str, Method]:
     data = yaml_load(path.read_text()) or {}
     return {str(k): build_dataclass(Method, v, f"methods.yaml: {k}.") for k, v in data.items()}
 
