@@ -11,7 +11,7 @@ import numpy as np
 
 from marl_mec.config import load_config
 from marl_mec.evaluation import significance
-from marl_mec.studies.files import Figure
+from marl_mec.studies.files import Figure, ReproduceProfile
 from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_name
 from marl_mec.studies.tables import per_seed, summaries
 
@@ -165,7 +165,7 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
     return text
 
 
-def scheme_claims(p: Any, figures: dict[str, Figure], at: At, proposed: str, claim: Claim) -> None:
+def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, proposed: str, claim: Claim) -> None:
     """The paper's claims about its schemes (compression over K, conventional against proposed, the outage over the
     jitter) on the rows ``at(method, users, jitter, task)`` gives: the learners' or the optimiser's under each
     scheme. ``proposed`` names the robust method in the text."""
