@@ -94,6 +94,7 @@ def _lines(
     """One line per method over the points' x, with 95% intervals over seeds (the reference dashed, the optimiser
     of each other scheme dotted in its method's colour)."""
     plt = _plt()
+    column = f"{y}_mean" if y == "energy_J" else y  # the metric's column in a row
     rows = [batch.row(pt) for pt in points]
     methods = list(dict.fromkeys(pt.method for pt in points))
     refs = {pt.reference() for pt in points}
@@ -106,7 +107,7 @@ def _lines(
         pts = [(x_of(pt), r) for pt, r in zip(points, rows, strict=True) if pt.method == m]
         ax.errorbar(
             [x for x, _ in pts],
-            [r[f"{y}_mean" if y == "energy_J" else y] for _, r in pts],
+            [r[column] for _, r in pts],
             yerr=error_bars([r for _, r in pts], y),
             fmt="o-",
             capsize=3,
@@ -117,7 +118,7 @@ def _lines(
         refs_sorted = sorted(refs, key=lambda p: x_of(p))
         ax.plot(
             [x_of(p) for p in refs_sorted],
-            [r[f"{y}_mean" if y == "energy_J" else y] for r in ref_rows],
+            [r[column] for r in ref_rows],
             "k--",
             lw=1,
             label=method_name("reference"),
@@ -125,7 +126,7 @@ def _lines(
     for m, pts in own.items():
         ax.plot(
             [x_of(p) for p in sorted(pts, key=x_of)],
-            [r[f"{y}_mean" if y == "energy_J" else y] for r in own_rows[m]],
+            [r[column] for r in own_rows[m]],
             ":",
             lw=1.2,
             color=f"C{methods.index(m)}",
@@ -144,8 +145,8 @@ def scheme_references(points: list[Point]) -> dict[str, list[Point]]:
     its points (in the points' order)."""
     own: dict[str, list[Point]] = {}
     for pt in points:
-        if pt.scheme_reference() != pt.reference():
-            own.setdefault(pt.method, []).append(pt.scheme_reference())
+        if (mine := pt.scheme_reference()) != pt.reference():
+            own.setdefault(pt.method, []).append(mine)
     return own
 
 

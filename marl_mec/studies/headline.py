@@ -37,6 +37,16 @@ def _slope(xs: Sequence[float], ys: Sequence[float]) -> float:
     return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
 
 
+def _claims_into(lines: list[str]) -> Claim:
+    """A claim's table row appended to ``lines``: "n/a" where a point is missing (its numbers read nan)."""
+
+    def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
+        verdict = "n/a" if "nan" in ours or holds is None else ("yes" if holds else "**no**")
+        lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
+
+    return claim
+
+
 def _fmt(r: dict[str, Any]) -> str:
     return f"{r['energy_J_mean']:.2f} J [{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}], {r['seeds']} seeds"
 
@@ -66,11 +76,7 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         "|---|---|---|---|",
     ]
 
-    def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
-        if "nan" in ours:  # a run failed twice: its point is missing
-            holds = None
-        verdict = "n/a" if holds is None else ("yes" if holds else "**no**")
-        lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
+    claim = _claims_into(lines)
 
     def ordered(text: str, paper: str, a: dict[str, Any], b: dict[str, Any]) -> None:
         o = _less(a, b)
@@ -237,9 +243,7 @@ def optimiser_claims(batch: Batch, figures: dict[str, Figure]) -> list[str]:
     def at(method: str, *where: Any) -> dict[str, Any]:  # the reference of the method's scheme at that point
         return batch.row(Point(method, *where).scheme_reference())
 
-    def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
-        verdict = "n/a" if "nan" in ours or holds is None else ("yes" if holds else "**no**")
-        lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
+    claim = _claims_into(lines)
 
     def more(a: dict[str, Any], b: dict[str, Any]) -> float:
         """How much more energy ``a`` uses than ``b``, in percent of ``b``."""

@@ -88,7 +88,8 @@ class Batch:
         paper's robust problem) and to the reference of its scheme."""
         r = over_seeds(summaries([self.run_dir(point, s) for s in range(self.n_seeds(point))]), self.n_seeds(point))
         ref = over_seeds(summaries([self.run_dir(point.reference(), 0)]))
-        own = over_seeds(summaries([self.run_dir(point.scheme_reference(), 0)]))
+        mine = point.scheme_reference()
+        own = ref if mine == point.reference() else over_seeds(summaries([self.run_dir(mine, 0)]))
         task = "default" if point.task is None else f"[{point.task[0] / 1e6:g}, {point.task[1] / 1e6:g}]"
         return (
             {"method": point.method, "users": point.users, "jitter_m": point.jitter, "task_Mbit": task}
