@@ -60,7 +60,7 @@ def results(root: Path) -> list[tuple[str, list[dict[str, float]]]]:
     out = []
     for s in (0, 1, 2):
         summary = json.loads((root / f"r{s}" / "summary.json").read_text())
-        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(root / f"r{s}" / "eval.csv")]
+        rows = read_eval_csv(root / f"r{s}" / "eval.csv", clocks=False)
         out.append((summary["actor_checksum"], rows))
     return out
 

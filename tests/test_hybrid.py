@@ -90,7 +90,7 @@ def test_a_hybrid_run_resumes_bit_for_bit_and_evaluates_again_identically(tmp_pa
     )
     assert resumed["steps"] == 200 and resumed["actor_checksum"] == full["actor_checksum"]
     assert resumed["critic_updates"] == full["critic_updates"] > 0
-    rows = lambda d: [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(d / "eval.csv")]  # noqa: E731
+    rows = lambda d: read_eval_csv(d / "eval.csv", clocks=False)  # noqa: E731
     assert rows(tmp_path / "part") == rows(tmp_path / "full")
     capsys.readouterr()
     assert main(["evaluate", str(tmp_path / "full"), "--episodes", "2"]) == 0

@@ -199,7 +199,7 @@ def ma(steps, **kw):
 
 
 def eval_rows(d):
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(d / "eval.csv")]
+    return read_eval_csv(d / "eval.csv", clocks=False)
 
 
 def test_ma_redq_is_deterministic_and_resumes_exactly(tmp_path):

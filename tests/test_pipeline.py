@@ -35,7 +35,7 @@ TINY = [
 
 
 def eval_rows(run_dir):
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(run_dir / "eval.csv")]
+    return read_eval_csv(run_dir / "eval.csv", clocks=False)
 
 
 def tiny(steps, **kw):
@@ -336,6 +336,43 @@ def test_resume_equals_uninterrupted_on_a_gymnasium_env(tmp_path):
     assert load_checkpoint(tmp_path / "part")["env"]["kind"] == "replay"
     resumed = train(tiny(260, **sets), tmp_path / "part", resume=tmp_path / "part")
     assert resumed["actor_checksum"] == full["actor_checksum"] and resumed["return_mean"] == full["return_mean"]
+
+
+@pytest.mark.parametrize("algo", ["redq", "ppo"])
+def test_the_cpu_clock_charges_a_run_for_its_cpu_seconds_and_the_wall_clock_for_its_wall_seconds(
+    tmp_path, monkeypatch, algo
+):
+    """``run.time_clock``: on ``cpu`` the budget counts the process's CPU time, on ``wall`` the wall-clock time, and
+    every run records both. The process's CPU clock is made to run 20x fast (as if the run computed on 20 cores), so
+    a CPU-clocked run spends its budget in a twentieth of the wall-clock seconds and a wall-clocked one does not."""
+    real = time.process_time
+    start = real()
+    monkeypatch.setattr(time, "process_time", lambda: start + 20 * (real() - start))
+    settings = [*TINY, f"run.algo={algo}", "run.total_steps=1000000", "run.eval_every=100000", "run.time_budget_s=2"]
+    cpu = train(load_config(None, [*settings, "run.time_clock=cpu"]), tmp_path / "cpu")
+    assert cpu["out_of_time"] and cpu["time_clock"] == "cpu"
+    assert cpu["cpu_s"] >= 2 and cpu["wall_s"] < 1, cpu
+    wall = train(load_config(None, settings), tmp_path / "wall")
+    assert wall["out_of_time"] and wall["time_clock"] == "wall"
+    assert wall["wall_s"] >= 2 and wall["cpu_s"] > 10, wall  # the fast CPU clock, 20x its ~1 core
+    rows = read_eval_csv(tmp_path / "cpu" / "eval.csv")
+    assert rows[-1]["cpu_s"] >= 2 > rows[-1]["wall_s"] * 2  # the evaluation where it ended has both clocks
+
+
+def test_a_resumed_run_carries_both_clocks_and_its_budget_over_from_the_checkpoint(tmp_path):
+    """A run under a time budget that is interrupted and resumed is charged for the seconds before the
+    interruption: its evaluation rows' wall and CPU seconds run on across the resume (never start again from 0), and
+    it ends once the seconds of both sessions together reach the budget."""
+    sets = {"run.eval_every": 100, "run.checkpoint_every": 100, "run.time_budget_s": 3, "run.time_clock": "cpu"}
+    first = train(tiny(300, **sets), tmp_path / "run")  # ends on its steps, well inside its 3 s
+    assert not first["out_of_time"] and 0 < first["cpu_s"] < 3
+    resumed = train(tiny(10_000_000, **sets), tmp_path / "run", resume=tmp_path / "run")
+    assert resumed["out_of_time"] and resumed["steps"] > 300 and resumed["steps_this_session"] < resumed["steps"]
+    rows = read_eval_csv(tmp_path / "run" / "eval.csv")
+    for clock in ("wall_s", "cpu_s"):
+        values = [r[clock] for r in rows]
+        assert values == sorted(values), (clock, values)
+    assert 3 <= resumed["cpu_s"] < 3 + first["cpu_s"]  # the session spent what the first left of the budget
 
 
 @pytest.mark.parametrize("algo", ["redq", "ppo"])

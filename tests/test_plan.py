@@ -131,9 +131,11 @@ def test_a_shorter_run_copied_into_the_longer_variant_is_extended_to_the_same_nu
 
 
 def _evaluations(run_dir: Path) -> list[list[str]]:
-    """``eval.csv``'s rows without the wall-clock column (the second)."""
-    rows = (run_dir / "eval.csv").read_text().splitlines()[1:]
-    return [[r.split(",")[0], *r.split(",")[2:]] for r in rows]
+    """``eval.csv``'s rows as written, less the clocks' columns."""
+    from marl_mec.training.recorder import CLOCK_FIELDS
+
+    header, *rows = (r.split(",") for r in (run_dir / "eval.csv").read_text().splitlines())
+    return [[v for k, v in zip(header, r, strict=True) if k not in CLOCK_FIELDS] for r in rows]
 
 
 def test_headline_seeds_add_seeds_at_the_headline_point_only_and_seeds_given_hold_everywhere(tmp_path, capsys):

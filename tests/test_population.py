@@ -294,13 +294,7 @@ def test_a_population_killed_with_sigkill_resumes_bit_for_bit(tmp_path, compiled
             json.loads((tmp_path / d / f"seed_{s}" / "summary.json").read_text()) for d in ("full", "killed")
         )
         assert full["actor_checksum"] == killed["actor_checksum"] and killed["steps_this_session"] < 600
-        rows = [
-            [
-                {k: v for k, v in r.items() if k != "wall_s"}
-                for r in read_eval_csv(tmp_path / d / f"seed_{s}" / "eval.csv")
-            ]
-            for d in ("full", "killed")
-        ]
+        rows = [read_eval_csv(tmp_path / d / f"seed_{s}" / "eval.csv", clocks=False) for d in ("full", "killed")]
         assert rows[0] == rows[1]
 
 
@@ -369,10 +363,7 @@ def test_a_run_with_two_uavs_resumes_bit_for_bit(tmp_path):
     train(tiny(*two, "run.total_steps=150"), tmp_path / "part")  # stopped at 150 with its checkpoint
     resumed = train(tiny(*two), tmp_path / "part", resume=tmp_path / "part")
     assert resumed["steps_this_session"] == 150 and resumed["actor_checksum"] == full["actor_checksum"]
-    rows = [
-        [{k: v for k, v in r.items() if k != "wall_s"} for r in read_eval_csv(tmp_path / d / "eval.csv")]
-        for d in ("full", "part")
-    ]
+    rows = [read_eval_csv(tmp_path / d / "eval.csv", clocks=False) for d in ("full", "part")]
     assert rows[0] == rows[1]
 
 

@@ -4,6 +4,7 @@ learners and the loop share."""
 from __future__ import annotations
 
 import hashlib
+import time
 from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
@@ -16,6 +17,10 @@ from marl_mec.algos.buffer import ReplayBuffer
 Stats = Mapping[str, Tensor]
 """Named statistics of one update, one value per population member (tensors [P]), e.g.
 ``{"losses/critic": ..., "charts/alpha": ...}``: logged as they come."""
+
+
+Times = Mapping[str, float]
+"""A run's training seconds so far on both clocks, ``{"wall_s": ..., "cpu_s": ...}`` (``RunClock.times``)."""
 
 
 class Learner(Protocol):
@@ -52,7 +57,7 @@ class Reporter(Protocol):
     def episodes(self, returns: list[float], totals: list[dict[str, float]], step: int) -> None: ...
 
     def evaluate(
-        self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int, wall_s: float
+        self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int, times: Times
     ) -> dict[str, float]: ...
 
     def export(self, policy_file: dict[str, Any]) -> None: ...
@@ -62,10 +67,31 @@ class Reporter(Protocol):
     def close(self) -> None: ...
 
 
-def out_of_time(run: Any, wall_s: float) -> bool:
-    """Whether ``run.time_budget_s`` (when set) is spent after ``wall_s`` seconds of training: every learner's loop
-    then ends on the step it is on, evaluates there and says so in its summary (``out_of_time``)."""
-    return bool(run.time_budget_s) and wall_s >= run.time_budget_s
+class RunClock:
+    """A run's seconds of training (collection, updates, evaluations) on two clocks, carried over a resume:
+    wall-clock, and this process's CPU time over all its threads (core-seconds: a run that shares its cores with
+    other work is not charged while it waits for one). ``run.time_budget_s`` (when set) counts the one
+    ``run.time_clock`` names; once it is spent every learner's loop ends on the step it is on, evaluates there and
+    says so in its summary (``out_of_time``)."""
+
+    def __init__(self, run: Any, wall_s: float = 0.0, cpu_s: float = 0.0) -> None:
+        self.budget_s, self.clock = float(run.time_budget_s), run.time_clock
+        self._wall0 = time.perf_counter() - wall_s
+        self._cpu0 = time.process_time() - cpu_s
+
+    @property
+    def wall_s(self) -> float:
+        return time.perf_counter() - self._wall0
+
+    @property
+    def cpu_s(self) -> float:
+        return time.process_time() - self._cpu0
+
+    def times(self) -> dict[str, float]:
+        return {"wall_s": self.wall_s, "cpu_s": self.cpu_s}
+
+    def out_of_time(self) -> bool:
+        return bool(self.budget_s) and (self.cpu_s if self.clock == "cpu" else self.wall_s) >= self.budget_s
 
 
 def params_checksum(module: nn.Module | dict[str, torch.Tensor]) -> str:

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marl_mec import model
-from marl_mec.algos.base import Reporter
+from marl_mec.algos.base import Reporter, RunClock
 from marl_mec.config import ConfigError, ReferenceConfig, ScenarioConfig
 from marl_mec.envs.actions import to_actions
 from marl_mec.envs.core import MecCore
@@ -304,8 +304,6 @@ def reference_policy_file(scenario: ScenarioConfig, cfg: ReferenceConfig) -> dic
 def run_reference(cfg: Any, open_reporter: Callable[[], Reporter], make_env: Callable[[], Any]) -> dict[str, Any]:
     """The reference's run directory: its evaluation on the shared seeds (at step 0, nothing is trained),
     ``summary.json`` and ``actor.pt`` (its grid sizes only)."""
-    import time
-
     import torch
 
     if cfg.run.env != "marl_mec":
@@ -314,10 +312,10 @@ def run_reference(cfg: Any, open_reporter: Callable[[], Reporter], make_env: Cal
         )
     policy = ReferencePolicy(cfg.scenario, cfg.run.reference)
     rows: list[dict[str, float]] = []
-    t0 = time.perf_counter()
+    clock = RunClock(cfg.run)
     rec = open_reporter()
     try:
-        rec.evaluate(policy, make_env, rows, 0, 0.0)
+        rec.evaluate(policy, make_env, rows, 0, {"wall_s": 0.0, "cpu_s": 0.0})  # nothing trained before it
     finally:
         rec.close()
     rec.export(reference_policy_file(cfg.scenario, cfg.run.reference))
@@ -325,7 +323,7 @@ def run_reference(cfg: Any, open_reporter: Callable[[], Reporter], make_env: Cal
         {
             "steps": 0,
             "train_episodes": 0,
-            "wall_s": time.perf_counter() - t0,
+            **clock.times(),
             "threads": torch.get_num_threads(),
             "device": "cpu",
         },

@@ -12,7 +12,6 @@ env has agents x copies entries, so SB3's timesteps are agent-steps; every budge
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -20,7 +19,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import VecEnv
 
-from marl_mec.algos.base import Reporter, out_of_time, params_checksum
+from marl_mec.algos.base import Reporter, RunClock, params_checksum
 from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError
 from marl_mec.envs.actions import action_box, observation_box
@@ -231,7 +230,7 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
         as_policy = StatePolicy
     rec = open_reporter()
     rows: list[dict[str, float]] = []
-    t0 = time.perf_counter()
+    clock = RunClock(run)
     state = {"episodes": 0, "next_eval": run.eval_every, "returns": np.zeros(hp.copies), "out_of_time": False}
     bar = tqdm(total=run.total_steps, disable=not run.progress, unit="step", dynamic_ncols=True)
 
@@ -254,7 +253,7 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
                     step,
                 )
                 state["returns"][ended] = 0.0
-            state["out_of_time"] = out_of_time(run, time.perf_counter() - t0)
+            state["out_of_time"] = clock.out_of_time()
             done = step >= run.total_steps or state["out_of_time"]
             if step >= state["next_eval"] or done:
                 state["next_eval"] = (step // run.eval_every + 1) * run.eval_every
@@ -269,7 +268,7 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
 
         def evaluate(self, step: int) -> None:
             self.model.policy.set_training_mode(False)
-            rec.evaluate(as_policy(self.model.policy), make_env, rows, step, time.perf_counter() - t0)
+            rec.evaluate(as_policy(self.model.policy), make_env, rows, step, clock.times())
 
     common = dict(
         learning_rate=hp.learning_rate,
@@ -329,8 +328,9 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
             "steps": report.env_steps(),
             "agent_steps": model.num_timesteps,
             "train_episodes": state["episodes"],
-            "wall_s": time.perf_counter() - t0,
+            **clock.times(),
             "time_budget_s": run.time_budget_s,
+            "time_clock": run.time_clock,
             "out_of_time": state["out_of_time"],
             "threads": torch.get_num_threads(),
             "device": str(device),

@@ -44,8 +44,14 @@ class RunConfig:
         0.0,
         lo=0,
         unit="s",
-        doc="wall-clock seconds of training (collection, updates, evaluations) after which the run ends on the step "
-        "it is on, evaluated there, its summary saying how many steps it took (0: none; run.total_steps still caps)",
+        doc="seconds of training (collection, updates, evaluations) on run.time_clock after which the run ends on the "
+        "step it is on, evaluated there, its summary saying how many steps it took (0: none; run.total_steps still caps)",
+    )
+    time_clock: str = param(
+        "wall",
+        choices=("wall", "cpu"),
+        doc="the clock run.time_budget_s counts: 'wall' (wall-clock seconds) or 'cpu' (this process's CPU seconds over "
+        "all its threads: core-seconds, not charged while the run waits for a core it shares with other work)",
     )
     seed: int = param(0, lo=0, hi=2**31 - 1, doc="run seed")
     eval_every: int = param(5000, lo=1, doc="environment steps between evaluations")

@@ -26,6 +26,7 @@ from marl_mec.evaluation.evaluate import random_reference
 from marl_mec.studies import files
 from marl_mec.studies.jobs import Job, run_jobs
 from marl_mec.studies.tables import (
+    core_seconds,
     finished_evaluations,
     over_seeds,
     per_evaluation,
@@ -213,7 +214,7 @@ def table(
     ref = by.get("reference", {}).get("energy_J_mean", float("nan"))
     lines = [
         "| method | seeds | final energy (J): mean [95% bootstrap CI] | IQM | vs random | vs reference | "
-        "deadline violations | outage | wall time / run | critic updates | steps to within 2% of final |",
+        "deadline violations | outage | core-seconds / run | critic updates | steps to within 2% of final |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
@@ -227,14 +228,14 @@ def table(
         ci = f"[{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}]" + (" (over episodes)" if floor_row else "")
         iqm = "—" if r["energy_J_iqm"] != r["energy_J_iqm"] else f"{r['energy_J_iqm']:.2f}"
         upd = "—" if floor_row or r["critic_updates"] != r["critic_updates"] else f"{r['critic_updates']:,.0f}"
-        share = r.get("wall_s_per_member", r["wall_s_mean"])
+        core, wall_s = r.get("core_s_per_member", r["wall_s_mean"]), r["wall_s_mean"]
         reach = r.get("steps_to_2pct_of_final", math.nan)
         to_final = "—" if floor_row or reach != reach else f"{reach:,.0f}"
+        # a population's members share one process's seconds; a run sharing its cores waits beyond its CPU time
         wall = (
             "—"
             if floor_row
-            else f"{r['wall_s_mean']:.0f} s"
-            + (f" ({share:.0f} s a member)" if round(share) != round(r["wall_s_mean"]) else "")
+            else f"{core:,.0f} s" + (f" (wall {wall_s:,.0f} s)" if round(wall_s) != round(core) else "")
         )
         lines.append(
             f"| {labels[r['method']]} | {seeds} | {r['energy_J_mean']:.2f} {ci} | {iqm} | "
@@ -278,7 +279,7 @@ def curves(
     x: str = "steps",
 ) -> list[Path]:
     """Evaluation energy against environment steps (``x`` "steps", ``curves.png``) or against the training's
-    wall-clock seconds, one thread: core-seconds (``x`` "seconds", ``curves_seconds.png``): mean and 95% bootstrap
+    core-seconds (``tables.core_seconds``; ``x`` "seconds", ``curves_seconds.png``): mean and 95% bootstrap
     band over the training seeds that finished, per variant (its seed count in the legend); the floors (uniform
     random, the reference) as lines. The x axis is logarithmic where the variants' spans differ by more than 20x
     (learners at equal compute take steps at rates 100x apart)."""
@@ -301,7 +302,7 @@ def curves(
         if x == "steps":
             xs = [r["step"] for r in max(runs, key=len)]
         else:
-            xs = [float(np.mean(v)) for v in per_evaluation(runs, "wall_s")]
+            xs = [float(np.mean(v)) for v in per_evaluation(runs, core_seconds)]
         spans.append(max(xs))
         mean = np.array([np.mean(v) for v in per_step])
         band = np.array([bootstrap_ci(v) for v in per_step])
@@ -317,4 +318,9 @@ def curves(
     ax.set_title(f"{spec.title} (mean, 95% bootstrap band over seeds)", fontsize=9)
     if x == "steps":
         return finish_figure(fig, ax, where / "curves")
-    return finish_figure(fig, ax, where / "curves_seconds", xlabel="training wall-clock seconds (one thread)")
+    return finish_figure(
+        fig,
+        ax,
+        where / "curves_seconds",
+        xlabel="training core-seconds (CPU time; wall-clock for one-thread runs that predate it)",
+    )

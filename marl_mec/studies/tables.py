@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,13 +28,26 @@ def finished_evaluations(run_dirs: Sequence[str | Path]) -> list[list[dict[str, 
     return [read_eval_csv(Path(d) / "eval.csv") for d in run_dirs if (Path(d) / "summary.json").is_file()]
 
 
+def core_seconds(record: dict[str, Any]) -> float:
+    """A run's training core-seconds from its summary or one of its evaluation rows: the CPU time it recorded
+    (``cpu_s``, over all its threads), else its wall-clock time (runs that predate the CPU clock, or resumed from a
+    checkpoint that does, trained on one thread: there the wall-clock seconds are its core-seconds when it ran
+    alone)."""
+    cpu = float(record.get("cpu_s", math.nan))
+    return cpu if math.isfinite(cpu) else float(record["wall_s"])
+
+
 def per_evaluation(
-    runs: Sequence[Sequence[dict[str, Any]]], key: str = "energy_J_mean", every_run: bool = False
+    runs: Sequence[Sequence[dict[str, Any]]],
+    key: str | Callable[[dict[str, Any]], float] = "energy_J_mean",
+    every_run: bool = False,
 ) -> list[list[float]]:
-    """Each evaluation's ``key`` over the runs (a run out of time ends before its budget): over the runs that reached
-    it, for the longest run's evaluations, or, with ``every_run``, only for the evaluations every run reached."""
+    """Each evaluation's ``key`` (a column, or a function of the row) over the runs (a run out of time ends before
+    its budget): over the runs that reached it, for the longest run's evaluations, or, with ``every_run``, only for
+    the evaluations every run reached."""
+    value = key if callable(key) else lambda row: row[key]
     n = min((len(r) for r in runs), default=0) if every_run else max((len(r) for r in runs), default=0)
-    return [[float(run[j][key]) for run in runs if j < len(run)] for j in range(n)]
+    return [[float(value(run[j])) for run in runs if j < len(run)] for j in range(n)]
 
 
 def steps_to_final(run_dirs: Sequence[str | Path], tolerance: float = 0.02) -> float:
@@ -53,8 +66,9 @@ def steps_to_final(run_dirs: Sequence[str | Path], tolerance: float = 0.02) -> f
 
 def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> dict[str, Any]:
     """One method's runs (one per training seed): final energy with its mean, 95% bootstrap interval and IQM over
-    the seeds (``marl_mec.evaluation.significance``), outage with its interval, the mean violation rates and wall
-    time (the process's, and each run's share of it where a population trained several in one process).
+    the seeds (``marl_mec.evaluation.significance``), outage with its interval, the mean violation rates, wall
+    time (the process's, and each run's share of it where a population trained several in one process) and core-seconds
+    (``core_seconds``, each run's share).
     ``expected``: the seeds asked for; ``missing`` counts those that failed."""
     from marl_mec.evaluation.significance import point
 
@@ -77,6 +91,9 @@ def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> d
         "wall_s_mean": mean("wall_s"),
         # a population's members share its process: each run's share is its process time over the members
         "wall_s_per_member": float(np.mean([s["wall_s"] / s.get("population", 1) for s in runs])) if runs else math.nan,
+        "core_s_per_member": float(np.mean([core_seconds(s) / s.get("population", 1) for s in runs]))
+        if runs
+        else math.nan,
         "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
         "steps": runs[0]["steps"] if runs else 0,
     }
@@ -107,6 +124,7 @@ def reference_row(summary: dict[str, float]) -> dict[str, Any]:
         "return_mean": summary["return_mean"],
         "wall_s_mean": 0.0,
         "wall_s_per_member": 0.0,
+        "core_s_per_member": 0.0,
         "critic_updates": 0,
         "steps": 0,
     }

@@ -6,6 +6,7 @@ the learner and never names one."""
 from __future__ import annotations
 
 import functools
+import math
 import signal
 import threading
 import time
@@ -20,7 +21,7 @@ import numpy as np
 import torch
 
 from marl_mec import __version__
-from marl_mec.algos.base import Learner, Stats, out_of_time, params_checksum
+from marl_mec.algos.base import Learner, RunClock, Stats, params_checksum
 from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy, BoxScaling, Policy
 from marl_mec.algos.precision import resolve_device
@@ -57,6 +58,7 @@ class LoopState:
     episodes: int = 0
     ep_return: list[list[float]] = field(default_factory=list)  # [P][B]
     wall_s: float = 0.0
+    cpu_s: float = 0.0  # CPU seconds of training (RunClock); NaN resumed from a checkpoint that predates it
     eval_rows: list[list[dict[str, float]]] = field(default_factory=list)  # [P][evaluations]
     last_eval_energy: list[float] = field(default_factory=list)  # [P]
     out_of_time: bool = False  # run.time_budget_s spent: the run ended on this step
@@ -235,7 +237,7 @@ class Trainer:
             buffer = self._new_buffer()
             buffer.load_state_dict(payload["buffer"])
             rngs = [generator_from_state(s) for s in payload["numpy_rngs"]]
-            loop = LoopState(**payload["loop"])
+            loop = LoopState(**({"cpu_s": math.nan} | payload["loop"]))  # an older checkpoint: its CPU time unknown
             torch_rng = payload["torch_rng"]
             if not (isinstance(torch_rng, torch.Tensor) and torch_rng.dtype == torch.uint8):
                 raise TypeError("torch_rng is not a byte tensor")
@@ -300,7 +302,7 @@ class Trainer:
         bar = tqdm(
             total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True, desc=desc
         )
-        t_start, step_at_start = time.perf_counter(), st.step
+        clock, step_at_start = RunClock(run, st.wall_s, st.cpu_s), st.step
         wall_at_start = st.wall_s
         stats: dict[str, np.ndarray] | None = None
         last: Stats | None = None
@@ -308,7 +310,7 @@ class Trainer:
         try:
             while st.step < run.total_steps and not st.out_of_time:
                 if self._signal is not None:
-                    st.wall_s = wall_at_start + time.perf_counter() - t_start
+                    st.wall_s, st.cpu_s = clock.wall_s, clock.cpu_s
                     path = self.checkpoint()
                     raise TrainingInterrupted(self._signal, st.step, path)
                 obs = self.obs
@@ -351,17 +353,17 @@ class Trainer:
                         if stats is not None:
                             rec.stats({k: v[p] for k, v in stats.items()}, step)
                     bar.set_postfix(SPS=f"{sps * P:.0f}", eval_J=_fmt_energies(st.last_eval_energy), refresh=False)
-                st.out_of_time = out_of_time(run, wall_at_start + time.perf_counter() - t_start)
+                st.out_of_time = clock.out_of_time()
                 if crossed(before, step, run.eval_every) or step >= run.total_steps or st.out_of_time:
-                    st.wall_s = wall_at_start + time.perf_counter() - t_start
+                    times = clock.times()
                     for p, (rec, c) in enumerate(zip(recs, self.cfgs, strict=True)):
                         summ = rec.evaluate(
-                            self.member_policy(p), functools.partial(make_env, c), st.eval_rows[p], step, st.wall_s
+                            self.member_policy(p), functools.partial(make_env, c), st.eval_rows[p], step, times
                         )
                         st.last_eval_energy[p] = summ.get("energy_J_mean", summ["return_mean"])
                     bar.set_postfix(eval_J=_fmt_energies(st.last_eval_energy), refresh=False)
                 if crossed(before, step, run.checkpoint_every):
-                    st.wall_s = wall_at_start + time.perf_counter() - t_start
+                    st.wall_s, st.cpu_s = clock.wall_s, clock.cpu_s
                     self.checkpoint()
                 bar.update(step - before)
         finally:
@@ -372,7 +374,7 @@ class Trainer:
                 rec.close()
             for s, h in old_handlers.items():
                 signal.signal(s, h)
-        st.wall_s = wall_at_start + time.perf_counter() - t_start
+        st.wall_s, st.cpu_s = clock.wall_s, clock.cpu_s
         self.checkpoint()
         summaries = []
         for p, rec in enumerate(recs):
@@ -384,7 +386,9 @@ class Trainer:
                         "steps": st.step,
                         "train_episodes": st.episodes,
                         "wall_s": st.wall_s,
+                        "cpu_s": st.cpu_s,
                         "time_budget_s": run.time_budget_s,
+                        "time_clock": run.time_clock,
                         "out_of_time": st.out_of_time,
                         "steps_this_session": st.step - step_at_start,
                         "threads": torch.get_num_threads(),

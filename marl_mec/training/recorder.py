@@ -18,13 +18,14 @@ import torch
 import yaml
 
 from marl_mec import __version__
-from marl_mec.algos.base import Stats
+from marl_mec.algos.base import Stats, Times
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
 from marl_mec.evaluation.evaluate import eval_seeds, evaluate_policy, summarise
 
 EVAL_FIELDS = (
     "step",
     "wall_s",
+    "cpu_s",
     "return_mean",
     "return_ci95",
     "energy_J_mean",
@@ -96,11 +97,11 @@ class Recorder:
                 self.writer.add_scalar(f"charts/{tag}", float(np.mean(vals)), step)
 
     def evaluate(
-        self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int, wall_s: float
+        self, policy: Any, make_env: Callable[[], gym.Env], rows: list[dict[str, float]], step: int, times: Times
     ) -> dict[str, float]:
         """Evaluate ``policy`` deterministically on seeds ``eval_seed + i``; append the row, write ``eval.csv``."""
         summ = summarise(evaluate_policy(make_env, policy, eval_seeds(self.cfg)))
-        rows.append({"step": step, "wall_s": wall_s} | summ)
+        rows.append({"step": step} | dict(times) | summ)
         self.writer.add_scalar("eval/return", summ["return_mean"], step)
         if "energy_J_mean" in summ:
             self.writer.add_scalar("eval/energy_J", summ["energy_J_mean"], step)
@@ -127,7 +128,7 @@ class Recorder:
             "num_envs": cfg.run.num_envs,
             "eval_episodes": cfg.run.eval_episodes,
         } | fields
-        summary |= {k: v for k, v in final.items() if k not in ("step", "wall_s", "episodes")}
+        summary |= {k: v for k, v in final.items() if k not in ("step", "wall_s", "cpu_s", "episodes")}
         atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
 
@@ -161,6 +162,12 @@ def read_run_config(run_dir: str | Path) -> Config:
     return config_from_dict(data)
 
 
-def read_eval_csv(path: str | Path) -> list[dict[str, float]]:
+CLOCK_FIELDS = ("wall_s", "cpu_s")  # the seconds an evaluation row records: equal runs differ in nothing else
+
+
+def read_eval_csv(path: str | Path, clocks: bool = True) -> list[dict[str, float]]:
+    """``eval.csv``'s rows as numbers; with ``clocks=False`` less their seconds (``CLOCK_FIELDS``), to compare
+    runs that should be equal."""
     with open(path, newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    return rows if clocks else [{k: v for k, v in r.items() if k not in CLOCK_FIELDS} for r in rows]

@@ -13,7 +13,6 @@ A run is not resumable (like the SB3 learners'): an interrupted one starts again
 from __future__ import annotations
 
 import tempfile
-import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -30,7 +29,7 @@ from benchmarl.models.mlp import MlpConfig
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from marl_mec.algos.base import Reporter, params_checksum
+from marl_mec.algos.base import Reporter, RunClock, params_checksum
 from marl_mec.algos.benchmarl.task import MarlMecTaskClass
 from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict
@@ -189,11 +188,18 @@ class Report(Callback):  # type: ignore[misc]
         layout: dict[str, Any],
         rows: list[dict[str, float]],
         state: dict[str, Any],
-        t0: float,
+        clock: RunClock,
     ) -> None:
         super().__init__()
         self.run = run
-        self.rec, self.make_env, self.layout, self.rows, self.state, self.t0 = rec, make_env, layout, rows, state, t0
+        self.rec, self.make_env, self.layout, self.rows, self.state, self.clock = (
+            rec,
+            make_env,
+            layout,
+            rows,
+            state,
+            clock,
+        )
 
     def __getstate__(self) -> dict[str, Any]:
         return {}  # BenchMARL pickles its callbacks into config.pkl, which this project never loads
@@ -221,7 +227,7 @@ class Report(Callback):  # type: ignore[misc]
         if step // run.eval_every != last // run.eval_every or step >= run.total_steps:
             self.state["last_eval"] = step
             policy = BenchmarlPolicy(self.experiment.policy, self.layout)
-            self.rec.evaluate(policy, self.make_env, self.rows, step, time.perf_counter() - self.t0)
+            self.rec.evaluate(policy, self.make_env, self.rows, step, self.clock.times())
 
 
 def policy_weights(policy: Any) -> dict[str, torch.Tensor]:
@@ -243,12 +249,12 @@ def train_benchmarl(cfg: Config, open_reporter: Callable[[], Reporter], make_env
     eval_env.close()
     rows: list[dict[str, float]] = []
     state = {"episodes": 0, "last_eval": 0}
-    t0 = time.perf_counter()
+    clock = RunClock(run)
     rec = open_reporter()
 
     try:
         with tempfile.TemporaryDirectory(prefix="marl_mec_benchmarl_") as folder:
-            experiment = build_experiment(cfg, folder, [Report(run, rec, make_env, layout, rows, state, t0)])
+            experiment = build_experiment(cfg, folder, [Report(run, rec, make_env, layout, rows, state, clock)])
             experiment.run()
     finally:
         rec.close()
@@ -266,7 +272,7 @@ def train_benchmarl(cfg: Config, open_reporter: Callable[[], Reporter], make_env
             "steps": experiment.total_frames,
             "iterations": experiment.n_iters_performed,
             "train_episodes": state["episodes"],
-            "wall_s": time.perf_counter() - t0,
+            **clock.times(),
             "threads": torch.get_num_threads(),
             "device": str(resolve_device(run.device)),
             "actor_checksum": params_checksum(policy_weights(experiment.policy)),
