@@ -18,7 +18,8 @@ def fake_run(path, algo, seed, energies, extra=()):
     Recorder(cfg, path).close()
     lines = [",".join(EVAL_FIELDS)]
     for i, e in enumerate(energies):
-        row = {"step": 2000 * (i + 1), "wall_s": 1.0, "return_mean": -10 * e, "return_ci95": 0.1, "energy_J_mean": e}
+        row = {"step": 2000 * (i + 1), "wall_s": 1.0, "cpu_s": 1.0, "return_mean": -10 * e, "return_ci95": 0.1}
+        row |= {"energy_J_mean": e}
         row |= {"energy_J_ci95": 0.01, "deadline_violation_rate_mean": 0.01 * i, "outage_rate_mean": 0.0}
         row |= {"battery_violation_mean": 0.0}
         lines.append(",".join(str(row[k]) for k in EVAL_FIELDS))
