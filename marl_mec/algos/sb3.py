@@ -231,7 +231,12 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
     rec = open_reporter()
     rows: list[dict[str, float]] = []
     clock = RunClock(run)
-    state = {"episodes": 0, "next_eval": run.eval_every, "returns": np.zeros(hp.copies), "out_of_time": False}
+    state: dict[str, Any] = {
+        "episodes": 0,
+        "next_eval": run.eval_every,
+        "returns": np.zeros(hp.copies),
+        "out_of_time": False,
+    }
     bar = tqdm(total=run.total_steps, disable=not run.progress, unit="step", dynamic_ncols=True)
 
     class Report(BaseCallback):  # type: ignore[misc]
@@ -288,6 +293,7 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
             seeded.reset(seed=run.seed)
         else:
             seeded.seed(run.seed)
+        model: A2C | PPO
         if algo == "a2c":
             model = A2C("MlpPolicy", vec, **common)
         else:
@@ -295,7 +301,7 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
                 "MlpPolicy", vec, batch_size=hp.batch_size, n_epochs=hp.n_epochs, clip_range=hp.clip_range, **common
             )
         report = Report()
-        model.learn(total_timesteps=run.total_steps * stride, callback=report, log_interval=None)
+        model.learn(total_timesteps=run.total_steps * stride, callback=report, log_interval=None)  # type: ignore[arg-type]
     finally:
         bar.close()
         vec.close()

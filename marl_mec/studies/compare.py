@@ -201,7 +201,7 @@ def table(
     spec = files.comparison(comparison)
     variants = spec.variants
     labels = {m: v.label for m, v in variants.items()} | {"random": RANDOM_LABEL, "reference": "optimisation reference"}
-    rows = [
+    rows: list[dict[str, Any]] = [
         {"method": m}
         | over_seeds(summaries(runs := [dirs[(m, s)] for s in range(n_seeds) if (m, s) in dirs]), n_seeds)
         | {"steps_to_2pct_of_final": steps_to_final(runs)}
@@ -307,11 +307,11 @@ def curves(
         mean = np.array([np.mean(v) for v in per_step])
         band = np.array([bootstrap_ci(v) for v in per_step])
         style = series_style(i)
-        ax.plot(xs, mean, marker="o", ms=3, **style, label=f"{label} ({len(runs)} seeds)")
+        ax.plot(xs, mean, marker="o", ms=3, label=f"{label} ({len(runs)} seeds)", **style)  # type: ignore[arg-type]
         ax.fill_between(xs, band[:, 0], band[:, 1], color=style["color"], alpha=0.2)
-    for r, style in zip(floors, (":", "--"), strict=False):
+    for r, line in zip(floors, (":", "--"), strict=False):
         name = RANDOM_LABEL if r["method"] == "random" else "optimisation reference"
-        ax.axhline(r["energy_J_mean"], ls=style, color="k", lw=1, label=name)
+        ax.axhline(r["energy_J_mean"], ls=line, color="k", lw=1, label=name)
     if spans and max(spans) > 20 * min(spans):
         ax.set_xscale("log")
     ax.set_ylabel("total user energy per episode (J)")
