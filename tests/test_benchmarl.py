@@ -154,6 +154,7 @@ def test_a_benchmarl_learner_leaves_an_evaluated_run_directory(tmp_path, algorit
     run = tmp_path / "run"
     args = ["benchmarl", "--algorithm", algorithm, "--task", "users_9", "--seed", "3", "--run-dir", str(run), *TINY]
     assert main(args) == 0
+    assert "%|" not in capsys.readouterr().err  # --no-progress (TINY): BenchMARL's own bar is off too
     summary = json.loads((run / "summary.json").read_text())
     assert summary["algo"] == f"benchmarl-{algorithm}" and summary["steps"] == 400 and summary["iterations"] == 2
     assert summary["num_users"] == 9 and summary["seed"] == 3

@@ -12,6 +12,7 @@ A run is not resumable (like the SB3 learners'): an interrupted one starts again
 
 from __future__ import annotations
 
+import functools
 import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -49,6 +50,21 @@ PREFIX = "benchmarl-"
 # Deprecation notices TorchRL 0.11 gives BenchMARL 1.5 itself (its collector class, its weight updaters), silenced
 # while an experiment is built: they are about BenchMARL's code, not this task's.
 _LIBRARY_WARNINGS = (r"SyncDataCollector has been deprecated", r"Creating .*WeightUpdater")
+
+
+@contextmanager
+def _progress(show: bool) -> Iterator[None]:
+    """BenchMARL's own progress bar (its loop's ``tqdm``, which no setting of its own turns off) shown or not with
+    ``run.progress``, as every other learner's is."""
+    import benchmarl.experiment.experiment as loop
+
+    bar = loop.tqdm
+    if not show:
+        loop.tqdm = functools.partial(bar, disable=True)
+    try:
+        yield
+    finally:
+        loop.tqdm = bar
 
 
 @contextmanager
@@ -255,7 +271,8 @@ def train_benchmarl(cfg: Config, open_reporter: Callable[[], Reporter], make_env
     try:
         with tempfile.TemporaryDirectory(prefix="marl_mec_benchmarl_") as folder:
             experiment = build_experiment(cfg, folder, [Report(run, rec, make_env, layout, rows, state, clock)])
-            experiment.run()
+            with _progress(run.progress):
+                experiment.run()
     finally:
         rec.close()
     rec.export(
