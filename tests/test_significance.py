@@ -112,6 +112,45 @@ def test_headline_helpers():
     assert sig.verdict(_less(a, b)) == "yes, significant" and sig.verdict(_less(b, a)) == "**no**"
 
 
+def test_the_claims_over_every_k_are_judged_on_the_points_they_need_and_point_by_point():
+    """ "REDQ < PPO < A2C at every K" needs REDQ, PPO and A2C only: judged while the schemes' points are missing, with
+    its significance counted per K; "random move is the worst" waits for every method's point, and its per-K ordering
+    is against the next worst of the finished methods."""
+    from marl_mec.studies.headline import _count, _judged, _not_finished, every_k_orderings
+
+    nan = float("nan")
+
+    def row(*energies):
+        mean = float(np.mean(energies)) if energies else nan
+        return {"energy_J_mean": mean, "energy_J_per_seed": " ".join(str(e) for e in energies)}
+
+    at_k = {
+        k: {
+            "redq": row(1.0, 1.1, 1.2),
+            "ppo": row(2.0, 2.1, 2.2),
+            "a2c": row(3.0 + k, 3.1 + k, 3.2 + k) if k != 11 else row(2.1, 2.2, 2.3),  # holds, not significantly
+            "random_move": row(),  # not run yet
+            "no_compression": row(4.0, 4.1, 4.2),
+        }
+        for k in (9, 11, 13)
+    }
+    trio, every = ("redq", "ppo", "a2c"), tuple(at_k[9])
+    orders = {k: every_k_orderings(r) for k, r in at_k.items()}
+    held = {
+        k: r["redq"]["energy_J_mean"] < r["ppo"]["energy_J_mean"] < r["a2c"]["energy_J_mean"] for k, r in at_k.items()
+    }
+    assert _judged(at_k, trio, held) is True and _not_finished(at_k, trio) == ""
+    assert _count(at_k, trio, {k: o[1]["significant"] for k, o in orders.items()}) == "2 of 3 K"  # K = 11 overlaps
+    assert _judged(at_k, every, held) is None and "3 points not finished, e.g. random_move at K = 9" in _not_finished(
+        at_k, every
+    )
+    assert _count(at_k, every, held) == "0 of 0 K finished (of 3)"
+    at_k[9]["random_move"] = row(15.0, 15.1, 15.2)
+    assert _count(at_k, every, held) == "1 of 1 K finished (of 3)"
+    worse = every_k_orderings(at_k[9])[2]  # against the next worst there: A2C (12.1 J), not no compression (4.1 J)
+    assert worse["holds"] and worse["significant"] and worse["diff"] == pytest.approx(12.1 - 15.1)
+
+
 # ------------------------------------------------------------------------------ pinned by exact distributions
 # A resample of n values of which m are 1 and the rest 0 holds Binomial(n, m / n) ones, so the bootstrap
 # distribution of its mean is known exactly. For n = 10 and m = 3, the CDF of the count k of ones is

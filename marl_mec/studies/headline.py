@@ -47,6 +47,40 @@ def _claims_into(lines: list[str]) -> Claim:
     return claim
 
 
+def every_k_orderings(r: dict[str, dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """The orderings behind the claims over K at one K, from the rows of its methods: REDQ < PPO, PPO < A2C, and
+    the next worst (the method other than random move with the most energy, among those finished) < random move."""
+    others = [m for m in r if m != "random_move" and r[m]["energy_J_mean"] == r[m]["energy_J_mean"]]
+    next_worst = max(others, key=lambda m: r[m]["energy_J_mean"]) if others else "redq"
+    return _less(r["redq"], r["ppo"]), _less(r["ppo"], r["a2c"]), _less(r[next_worst], r["random_move"])
+
+
+def _unfinished(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str]) -> list[str]:
+    return [
+        f"{m} at K = {k}" for k, r in at_k.items() for m in methods if r[m]["energy_J_mean"] != r[m]["energy_J_mean"]
+    ]
+
+
+def _not_finished(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str]) -> str:
+    """The claim's points not finished, said in its row ("" when every one is in)."""
+    missing = _unfinished(at_k, methods)
+    return f" ({len(missing)} points not finished, e.g. {missing[0]})" if missing else ""
+
+
+def _count(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str], held: dict[int, bool]) -> str:
+    """ "n of m K": at how many of the K where every point the claim needs is in it holds (and of how many K in all,
+    while some are not)."""
+    done = [k for k in at_k if not _unfinished({k: at_k[k]}, methods)]
+    return f"{sum(held[k] for k in done)} of {len(done)} K" + (
+        f" finished (of {len(at_k)})" if len(done) < len(at_k) else ""
+    )
+
+
+def _judged(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str], held: dict[int, bool]) -> bool | None:
+    """A claim over every K, judged only once every point it needs is in (a missing point is not a "no")."""
+    return None if _unfinished(at_k, methods) else all(held.values())
+
+
 def _fmt(r: dict[str, Any]) -> str:
     return f"{r['energy_J_mean']:.2f} J [{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}], {r['seeds']} seeds"
 
@@ -94,19 +128,31 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
             where = f"K = {k}" + ("" if k == paper_k else f" (paper: K = {paper_k})")
             for other, name, ref_pct in ((ppo, "PPO", paper_pct[0]), (a2c, "A2C", paper_pct[1])):
                 ordered(f"REDQ uses less energy than {name}, {where}", f"{ref_pct}% less", redq, other)
-        order, worst, missing = [], [], []
-        for k in p.users:
-            r = {m: row(Point(m, k)) for m in ("redq", "ppo", "a2c", "random_move", "no_compression")}
-            missing += [f"{m} at K = {k}" for m, x in r.items() if x["energy_J_mean"] != x["energy_J_mean"]]
-            order.append(r["redq"]["energy_J_mean"] < r["ppo"]["energy_J_mean"] < r["a2c"]["energy_J_mean"])
-            worst.append(max(r, key=lambda m: r[m]["energy_J_mean"]) == "random_move")
         ks = list(p.users)
-        # an ordering over every K is judged only once every point of it is in (a missing point is not a "no")
-        gone = f" ({len(missing)} points not finished, e.g. {missing[0]})" if missing else ""
-        judged = (lambda held: None) if missing else all  # noqa: E731
-        claim("REDQ < PPO < A2C at every K", "holds", f"holds at {sum(order)} of {len(ks)} K{gone}", judged(order))
+        at_k = {k: {m: row(Point(m, k)) for m in ("redq", "ppo", "a2c", "random_move", "no_compression")} for k in ks}
+        per_k = {k: every_k_orderings(r) for k, r in at_k.items()}
+        trio = ("redq", "ppo", "a2c")
+        every = tuple(next(iter(at_k.values())))
+        order = {
+            k: r["redq"]["energy_J_mean"] < r["ppo"]["energy_J_mean"] < r["a2c"]["energy_J_mean"]
+            for k, r in at_k.items()
+        }
+        worst = {k: max(r, key=lambda m: r[m]["energy_J_mean"]) == "random_move" for k, r in at_k.items()}
+        sig = [{k: o[i]["significant"] for k, o in per_k.items()} for i in range(3)]
         claim(
-            "random move is the worst at every K", "holds", f"worst at {sum(worst)} of {len(ks)} K{gone}", judged(worst)
+            "REDQ < PPO < A2C at every K",
+            "holds",
+            f"holds at {_count(at_k, trio, order)} by the mean; significant at {_count(at_k, trio, sig[0])} "
+            f"(REDQ < PPO) and {_count(at_k, trio, sig[1])} (PPO < A2C): see the orderings at every K below"
+            + _not_finished(at_k, trio),
+            _judged(at_k, trio, order),
+        )
+        claim(
+            "random move is the worst at every K",
+            "holds",
+            f"worst at {_count(at_k, every, worst)} by the mean; above the next worst significantly at "
+            f"{_count(at_k, every, sig[2])}" + _not_finished(at_k, every),
+            _judged(at_k, every, worst),
         )
     if "task-size" in figures and MID_TASK in p.tasks:
         r = {m: row(Point(m, k0, DEFAULT_JITTER, MID_TASK)) for m in ("redq", "ppo", "a2c", "random_move")}
@@ -136,6 +182,21 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         + ", ".join(f"{method_name(m)} {_fmt(r)}" for m, r in beat.items()),
         all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None,
     )
+    if "users" in figures:
+        lines += [
+            "",
+            "## The orderings at every K",
+            "",
+            "Each of the claims over K, point by point, over the training seeds (the next worst: the method other "
+            "than random move with the most energy there).",
+            "",
+            "| K | REDQ < PPO | PPO < A2C | next worst < random move |",
+            "|---|---|---|---|",
+        ]
+        lines += [
+            f"| {k} | " + " | ".join(f"{significance.describe(o)}: {significance.verdict(o)}" for o in per_k[k]) + " |"
+            for k in ks
+        ]
     lines += optimiser_claims(batch, figures)
     # Every learner's distance from direct optimisation, at every point of the figures.
     lines += [
