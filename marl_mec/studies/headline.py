@@ -129,10 +129,10 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
             for other, name, ref_pct in ((ppo, "PPO", paper_pct[0]), (a2c, "A2C", paper_pct[1])):
                 ordered(f"REDQ uses less energy than {name}, {where}", f"{ref_pct}% less", redq, other)
         ks = list(p.users)
-        at_k = {k: {m: row(Point(m, k)) for m in ("redq", "ppo", "a2c", "random_move", "no_compression")} for k in ks}
+        every = ("redq", "ppo", "a2c", "random_move", "no_compression")  # the methods of the claims over K
+        at_k = {k: {m: row(Point(m, k)) for m in every} for k in ks}
         per_k = {k: every_k_orderings(r) for k, r in at_k.items()}
         trio = ("redq", "ppo", "a2c")
-        every = tuple(next(iter(at_k.values())))
         order = {
             k: r["redq"]["energy_J_mean"] < r["ppo"]["energy_J_mean"] < r["a2c"]["energy_J_mean"]
             for k, r in at_k.items()
