@@ -304,3 +304,39 @@ def test_a_claim_against_the_reference_is_judged_with_the_reference_held_fixed(t
     capsys.readouterr()
     assert main(["compare", str(spec), "--profile", "smoke", "--out", str(out), "--no-train"]) == 2
     assert "claims[1].worse: 'nobody' is not one of its variants ['redq'] nor a floor" in capsys.readouterr().err
+
+
+def test_the_seconds_curves_draw_each_member_of_a_population_at_its_share_of_the_process(tmp_path):
+    """A population's evaluation rows carry its process's seconds (three members, three times each one's work):
+    the curves against core-seconds place each member at its share, as the table's core-seconds column does, and
+    a run's CPU seconds win over its wall-clock ones. The points are written beside the figure."""
+    import csv
+
+    from marl_mec.studies.compare import curves
+
+    def run(name, population, rows):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "summary.json").write_text(json.dumps({"population": population, "energy_J_mean": rows[-1][-1]}))
+        lines = ["step,wall_s,cpu_s,energy_J_mean"] + [",".join(map(str, r)) for r in rows]
+        (d / "eval.csv").write_text("\n".join(lines) + "\n")
+        return d
+
+    nan = float("nan")
+    dirs = {
+        # REDQ trained in a population of 3 on one thread, before the CPU clock: wall seconds, no CPU seconds
+        ("redq", 0): run("redq0", 3, [(1000, 300.0, nan, 12.0), (2000, 600.0, nan, 10.0)]),
+        ("redq", 1): run("redq1", 3, [(1000, 330.0, nan, 11.0), (2000, 660.0, nan, 9.0)]),
+        # PPO alone, time-sharing a core: its CPU seconds are half its wall seconds
+        ("ppo", 0): run("ppo0", 1, [(5000, 40.0, 20.0, 11.0), (10000, 80.0, 40.0, 10.5)]),
+    }
+    curves(dirs, 2, "compute", tmp_path, x="seconds")
+    rows = list(csv.DictReader((tmp_path / "curves_seconds.csv").open()))
+    seconds = {(r["method"], i % 2): float(r["seconds"]) for i, r in enumerate(rows)}
+    assert seconds == {("redq", 0): 105.0, ("redq", 1): 210.0, ("ppo", 0): 20.0, ("ppo", 1): 40.0}
+    assert [float(r["energy_J_mean"]) for r in rows] == [11.5, 9.5, 11.0, 10.5]
+    assert [int(r["seeds"]) for r in rows] == [2, 2, 1, 1]
+    assert (tmp_path / "curves_seconds.png").stat().st_size > 3000
+    curves(dirs, 2, "compute", tmp_path, x="steps")
+    steps = [float(r["steps"]) for r in csv.DictReader((tmp_path / "curves.csv").open())]
+    assert steps == [1000, 2000, 5000, 10000]

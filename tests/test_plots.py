@@ -50,3 +50,20 @@ def test_a_legend_gives_the_range_of_seeds_over_a_methods_points_not_the_fewest(
     assert method_label("redq", [3, 3]) == method_label("redq", 3) == f"{name} (3 seeds)"
     assert method_label("redq", [0, 0]) == f"{name} (0 seeds)"
     assert method_label("reference", [1, 1]) == method_name("reference")  # it does not learn: no seeds
+
+
+def test_a_figure_redrawn_from_the_same_data_is_the_same_file(tmp_path):
+    """A replot of a study whose data did not move leaves its committed figures byte for byte (the PDF carries no
+    creation date), so that a diff of reports/ shows only the figures that changed."""
+    import time
+
+    first = [p.read_bytes() for p in _figure(3, tmp_path / "a")[0]]
+    time.sleep(1.1)  # past the PDF date's one-second resolution
+    second = [p.read_bytes() for p in _figure(3, tmp_path / "b")[0]]
+    assert first == second
+
+
+def test_a_legend_counts_one_seed_in_the_singular():
+    from marl_mec.studies.plots import seed_count
+
+    assert [seed_count(n) for n in (0, 1, 3)] == ["0 seeds", "1 seed", "3 seeds"]

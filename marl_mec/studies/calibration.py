@@ -89,7 +89,7 @@ def variant_row(name: str, label: str, run_dirs: Sequence[Path | None]) -> dict[
         }
     row["flat"] = bool(row["slope_ci_lo"] <= 0.0 <= row["slope_ci_hi"]) if runs else None
     row["critic_updates"] = float(np.mean([s.get("critic_updates", math.nan) for s in runs])) if runs else math.nan
-    row["core_s"] = float(np.mean([core_seconds(s) / s.get("population", 1) for s in runs])) if runs else math.nan
+    row["core_s"] = float(np.mean([core_seconds(s) for s in runs])) if runs else math.nan
     return row
 
 

@@ -27,7 +27,8 @@ from marl_mec.studies import files
 from marl_mec.studies.jobs import Job, run_jobs
 from marl_mec.studies.tables import (
     core_seconds,
-    finished_evaluations,
+    energy_curve,
+    finished_runs,
     over_seeds,
     per_evaluation,
     per_seed,
@@ -270,6 +271,30 @@ def table(
     return rows
 
 
+def curve_rows(
+    dirs: dict[tuple[str, int], Path], n_seeds: int, comparison: str | Path = "formulations", x: str = "steps"
+) -> list[dict[str, Any]]:
+    """The curves' points, per variant and evaluation: ``x`` (environment steps, or with ``x`` "seconds" the
+    training core-seconds of ``tables.core_seconds``, each run's share of its population's process, mean over the
+    runs that reached the evaluation), the evaluation energy's mean and 95% bootstrap interval over the training
+    seeds that finished, and their count."""
+    spec = files.comparison(comparison)
+    out: list[dict[str, Any]] = []
+    for m, variant in spec.variants.items():
+        done = finished_runs([dirs[(m, s)] for s in range(n_seeds) if (m, s) in dirs])
+        if not done:
+            continue
+        runs = [rows for _, rows in done]
+        if x == "steps":
+            curve = energy_curve(runs, x="steps")
+        else:
+            # a population's rows carry its process's seconds: each member is drawn at its share of them
+            shares = [[core_seconds(r, summary.get("population", 1)) for r in rows] for summary, rows in done]
+            curve = energy_curve(runs, [float(np.mean(v)) for v in per_evaluation(shares, float)], x)
+        out += [{"method": m, "label": variant.label} | r for r in curve]
+    return out
+
+
 def curves(
     dirs: dict[tuple[str, int], Path],
     n_seeds: int,
@@ -278,49 +303,39 @@ def curves(
     floors: Sequence[dict[str, Any]] = (),
     x: str = "steps",
 ) -> list[Path]:
-    """Evaluation energy against environment steps (``x`` "steps", ``curves.png``) or against the training's
-    core-seconds (``tables.core_seconds``; ``x`` "seconds", ``curves_seconds.png``): mean and 95% bootstrap
-    band over the training seeds that finished, per variant (its seed count in the legend); the floors (uniform
-    random, the reference) as lines. The x axis is logarithmic where the variants' spans differ by more than 20x
-    (learners at equal compute take steps at rates 100x apart)."""
+    """``curve_rows`` drawn and written (``curves.csv``/``.png``/``.pdf`` against steps, ``curves_seconds.*``
+    against core-seconds): mean and 95% bootstrap band per variant (its seed count in the legend); the floors
+    (uniform random, the reference) as lines. The x axis is logarithmic where the variants' spans differ by more
+    than 20x (learners at equal compute take steps at rates 100x apart)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from marl_mec.evaluation.significance import bootstrap_ci
-    from marl_mec.studies.plots import finish_figure, series_style
+    from marl_mec.studies.plots import finish_figure, seed_count, series_style
 
-    spec = files.comparison(comparison)
+    stem = where / ("curves" if x == "steps" else "curves_seconds")
+    rows = curve_rows(dirs, n_seeds, comparison, x)
+    if rows:
+        write_csv(stem.with_suffix(".csv"), rows)
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     spans: list[float] = []
-    for i, (m, label) in enumerate((m, v.label) for m, v in spec.variants.items()):
-        runs = finished_evaluations([dirs[(m, s)] for s in range(n_seeds) if (m, s) in dirs])
-        if not runs:
-            continue
-        per_step = per_evaluation(runs)
-        if x == "steps":
-            xs = [r["step"] for r in max(runs, key=len)]
-        else:
-            xs = [float(np.mean(v)) for v in per_evaluation(runs, core_seconds)]
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    for i, m in enumerate(methods):
+        series = [r for r in rows if r["method"] == m]
+        xs = [r[x] for r in series]
         spans.append(max(xs))
-        mean = np.array([np.mean(v) for v in per_step])
-        band = np.array([bootstrap_ci(v) for v in per_step])
         style = series_style(i)
-        ax.plot(xs, mean, marker="o", ms=3, label=f"{label} ({len(runs)} seeds)", **style)  # type: ignore[arg-type]
-        ax.fill_between(xs, band[:, 0], band[:, 1], color=style["color"], alpha=0.2)
+        label = f"{series[0]['label']} ({seed_count(series[0]['seeds'])})"
+        ax.plot(xs, [r["energy_J_mean"] for r in series], marker="o", ms=3, label=label, **style)  # type: ignore[arg-type]
+        lo, hi = [r["energy_J_ci_lo"] for r in series], [r["energy_J_ci_hi"] for r in series]
+        ax.fill_between(xs, lo, hi, color=style["color"], alpha=0.2)
     for r, line in zip(floors, (":", "--"), strict=False):
         name = RANDOM_LABEL if r["method"] == "random" else "optimisation reference"
         ax.axhline(r["energy_J_mean"], ls=line, color="k", lw=1, label=name)
     if spans and max(spans) > 20 * min(spans):
         ax.set_xscale("log")
     ax.set_ylabel("total user energy per episode (J)")
-    ax.set_title(f"{spec.title} (mean, 95% bootstrap band over seeds)", fontsize=9)
-    if x == "steps":
-        return finish_figure(fig, ax, where / "curves")
-    return finish_figure(
-        fig,
-        ax,
-        where / "curves_seconds",
-        xlabel="training core-seconds (CPU time; wall-clock for one-thread runs that predate it)",
-    )
+    ax.set_title(f"{files.comparison(comparison).title}\n(mean, 95% bootstrap band over training seeds)", fontsize=9)
+    xlabel = "environment steps" if x == "steps" else "training core-seconds a run"
+    return finish_figure(fig, ax, stem, xlabel=xlabel)

@@ -10,6 +10,7 @@ import numpy as np
 
 from marl_mec.config import load_config
 from marl_mec.studies.files import Figure
+from marl_mec.studies.plots import save_figure
 from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_label, method_name, x_of
 from marl_mec.studies.tables import error_bars, reference_row, write_csv
 
@@ -26,11 +27,7 @@ def _plt() -> Any:
 
 def _save(fig: Any, stem: Path) -> list[Path]:
     fig.tight_layout()
-    paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
-    for path in paths:
-        fig.savefig(path)
-    _plt().close(fig)
-    return paths
+    return save_figure(fig, stem)
 
 
 def plot_convergence(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:

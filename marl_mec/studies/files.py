@@ -186,7 +186,8 @@ class Comparison:
     curves: tuple[str, ...] = param(
         ("steps",),
         choices=("steps", "seconds"),
-        doc="the curves' x axes: environment steps (curves.png), training seconds (curves_seconds.png)",
+        doc="the curves' x axes: environment steps (curves.png, its points in curves.csv), each run's training"
+        " core-seconds (curves_seconds.png/.csv)",
     )
 
     def _validate(self, prefix: str) -> None:

@@ -65,6 +65,11 @@ def _algo(run_dir: Path) -> str:
     return str(run.get("algo", "policy"))
 
 
+def seed_count(n: int) -> str:
+    """A legend's count of training seeds: "1 seed", "3 seeds"."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def series_style(i: int) -> dict[str, str]:
     """The colour and line style of a figure's ``i``-th series: matplotlib's ten cycle colours, then the same ten
     dashed, then dotted, so that no two of up to 30 series look alike (a comparison holds up to a dozen variants)."""
@@ -78,7 +83,6 @@ LEGEND_INSIDE_MAX = 8
 def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8, xlabel: str = "environment steps") -> list[Path]:
     """Grid, legend (beside the axes when it has more than ``LEGEND_INSIDE_MAX`` entries), tight layout; saved as
     ``stem.png`` and ``stem.pdf``, then closed."""
-    import matplotlib.pyplot as plt
 
     ax.set_xlabel(xlabel)
     ax.grid(alpha=0.3)
@@ -89,8 +93,16 @@ def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8, xlabel: s
     else:
         ax.legend(fontsize=legend_size)
     fig.tight_layout()
+    return save_figure(fig, stem, **({"bbox_inches": "tight"} if outside else {}))
+
+
+def save_figure(fig: Any, stem: Path, **savefig: Any) -> list[Path]:
+    """``stem.png`` and ``stem.pdf``, then the figure closed. The PDF leaves out its creation date, so that a figure
+    redrawn from the same data is the same file (a replot changes no committed figure but those whose data moved)."""
+    import matplotlib.pyplot as plt
+
     out = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
     for p in out:
-        fig.savefig(p, **({"bbox_inches": "tight"} if outside else {}))
+        fig.savefig(p, metadata={"CreationDate": None} if p.suffix == ".pdf" else None, **savefig)
     plt.close(fig)
     return out

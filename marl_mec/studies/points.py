@@ -8,11 +8,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from marl_mec.evaluation import significance
 from marl_mec.studies import files
 from marl_mec.studies.files import Figure, ReproduceProfile
 from marl_mec.studies.jobs import Job
-from marl_mec.studies.tables import finished_evaluations, over_seeds, per_evaluation, summaries
+from marl_mec.studies.plots import seed_count
+from marl_mec.studies.tables import energy_curve, finished_evaluations, over_seeds, summaries
 
 DEFAULT_JITTER = 2.0
 
@@ -105,20 +105,7 @@ class Batch:
     def curves(self, point: Point) -> list[dict[str, Any]]:
         """Evaluation energy against environment steps, mean and 95% bootstrap interval over the seeds."""
         runs = finished_evaluations([self.run_dir(point, s) for s in range(self.n_seeds(point))])
-        rows = []
-        for values, first in zip(per_evaluation(runs), max(runs, key=len, default=[]), strict=True):
-            st = significance.point(values)
-            rows.append(
-                {
-                    "method": point.method,
-                    "step": int(first["step"]),
-                    "energy_J_mean": st["mean"],
-                    "energy_J_ci_lo": st["ci_lo"],
-                    "energy_J_ci_hi": st["ci_hi"],
-                    "seeds": len(runs),
-                }
-            )
-        return rows
+        return [{"method": point.method} | r | {"step": int(r["step"])} for r in energy_curve(runs)]
 
 
 # ---------------------------------------------------------------------------------------------- points
@@ -158,4 +145,4 @@ def method_label(method: str, seeds: int | Sequence[int]) -> str:
     counts = sorted({int(n) for n in ([seeds] if isinstance(seeds, int) else seeds) if n})
     if len(counts) > 1:
         return f"{method_name(method)} ({counts[0]}–{counts[-1]} seeds)"
-    return f"{method_name(method)} ({counts[0] if counts else 0} seeds)"
+    return f"{method_name(method)} ({seed_count(counts[0] if counts else 0)})"

@@ -21,33 +21,67 @@ def summaries(run_dirs: Sequence[str | Path]) -> list[dict[str, Any]]:
     ]
 
 
-def finished_evaluations(run_dirs: Sequence[str | Path]) -> list[list[dict[str, Any]]]:
-    """The ``eval.csv`` rows of each run that finished (``summary.json`` written)."""
+def finished_runs(run_dirs: Sequence[str | Path]) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+    """The summary and the ``eval.csv`` rows of each run that finished (``summary.json`` written)."""
     from marl_mec.training.recorder import read_eval_csv
 
-    return [read_eval_csv(Path(d) / "eval.csv") for d in run_dirs if (Path(d) / "summary.json").is_file()]
+    return [
+        (json.loads((Path(d) / "summary.json").read_text()), read_eval_csv(Path(d) / "eval.csv"))
+        for d in run_dirs
+        if (Path(d) / "summary.json").is_file()
+    ]
 
 
-def core_seconds(record: dict[str, Any]) -> float:
-    """A run's training core-seconds from its summary or one of its evaluation rows: the CPU time it recorded
-    (``cpu_s``, over all its threads), else its wall-clock time (runs that predate the CPU clock, or resumed from a
-    checkpoint that does, trained on one thread: there the wall-clock seconds are its core-seconds when it ran
-    alone)."""
+def finished_evaluations(run_dirs: Sequence[str | Path]) -> list[list[dict[str, Any]]]:
+    """The ``eval.csv`` rows of each run that finished."""
+    return [rows for _, rows in finished_runs(run_dirs)]
+
+
+def core_seconds(record: dict[str, Any], population: int | None = None) -> float:
+    """A run's share of its training core-seconds from its summary or one of its evaluation rows: the CPU time its
+    process recorded (``cpu_s``, over all its threads), else its wall-clock time (runs that predate the CPU clock,
+    or resumed from a checkpoint that does, trained on one thread: there the wall-clock seconds are its
+    core-seconds when it ran alone), over the ``population`` that trained in that process (default: the record's
+    own ``population``, which summaries carry and evaluation rows do not)."""
     cpu = float(record.get("cpu_s", math.nan))
-    return cpu if math.isfinite(cpu) else float(record["wall_s"])
+    seconds = cpu if math.isfinite(cpu) else float(record["wall_s"])
+    return seconds / (population if population is not None else record.get("population", 1))
 
 
 def per_evaluation(
-    runs: Sequence[Sequence[dict[str, Any]]],
-    key: str | Callable[[dict[str, Any]], float] = "energy_J_mean",
+    runs: Sequence[Sequence[Any]],
+    key: str | Callable[[Any], float] = "energy_J_mean",
     every_run: bool = False,
 ) -> list[list[float]]:
-    """Each evaluation's ``key`` (a column, or a function of the row) over the runs (a run out of time ends before
+    """Each evaluation's ``key`` (a column of its rows, or a function of the row) over the runs (a run out of time ends before
     its budget): over the runs that reached it, for the longest run's evaluations, or, with ``every_run``, only for
     the evaluations every run reached."""
     value = key if callable(key) else lambda row: row[key]
     n = min((len(r) for r in runs), default=0) if every_run else max((len(r) for r in runs), default=0)
     return [[float(value(run[j])) for run in runs if j < len(run)] for j in range(n)]
+
+
+def energy_curve(
+    runs: Sequence[Sequence[dict[str, Any]]], xs: Sequence[float] | None = None, x: str = "step"
+) -> list[dict[str, Any]]:
+    """A curve over the runs' evaluations: at each, ``x`` (from ``xs``, default the longest run's steps), the
+    evaluation energy's mean and 95% bootstrap interval over the runs that reached it, and how many runs there are."""
+    from marl_mec.evaluation.significance import point
+
+    at = xs if xs is not None else [r["step"] for r in max(runs, key=len, default=[])]
+    rows = []
+    for where, values in zip(at, per_evaluation(runs), strict=True):
+        st = point(values)
+        rows.append(
+            {
+                x: where,
+                "energy_J_mean": st["mean"],
+                "energy_J_ci_lo": st["ci_lo"],
+                "energy_J_ci_hi": st["ci_hi"],
+                "seeds": len(runs),
+            }
+        )
+    return rows
 
 
 def steps_to_final(run_dirs: Sequence[str | Path], tolerance: float = 0.02) -> float:
@@ -91,9 +125,7 @@ def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> d
         "wall_s_mean": mean("wall_s"),
         # a population's members share its process: each run's share is its process time over the members
         "wall_s_per_member": float(np.mean([s["wall_s"] / s.get("population", 1) for s in runs])) if runs else math.nan,
-        "core_s_per_member": float(np.mean([core_seconds(s) / s.get("population", 1) for s in runs]))
-        if runs
-        else math.nan,
+        "core_s_per_member": float(np.mean([core_seconds(s) for s in runs])) if runs else math.nan,
         "critic_updates": mean("critic_updates") if runs and "critic_updates" in runs[0] else math.nan,
         "steps": runs[0]["steps"] if runs else 0,
     }

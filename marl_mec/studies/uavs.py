@@ -95,11 +95,13 @@ def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str | Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from marl_mec.studies.plots import save_figure, seed_count
+
     fig, ax = plt.subplots(figsize=(5.6, 4.0), dpi=120)
     p = _profile(profile)
     for i, m in enumerate((*p.methods, "random")):
         r = [x for x in rows if x["method"] == m]
-        label = f"{LABELS[m]} ({n} seeds)" if m != "random" else LABELS[m]
+        label = f"{LABELS[m]} ({seed_count(n)})" if m != "random" else LABELS[m]
         ax.errorbar(
             [x["num_uavs"] for x in r],
             [x["energy_J_mean"] for x in r],
@@ -118,6 +120,4 @@ def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str | Pat
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    for suffix in (".png", ".pdf"):
-        fig.savefig(out / f"uavs{suffix}")
-    plt.close(fig)
+    save_figure(fig, out / "uavs")
