@@ -261,9 +261,11 @@ def table(
         f"Profile `{files.stem(profile)}`: {cfg.run.total_steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
         f"evaluated on the same {cfg.run.eval_episodes} seeds ({cfg.run.eval_seed} + i). Intervals are 95% percentile "
         "bootstrap intervals over training seeds (the floors': Student-t over evaluation episodes); IQM where seeds "
-        '>= 5; "significant": the interval of the difference excludes 0. Wall time: the training process\'s (each '
-        "run's share in brackets where a population trained several runs in one process); runs trained side by side "
-        "or packed differently are compared by critic updates, not by wall time. Steps to within 2% of final: the "
+        '>= 5; "significant": the interval of the difference excludes 0. Core-seconds: each run\'s training CPU '
+        "time (its wall-clock time where it predates the CPU clock), its share where a population trained several "
+        "runs in one process; the process's wall-clock time beside it where that differs (a population's, or a run "
+        "that waited for a core); runs trained side by side or packed differently are compared by core-seconds "
+        "and critic updates, not by wall time. Steps to within 2% of final: the "
         "first evaluation from which the mean curve over seeds stays within 2% of its last value.\n\n"
         + "\n".join(lines)
         + "\n"

@@ -4,19 +4,19 @@
 # 20,000 steps worse than uniform random actions (seed 0: 26.0 J each, against 16.7 J), still near the middle of the
 # action box where it starts. The tuned rates are this project's own tuned ones, not a sweep of BenchMARL's: 1e-3 for
 # the PPO learners (SB3 PPO's, from its sweep), 3e-4 for the off-policy ones (between REDQ's actor and critic rates,
-# 1e-4 and 1e-3). REDQ, MA-REDQ and IPPO are the converged study's runs, reused (reports/converged; REDQ and MA-REDQ
-# pin the bfloat16 they were trained in). Its report: reports/benchmarl/.
+# 1e-4 and 1e-3). REDQ, MA-REDQ and IPPO are the converged study's runs, reused (reports/converged; the converged profile
+# pins the bfloat16 REDQ and MA-REDQ were trained in). Its report: reports/benchmarl/.
 description: "REDQ, MA-REDQ and IPPO against BenchMARL's MAPPO, IPPO, MASAC and MADDPG"
 title: this project's learners and BenchMARL's
 variants:
   redq:
     label: REDQ (single agent)
     algo: redq
-    settings: [redq.precision=bfloat16]
+    settings: []
   ma-redq:
     label: MA-REDQ (CTDE)
     algo: ma-redq
-    settings: [ma_redq.precision=bfloat16]
+    settings: []
   ippo:
     label: IPPO (SB3, shared)
     algo: ippo

@@ -3,7 +3,7 @@
 # reports/converged/algorithms/table.md, alone on one thread) as a budget of CPU seconds (run.time_budget_s on
 # run.time_clock=cpu: core-seconds, so a run that shares its cores with other work is charged only for the seconds it
 # computes), and takes as many environment steps as fit (run.total_steps only caps them); evaluations are spaced for
-# about 20 a run at each learner's rate and count in its budget. REDQ is the converged study's runs, reused (bfloat16, on a machine
+# about 20 a run at each learner's rate and count in its budget. REDQ is the converged study's runs, reused (bfloat16, pinned by the profile, on a machine
 # with native bfloat16: on one without it the same runs take longer, so the others' budgets are, if anything, the
 # tighter). Its report: reports/compute/.
 description: "PPO, A2C, IPPO and the hybrid at REDQ's converged core-seconds, K = 15"
@@ -13,7 +13,7 @@ variants:
   redq:
     label: REDQ, G = 20, 20k steps (converged)
     algo: redq
-    settings: [redq.precision=bfloat16]
+    settings: []
   ppo:
     label: PPO, 2,640 s
     algo: ppo

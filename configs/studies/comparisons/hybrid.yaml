@@ -1,8 +1,8 @@
 # `marl-mec compare hybrid --profile converged`: the hybrid learner (REDQ learns the UAV's displacement, the
 # reference's slot solver makes every user's decision) against the optimisation reference and REDQ at K = 15. The
 # hybrid runs at the recipe calibrated for REDQ (G = 5 critic updates a step, reports/calibration/), in float32
-# (pinned, as the figures profile pins it); REDQ is the converged study's (G = 20, bfloat16: its runs in
-# reports/converged, reused). Its report: reports/hybrid/.
+# (pinned, as the figures profile pins it); REDQ is the converged study's (G = 20, in the bfloat16 the
+# converged profile pins: its runs in reports/converged, reused). Its report: reports/hybrid/.
 description: "the hybrid learner against the optimisation reference and REDQ, K = 15"
 title: learned flight, solved slots
 variants:
@@ -13,7 +13,7 @@ variants:
   redq:
     label: REDQ (single agent), G = 20
     algo: redq
-    settings: [redq.precision=bfloat16]
+    settings: []
 claims:
 - {better: hybrid, worse: reference, paper: ''}
 - {better: hybrid, worse: redq, paper: ''}

@@ -26,4 +26,8 @@ compare:
   seeds: 5
   seeds_by_comparison: {utd: 3, compute: 3}
   common: [run.total_steps=20000, run.eval_every=2000, run.eval_episodes=10, run.checkpoint_every=2000, run.log_every=500]
-  learners: {}
+  # the converged study's REDQ family trained in bfloat16 autocast (on a machine with native bf16): pinned, so that
+  # its runs (reports/converged) are reused on any machine, where "auto" would resolve to float32 and train anew
+  learners:
+    redq: [redq.precision=bfloat16]
+    ma-redq: [ma_redq.precision=bfloat16]
