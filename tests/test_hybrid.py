@@ -7,11 +7,13 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from marl_mec.algos.reference import HybridPolicy, ReferencePolicy
+from marl_mec.algos.registry import policy_from_file
 from marl_mec.cli import main
-from marl_mec.config import ConfigError, load_config
-from marl_mec.envs import MecVectorEnv
+from marl_mec.config import load_config
+from marl_mec.envs import MecEnv, MecVectorEnv
 from marl_mec.training.recorder import read_eval_csv
 from marl_mec.training.resolve import make_collector
 from marl_mec.training.run import train
@@ -38,14 +40,15 @@ def tiny(steps, *extra):
     return load_config(None, [*TINY, f"run.total_steps={steps}", *extra])
 
 
-def test_the_learner_acts_only_through_the_displacement():
-    """In training the collector steps (the learner's 3 numbers, the solver's decisions on the state it saw): the
-    same transitions as the whole action built from the reference's slot solver by hand, rows of a population each
-    with the solver of its own scenario."""
-    cfg = tiny(100, "run.num_envs=2")
+@pytest.mark.parametrize("uavs", [1, 2])
+def test_the_learner_acts_only_through_the_displacement(uavs):
+    """In training the collector steps (the learner's 3 numbers a UAV, the solver's decisions on the state it saw):
+    the same transitions as the whole action built from the reference's slot solver by hand, rows of a population
+    each with the solver of its own scenario."""
+    cfg = tiny(100, "run.num_envs=2", f"scenario.num_uavs={uavs}")
     members = [cfg, cfg.with_overrides(["scenario.scheme=no_compression", "run.seed=1"])]
     collector = make_collector(cfg, members)
-    assert collector.action_space.shape == (3,)
+    assert collector.action_space.shape == (3 * uavs,)
     by_hand = MecVectorEnv(4, cfg.scenario, observation="state", rows=[m.scenario for m in members for _ in range(2)])
     solvers = [ReferencePolicy(m.scenario, m.run.reference) for m in members for _ in range(2)]
     obs = collector.reset(seed=7)
@@ -53,7 +56,7 @@ def test_the_learner_acts_only_through_the_displacement():
     rng = np.random.default_rng(0)
     for _ in range(12):  # across the end of an episode
         np.testing.assert_array_equal(obs, mine)
-        move = rng.uniform(-1, 1, (4, 3))
+        move = rng.uniform(-1, 1, (4, 3 * uavs))
         whole = np.concatenate([move, np.stack([s.slot_actions(o) for s, o in zip(solvers, mine)])], axis=1)
         out = collector.step(move)
         nxt, reward, _, truncated, _ = by_hand.step(whole)
@@ -98,9 +101,18 @@ def test_a_hybrid_run_resumes_bit_for_bit_and_evaluates_again_identically(tmp_pa
     assert again["energy_J_mean"] == pytest.approx(full["energy_J_mean"], rel=1e-12)
 
 
-def test_the_hybrid_plans_for_one_uav():
-    with pytest.raises(ConfigError, match="num_uavs"):
-        make_collector(tiny(100, "scenario.num_uavs=2", "scenario.num_users=4"))
+def test_a_hybrid_of_several_uavs_flies_each_and_evaluates_again_identically(tmp_path, capsys):
+    """With M = 2 the actor flies 6 numbers; its policy file rebuilds the whole action (the solver's M K weights,
+    alpha and gamma) and evaluates again to the same energy; a policy of other UAVs is refused by name."""
+    run = train(tiny(100, "scenario.num_uavs=2", "scenario.num_users=4", "run.eval_every=100"), tmp_path / "two")
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "two"), "--episodes", "2"]) == 0
+    assert json.loads(capsys.readouterr().out)["energy_J_mean"] == pytest.approx(run["energy_J_mean"], rel=1e-12)
+    saved = torch.load(tmp_path / "two" / "actor.pt", weights_only=True)
+    assert saved["act_dim"] == 6
+    one = tiny(100, "scenario.num_users=4")
+    with pytest.raises(ValueError, match="flying 6 of the actions"):
+        policy_from_file(saved, MecEnv(one.scenario))
 
 
 @pytest.mark.slow

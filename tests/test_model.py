@@ -138,6 +138,20 @@ def test_max_safe_displacement_by_hand():
     assert model.max_safe_displacement(1.0, 5.0, 0.1) == 0.0  # even hovering misses the target
 
 
+def test_safe_separation_by_hand_and_by_sampling():
+    """Two UAVs planned d apart with independent N(0, 2^2 I) jitters are actually ||d + N(0, 8 I)|| apart: about
+    d + N(0, 8) along their axis, so P(closer than 50 m) = 5% near d = 50 + 1.645 sqrt(8) = 54.65 m (a little less:
+    the sideways jitter only adds distance)."""
+    d = model.safe_separation(50.0, 2.0, 0.05)
+    assert 50.0 + 1.645 * math.sqrt(8) - 0.5 <= d <= 50.0 + 1.645 * math.sqrt(8) + 1e-9
+    closer = lambda at: stats.ncx2.cdf(50.0**2 / 8, 3, at * at / 8)  # noqa: E731
+    assert closer(d) <= 0.05 + 1e-12 and closer(d - 1e-6) > 0.05 - 1e-6
+    rng = np.random.default_rng(0)
+    offset = np.array([d, 0.0, 0.0]) + 2.0 * (rng.standard_normal((200_000, 3)) - rng.standard_normal((200_000, 3)))
+    assert np.mean(np.linalg.norm(offset, axis=1) < 50.0) == pytest.approx(0.05, abs=0.003)
+    assert model.safe_separation(50.0, 0.0, 0.05) == 50.0
+
+
 def test_penalty_and_reward_by_hand():
     assert model.penalty(0.5, 1.0, 1.0) == 1.0
     assert model.penalty(2.0, 1.0, 1.0) == pytest.approx(2 - math.exp(-1))

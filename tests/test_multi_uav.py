@@ -292,9 +292,11 @@ def test_reproduce_uavs_smoke(tmp_path):
     assert main(["reproduce", "uavs", "--profile", "smoke", "--out", str(out), "--workers", "1"]) == 0
     rows = list(csv.DictReader(open(out / "uavs.csv")))
     assert {(r["method"], r["num_uavs"]) for r in rows} == {
-        (m, str(u)) for m in ("ma-redq", "redq", "random") for u in (1, 2, 3)
+        (m, str(u)) for m in ("ma-redq", "redq", "random", "reference") for u in (1, 2, 3)
     }
     assert all(float(r["energy_J_mean"]) > 0 for r in rows)
+    energy = {(r["method"], r["num_uavs"]): float(r["energy_J_mean"]) for r in rows}
+    assert all(energy["reference", u] < energy["random", u] for u in "123")
     assert (out / "uavs.png").stat().st_size > 5000 and (out / "uavs.pdf").stat().st_size > 1000
 
 

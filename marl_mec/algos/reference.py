@@ -2,21 +2,26 @@
 users' compression, the relay shares and the UAV's CPU split at the current position, and a one-step greedy flight
 within the robust speed radius. Every learner's energy is stated as a ratio to it.
 
-Per slot, with the rates fixed by the UAV's planned position (the jitter is zero-mean and unknown when acting):
+Per slot, with the rates fixed by the UAVs' planned positions (the jitter is zero-mean and unknown when acting):
 - for a CPU share F of user k and a compression ratio gamma, the relay share that finishes first balances the UAV
   and the BS branches, ``alpha* = a / (a + b)`` with ``a = C D / F`` and ``b = gamma D / r_relay + C D / F_BS``;
   ``alpha`` and ``F`` change the user's delay only, never its energy (docs/model.md);
 - user energy ``e_k(gamma)`` is convex in gamma; over a grid of gamma the cheapest one meeting the deadline gives
   ``V_k(F)`` (when none meets it, the one of least delay, ranked after every feasible choice);
 - the CPU, in ``cpu_units`` equal units, goes to the users by an exact dynamic programme on ``sum_k V_k``.
-The optimum is over these grids: a test holds it against a brute-force search of the same model.
+The optimum is over these grids: a test holds it against a brute-force search of the same model. With several UAVs
+each user is served by the UAV of its best uplink at the planned positions (the env's rule at the actual ones), and
+the slot is one such problem per UAV, over the users it serves, on its own CPU and relay link.
 
 Flight: among candidate displacements on a grid inside the ball of radius ``max_safe_displacement`` (the largest
 step whose speed constraint holds with probability 1 - rho_trj), the one whose next planned position minimises the
 users' energy for tasks of mean size and an equal CPU split, every user at its cheapest deadline-feasible gamma.
+Several UAVs choose in turn (UAV m given the moves of UAVs before it and the positions of those after it), each
+keeping ``safe_separation`` from the others (the planned distance at which the actual one stays above the minimum
+separation with probability 1 - rho_trj) where a move can.
 
 The policy reads only the observation (the paper's state) and the scenario it was built for (the user layout is
-the scenario's fixed one); it plans for one UAV.
+the scenario's fixed one).
 """
 
 from __future__ import annotations
@@ -42,15 +47,11 @@ INFEASIBLE_J = 1e6
 class ReferencePolicy:
     """Per-slot optimisation of (gamma, alpha, F_u) and a greedy robust flight, acting in the [0, 1] action box.
 
-    :param scenario: the scenario it acts in (one UAV, fixed user layout).
+    :param scenario: the scenario it acts in (any number of UAVs, fixed user layout).
     :param cfg: the grid sizes of its searches.
     """
 
     def __init__(self, scenario: ScenarioConfig, cfg: ReferenceConfig | None = None) -> None:
-        if scenario.num_uavs != 1:
-            raise ConfigError(
-                f"scenario.num_uavs: {scenario.num_uavs}; the reference plans for one UAV (allowed [1, 1])"
-            )
         if scenario.randomize_layout:
             raise ConfigError(
                 "scenario.randomize_layout: the reference plans for the scenario's fixed layout (allowed: false)"
@@ -59,6 +60,7 @@ class ReferencePolicy:
         self.scenario = c = scenario
         self.core = core = MecCore(scenario)
         self.K = K = c.num_users
+        self.M = c.num_uavs
         self.nodes = core.nodes[:1]  # (1, K+1, 3): users, then the BS
         if c.scheme == "no_compression":
             self.gammas = np.ones(1)
@@ -72,15 +74,23 @@ class ReferencePolicy:
         grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
         grid = grid[np.sqrt((grid**2).sum(-1)) <= 1.0 + 1e-12]
         self.moves = np.unique(np.vstack([np.zeros((1, 3)), grid * self.radius]), axis=0)  # always includes hovering
+        self.separation = model.safe_separation(c.min_separation_m, c.modelled_jitter_std_m, c.rho_trj)
         self.mean_bits = np.full(K, np.mean(c.task_bits_range))
         self.mean_density = np.full(K, np.mean(c.task_density_range))
 
     # ------------------------------------------------------------------------------------- one slot
     def rates(self, positions: Array) -> tuple[Array, Array]:
-        """(uplink rates (P, K), UAV-BS rate (P, 1)) for UAV positions (P, 3), logistic channel power."""
-        dist, _, gain = self.core.channel(positions[:, None, :], self.nodes)
-        r = self.core.link_rates(gain, dist)[..., 0]  # (P, K+1)
-        return r[:, : self.K], r[:, self.K :]
+        """(uplink rates (P, K, M), UAV-BS rates (P, M)) for the UAVs' positions (P, M, 3), logistic channel power."""
+        dist, _, gain = self.core.channel(positions, self.nodes)
+        r = self.core.link_rates(gain, dist)  # (P, K+1, M)
+        return r[:, : self.K], r[:, self.K]
+
+    def serving(self, positions: Array) -> tuple[NDArray[np.int64], Array, Array]:
+        """(each user's serving UAV (P, K), its uplink rate (P, K), its UAV's rate to the BS (P, K)) at the UAVs'
+        positions (P, M, 3): every user is served by the UAV of its best uplink, as the env serves them."""
+        up, relay = self.rates(positions)
+        uav = up.argmax(-1)
+        return uav, np.take_along_axis(up, uav[..., None], -1)[..., 0], np.take_along_axis(relay, uav, -1)
 
     def costs(
         self, bits: Array, density: Array, rate_up: Array, rate_relay: Array, cpu_hz: Array
@@ -116,27 +126,50 @@ class ReferencePolicy:
         late = costs.delay > self.scenario.deadline_s
         return np.where(late, INFEASIBLE_J + np.minimum(costs.delay, 1e9), costs.user_energy)
 
-    def plan_slot(self, position: Array, bits: Array, density: Array) -> dict[str, Array]:
-        """The slot's decisions at planned ``position`` (3,) for tasks ``bits``, ``density`` (K,): gamma, alpha, the
-        CPU units per user and each user's predicted energy, delay and score."""
+    def plan_slot(self, positions: Array, bits: Array, density: Array) -> dict[str, Array]:
+        """The slot's decisions at the UAVs' planned ``positions`` (M, 3) (or (3,) for one UAV) for tasks ``bits``,
+        ``density`` (K,): each user's serving UAV, gamma, alpha, CPU units (of its UAV's ``cpu_units``), CPU Hz and
+        predicted energy, delay and score. One problem per UAV, over the users it serves."""
+        uav, up, relay = self.serving(np.reshape(positions, (1, self.M, 3)))
+        uav, up, relay = uav[0], up[0], relay[0]
+        plan = {"uav": uav} | {
+            key: np.zeros(self.K, dtype=np.int64 if key == "units" else np.float64)
+            for key in ("gamma", "alpha", "units", "cpu_hz", "energy", "delay", "score")
+        }
+        for m in range(self.M):
+            served = uav == m
+            if served.all():  # one UAV, or every user on one of them: the whole slot at once
+                return plan | self.plan_users(bits, density, up, relay)
+            if served.any():
+                for key, value in self.plan_users(bits[served], density[served], up[served], relay[served]).items():
+                    plan[key][served] = value
+        return plan
+
+    def plan_users(self, bits: Array, density: Array, rate_up: Array, rate_relay: Array) -> dict[str, Array]:
+        """One UAV's slot over the users it serves (their tasks and rates (n,)): gamma, alpha, its CPU units per
+        user, CPU Hz, and each user's predicted energy, delay and score."""
         S, F_max = self.cfg.cpu_units, self.scenario.uav_cpu_hz
-        up, relay = self.rates(position[None])
-        value, first, energy = self.slot_values(bits, density, up[0], relay[0])
+        n = bits.shape[0]
+        value, first, energy = self.slot_values(bits, density, rate_up, rate_relay)
         units = allocate(value, S)
-        k = np.arange(self.K)
+        k = np.arange(n)
         # the cheapest gamma feasible at the units given (the first on the grid among equals), else the least late
-        feasible = first <= units[:, None]  # (K, G)
+        feasible = first <= units[:, None]  # (n, G)
         cheapest = np.where(feasible, energy, np.inf).argmin(-1)
         if not feasible.any(-1).all():
             cpu = (units * (F_max / S))[:, None]
-            late = self.score(self.costs(bits[:, None], density[:, None], up[0][:, None], relay[0][:, None], cpu)[0])
+            late = self.score(
+                self.costs(bits[:, None], density[:, None], rate_up[:, None], rate_relay[:, None], cpu)[0]
+            )
             cheapest = np.where(feasible.any(-1), cheapest, late.argmin(-1))
         g = cheapest
         # The env splits the CPU in proportion to the weights (units left over by ties go to everyone): at that
         # split the chosen gamma keeps its energy and is no slower; alpha rebalances for it.
         total = units.sum()
-        applied = F_max * (units / total if total else np.full(self.K, 1.0 / self.K))
-        costs, alpha = self.costs(bits[:, None], density[:, None], up[0][:, None], relay[0][:, None], applied[:, None])
+        applied = F_max * (units / total if total else np.full(n, 1.0 / n))
+        costs, alpha = self.costs(
+            bits[:, None], density[:, None], rate_up[:, None], rate_relay[:, None], applied[:, None]
+        )
         pick = lambda a: np.broadcast_to(a, costs.delay.shape)[k, g]  # noqa: E731
         return {
             "gamma": self.gammas[g],
@@ -151,9 +184,9 @@ class ReferencePolicy:
     def slot_values(
         self, bits: Array, density: Array, rate_up: Array, rate_relay: Array
     ) -> tuple[Array, NDArray[np.int64], Array]:
-        """``V_k(s)`` of the slot (K, S + 1): each user's score with s CPU units at its best gamma (its least energy
-        among the gammas that meet the deadline, else INFEASIBLE_J + its least delay), with the units from which
-        each gamma meets the deadline (K, G; S + 1: never) and each gamma's energy (K, G).
+        """``V_k(s)`` of one UAV's users (n, S + 1), their tasks and rates (n,): each user's score with s CPU units at
+        its best gamma (its least energy among the gammas that meet the deadline, else INFEASIBLE_J + its least delay),
+        with the units from which each gamma meets the deadline (n, G; S + 1: never) and each gamma's energy (n, G).
 
         The relay share that balances the branches gives a delay ``t_pre(gamma) + a b / (a + b)`` with
         ``a = C D / F`` falling in F, so each gamma meets the deadline from one CPU share on: ``F >= C D (b - R) /
@@ -185,7 +218,7 @@ class ReferencePolicy:
             costs, _ = self.costs(bits[:, None], density[:, None], rate_up[:, None], rate_relay[:, None], at * unit)
             ok = (costs.delay <= c.deadline_s) & (guess + offset >= 0) & (guess + offset <= S)
             first = np.where(ok, guess + offset, first)
-        K = self.K
+        K = bits.shape[0]
         value = np.full((K, S + 1), np.inf)
         rows = np.broadcast_to(np.arange(K)[:, None], first.shape)
         reach = first <= S
@@ -197,63 +230,84 @@ class ReferencePolicy:
                 bits[late_k, None],
                 density[late_k, None],
                 rate_up[late_k, None],
-                rate_relay[:, None],
+                rate_relay[late_k, None],
                 (late_s * unit)[:, None],
             )
             value[late_k, late_s] = self.score(costs).min(-1)
         return value, first, energy
 
-    def plan_move(self, position: Array) -> Array:
-        """The displacement (3,) whose next planned position is cheapest for mean tasks and an equal CPU split."""
-        c = self.scenario
-        core = self.core
-        nxt = np.clip(position + self.moves, core.box_lo, core.box_hi)
-        up, relay = self.rates(nxt)  # (P, K), (P, 1)
-        cpu = np.full((1, 1, 1), c.uav_cpu_hz / self.K)
-        costs, _ = self.costs(
-            self.mean_bits[None, :, None], self.mean_density[None, :, None], up[..., None], relay[..., None], cpu
-        )  # (P, K, G)
-        total = self.score(costs).min(-1).sum(-1)  # (P,)
-        # Ties (a plateau): the shortest move, so the UAV hovers rather than wanders.
-        best = np.flatnonzero(total <= total.min() * (1.0 + 1e-12))
-        return nxt[best[np.argmin(np.linalg.norm(self.moves[best], axis=-1))]] - position
+    def plan_move(self, positions: Array) -> Array:
+        """The displacements (M, 3) (or (3,) for ``positions`` (3,)) whose next planned positions are cheapest for
+        mean tasks and an equal split of each UAV's CPU over the users it serves, the UAVs choosing in turn."""
+        c, core = self.scenario, self.core
+        current = np.array(np.reshape(positions, (self.M, 3)), dtype=np.float64)
+        start = current.copy()
+        P = self.moves.shape[0]
+        for m in range(self.M):
+            nxt = np.clip(current[m] + self.moves, core.box_lo, core.box_hi)  # (P, 3)
+            candidates = np.repeat(current[None], P, axis=0)
+            candidates[:, m] = nxt
+            uav, up, relay = self.serving(candidates)  # (P, K) each
+            if self.M == 1:
+                cpu = np.full((1, 1, 1), c.uav_cpu_hz / self.K)
+            else:
+                count = (uav[..., None] == np.arange(self.M)).sum(1)  # (P, M): the users each UAV serves
+                cpu = (c.uav_cpu_hz / np.take_along_axis(count, uav, -1))[..., None]
+            costs, _ = self.costs(
+                self.mean_bits[None, :, None], self.mean_density[None, :, None], up[..., None], relay[..., None], cpu
+            )  # (P, K, G)
+            total = self.score(costs).min(-1).sum(-1)  # (P,)
+            if self.M > 1:  # keep clear of the others where a move can; else the move that keeps farthest
+                others = np.delete(current, m, axis=0)
+                gap = np.linalg.norm(nxt[:, None] - others[None], axis=-1).min(-1)  # (P,)
+                clear = gap >= self.separation
+                total = np.where(clear, total, np.inf) if clear.any() else np.where(gap >= gap.max(), total, np.inf)
+            # Ties (a plateau): the shortest move, so the UAV hovers rather than wanders.
+            best = np.flatnonzero(total <= total.min() * (1.0 + 1e-12))
+            current[m] = nxt[best[np.argmin(np.linalg.norm(self.moves[best], axis=-1))]]
+        move = current - start
+        return move.reshape(np.shape(positions))
 
     # ------------------------------------------------------------------------------------- acting
     def decode(self, obs: Array) -> tuple[Array, Array, Array]:
-        """(planned position (3,), task bits (K,), densities (K,)) from the paper's scaled state."""
-        core, K = self.core, self.K
-        position = core.box_lo + obs[:3] * core.box_span
-        bits = core.bits_lo + obs[4 : 4 + K] * (core.bits_hi - core.bits_lo)
-        density = core.dens_lo + obs[4 + K : 4 + 2 * K] * (core.dens_hi - core.dens_lo)
-        return position, bits, density
+        """(planned positions (M, 3), task bits (K,), densities (K,)) from the paper's scaled state."""
+        core, K, M = self.core, self.K, self.M
+        positions = core.box_lo + obs[: 3 * M].reshape(M, 3) * core.box_span
+        i = 4 * M
+        bits = core.bits_lo + obs[i : i + K] * (core.bits_hi - core.bits_lo)
+        density = core.dens_lo + obs[i + K : i + 2 * K] * (core.dens_hi - core.dens_lo)
+        return positions, bits, density
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         x = np.asarray(obs, dtype=np.float64)
         if x.ndim == 2:
             return np.stack([self.act(row) for row in x])
-        position, _, _ = self.decode(x)
-        move = self.plan_move(position)
+        positions, _, _ = self.decode(x)
+        move = self.plan_move(positions).ravel()
         flight = to_actions(np.clip((move / self.scenario.max_step_m + 1.0) / 2.0, 0.0, 1.0))  # inside the ball
         return np.concatenate([flight, self.slot_actions(x)])
 
     def slot_actions(self, obs: np.ndarray) -> np.ndarray:
-        """The slot's decisions but the flight, in the envs' [-1, 1] actions (3K: the CPU weights, the relay shares,
-        the compression ratios), planned at the state's planned position; (B, 3K) for a batch of states."""
+        """The slot's decisions but the flight, in the envs' [-1, 1] actions ((M + 2) K: each UAV's CPU weights, the
+        relay shares, the compression ratios), planned at the state's planned positions; (B, (M + 2) K) for a batch.
+        Every UAV weighs a user by the units its serving UAV gave it: a UAV splits its CPU over the users it serves
+        only, so the weights act where the plan's association holds and keep each user's share where the jitter
+        hands it to another UAV."""
         x = np.asarray(obs, dtype=np.float64)
         if x.ndim == 2:
             return np.stack([self.slot_actions(row) for row in x])
-        c, K = self.scenario, self.K
+        c, K, M = self.scenario, self.K, self.M
         plan = self.plan_slot(*self.decode(x))
-        u = np.empty(3 * K)  # the model's decisions in [0, 1]
-        u[:K] = plan["units"] / self.cfg.cpu_units
-        u[K : 2 * K] = plan["alpha"]
+        u = np.empty((M + 2) * K)  # the model's decisions in [0, 1]
+        u[: M * K] = np.tile(plan["units"] / self.cfg.cpu_units, M)
+        u[M * K : (M + 1) * K] = plan["alpha"]
         span = 1.0 - c.gamma_min
-        u[2 * K :] = (plan["gamma"] - c.gamma_min) / span if span > 0 else 1.0
+        u[(M + 1) * K :] = (plan["gamma"] - c.gamma_min) / span if span > 0 else 1.0
         return to_actions(np.clip(u, 0.0, 1.0))
 
 
 class HybridPolicy:
-    """The hybrid learner's acting policy: its actor flies (the UAV's displacement, 3 numbers in [-1, 1]) and the
+    """The hybrid learner's acting policy: its actor flies (the UAVs' displacements, 3 numbers each in [-1, 1]) and the
     slot solver decides the rest of the slot on the same state (``ReferencePolicy.slot_actions``).
 
     :param flight: a policy acting the displacement on the paper's state.
@@ -297,7 +351,7 @@ def reference_policy_file(scenario: ScenarioConfig, cfg: ReferenceConfig) -> dic
         "kind": "reference",
         "reference": asdict(cfg),
         "obs_dim": MecCore(scenario).state_dim,
-        "act_dim": 3 * scenario.num_users + 3,
+        "act_dim": MecCore(scenario).action_dim,
     }
 
 

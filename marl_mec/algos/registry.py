@@ -40,7 +40,7 @@ class AlgoSpec:
         settings, opens the run directory (``open_reporter() -> Reporter``), trains (or plans) and reports into
         it, evaluating on ``make_env()``, and closes it.
     :param doc: one line for ``--help``.
-    :param solves_slots: the learner acts the UAV's displacement alone and the reference's slot solver makes the
+    :param solves_slots: the learner acts the UAVs' displacements alone and the reference's slot solver makes the
         rest of each slot's decisions, in training (the collector) and in acting (``HybridPolicy``).
     """
 
@@ -158,7 +158,7 @@ ALGOS: dict[str, AlgoSpec] = {
             "off_policy",
             _build_redq,
             None,
-            "REDQ learning the UAV's flight, every slot's users' decisions and CPU split by the reference's solver",
+            "REDQ learning the UAVs' flight, every slot's users' decisions and CPU splits by the reference's solver",
             solves_slots=True,
         ),
         *(
@@ -233,10 +233,15 @@ def _rebuild_hybrid(saved: dict[str, Any], env: gym.Env) -> Policy:
     from marl_mec.envs.actions import action_box
 
     scenario = env.unwrapped.scenario
-    if env.observation_space.shape != (saved["obs_dim"],) or env.action_space.shape != (3 * scenario.num_users + 3,):
+    flown = 3 * scenario.num_uavs
+    if (
+        env.observation_space.shape != (saved["obs_dim"],)
+        or saved["act_dim"] != flown
+        or env.action_space.shape != (flown + (scenario.num_uavs + 2) * scenario.num_users,)
+    ):
         raise ValueError(
             f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the policy was "
-            f"trained on ({saved['obs_dim']},) observations, flying 3 of the actions"
+            f"trained on ({saved['obs_dim']},) observations, flying {saved['act_dim']} of the actions"
         )
     flight = ActorPolicy(actor_from_export(saved), action_box((saved["act_dim"],)))
     return HybridPolicy(flight, ReferencePolicy(scenario, ReferenceConfig(**saved["reference"])))

@@ -151,7 +151,7 @@ def print_baselines(cfg: Any, summary: dict[str, Any], run_dir: Path) -> None:
     from marl_mec.evaluation.evaluate import optimisation_reference, random_reference
 
     rows = {cfg.run.algo: summary, "uniform random": random_reference(cfg)}
-    if cfg.scenario.num_uavs == 1 and not cfg.scenario.randomize_layout and cfg.run.algo != "reference":
+    if not cfg.scenario.randomize_layout and cfg.run.algo != "reference":
         rows["reference (optimisation)"] = optimisation_reference(cfg)
     ref = rows.get("reference (optimisation)", summary if cfg.run.algo == "reference" else None)
     table = {}

@@ -61,7 +61,7 @@ class MaRedqConfig(RedqConfig):
 
 @dataclass(frozen=True)
 class HybridConfig(RedqConfig):
-    """The hybrid learner (``--algo hybrid``): REDQ of these settings learning the UAV's displacement alone, every
+    """The hybrid learner (``--algo hybrid``): REDQ of these settings learning the UAVs' displacements alone, every
     slot's other decisions solved by the reference's slot solver (its grids: ``run.reference``)."""
 
 

@@ -101,7 +101,7 @@ def random_reference(cfg: Any) -> dict[str, float]:
 
 def optimisation_reference(cfg: Any) -> dict[str, float]:
     """The non-learning optimisation reference (``marl_mec.algos.reference``) on the run's evaluation seeds: the
-    mark every learner's energy is stated against (one UAV only)."""
+    mark every learner's energy is stated against."""
     from marl_mec.algos.reference import ReferencePolicy
     from marl_mec.envs import MecEnv
 

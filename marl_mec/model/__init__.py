@@ -13,7 +13,7 @@ from marl_mec.model.computing import (
     uav_computing,
     user_energy,
 )
-from marl_mec.model.jitter import draw_jitter, max_safe_displacement, speed_ok_probability
+from marl_mec.model.jitter import draw_jitter, max_safe_displacement, safe_separation, speed_ok_probability
 from marl_mec.model.propulsion import flight_energy, flight_speeds, propulsion_power, uav_slot_energy
 from marl_mec.model.reward import delay_penalty, energy_penalty, jitter_penalty, penalty, reward, separation_penalty
 
@@ -32,6 +32,7 @@ __all__ = [
     "local_compression",
     "logistic_fading",
     "max_safe_displacement",
+    "safe_separation",
     "offload",
     "penalty",
     "propulsion_power",

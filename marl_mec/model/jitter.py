@@ -46,3 +46,20 @@ def max_safe_displacement(max_step_m: float, jitter_std_m: float, rho: float) ->
     while radius > 0.0 and speed_ok_probability(radius, max_step_m, jitter_std_m) < 1.0 - rho:
         radius = np.nextafter(radius * (1.0 - 1e-12), 0.0)
     return min(radius, float(max_step_m))
+
+
+def safe_separation(min_separation_m: float, jitter_std_m: float, rho: float) -> float:
+    """Smallest planned distance between two UAVs at which their actual distance stays at least ``min_separation_m``
+    with probability 1 - rho: their jitters are independent, so the actual offset is N(planned offset, 2 eps0^2 I3)
+    and P(closer than d_min) = F_ncx2(d_min^2 / sigma^2; 3, d^2 / sigma^2), sigma^2 = 2 eps0^2, falling in d.
+    ``min_separation_m`` itself with no jitter."""
+    if jitter_std_m == 0.0:
+        return float(min_separation_m)
+    var = 2.0 * jitter_std_m**2
+    x = min_separation_m**2 / var
+    nc = float(special.chndtrinc(x, 3.0, rho))
+    distance = float(np.sqrt(max(nc, 0.0) * var))
+    # chndtrinc solves to a tolerance; step outwards until the chance provably holds.
+    while special.chndtr(x, 3.0, distance * distance / var) > rho:
+        distance = np.nextafter(distance * (1.0 + 1e-12), np.inf)
+    return max(distance, float(min_separation_m))

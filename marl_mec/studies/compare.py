@@ -180,7 +180,7 @@ def _floors(profile: str | Path, comparison: str | Path, base: str | Path | None
     )
     if key not in _FLOORS:
         rows = [{"method": "random"} | reference_row(random_reference(cfg))]
-        if cfg.scenario.num_uavs == 1 and not cfg.scenario.randomize_layout:
+        if not cfg.scenario.randomize_layout:
             rows.append({"method": "reference"} | reference_row(optimisation_reference(cfg)))
         _FLOORS[key] = rows
     return [dict(r) for r in _FLOORS[key]]

@@ -2,8 +2,9 @@
 of runs (``marl_mec.studies.jobs``).
 
 ``uavs``: total user energy against the number of UAVs, M in {1, 2, 3} at K = 30 (docs/formulations.md#several-uavs), for multi-agent
-REDQ and single-agent REDQ, mean and 95% bootstrap interval over training seeds, with uniform random actions on the same
-evaluation seeds for scale.
+REDQ and single-agent REDQ, mean and 95% bootstrap interval over training seeds, with uniform random actions and the
+optimisation reference (its slot solved per UAV, its UAVs flying greedily in turn) on the same evaluation seeds for
+scale.
 """
 
 from __future__ import annotations
@@ -13,12 +14,18 @@ from typing import Any
 
 from marl_mec.algos.registry import algo_spec
 from marl_mec.config import load_config
-from marl_mec.evaluation.evaluate import random_reference
+from marl_mec.evaluation.evaluate import optimisation_reference, random_reference
 from marl_mec.studies import files
 from marl_mec.studies.jobs import Job, run_jobs
 from marl_mec.studies.tables import error_bars, over_seeds, reference_row, summaries, write_csv
 
-LABELS = {"ma-redq": "MA-REDQ", "redq": "REDQ (single agent)", "random": "uniform random"}
+LABELS = {
+    "ma-redq": "MA-REDQ",
+    "redq": "REDQ (single agent)",
+    "random": "uniform random",
+    "reference": "optimisation reference",
+}
+FLOORS = ("random", "reference")  # evaluated, not trained: one value on the evaluation seeds
 
 
 def _profile(profile: str | Path) -> files.UavsProfile:
@@ -82,8 +89,9 @@ def reproduce_uavs(
             | over_seeds(summaries([out / "uavs" / f"{m}_M{u}_seed{s}" for s in range(n)]), n)
             for m in p.methods
         ]
-        random = random_reference(load_config(None, uav_overrides(profile, p.methods[0], u, 0)))
-        rows.append({"method": "random", "num_uavs": u} | reference_row(random))
+        cfg = load_config(None, uav_overrides(profile, p.methods[0], u, 0))
+        rows.append({"method": "random", "num_uavs": u} | reference_row(random_reference(cfg)))
+        rows.append({"method": "reference", "num_uavs": u} | reference_row(optimisation_reference(cfg)))
     write_csv(out / "uavs.csv", rows)
     _plot_uavs(out, rows, n, profile)
     return {"rows": rows, "failed": [j.run_dir for j in failed]}
@@ -99,14 +107,14 @@ def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str | Pat
 
     fig, ax = plt.subplots(figsize=(5.6, 4.0), dpi=120)
     p = _profile(profile)
-    for i, m in enumerate((*p.methods, "random")):
+    for i, m in enumerate((*p.methods, *FLOORS)):
         r = [x for x in rows if x["method"] == m]
-        label = f"{LABELS[m]} ({seed_count(n)})" if m != "random" else LABELS[m]
+        label = LABELS[m] if m in FLOORS else f"{LABELS[m]} ({seed_count(n)})"
         ax.errorbar(
             [x["num_uavs"] for x in r],
             [x["energy_J_mean"] for x in r],
             yerr=error_bars(r),
-            fmt="o-" if m != "random" else "s--",
+            fmt="s--" if m in FLOORS else "o-",
             capsize=4,
             color=f"C{i}",
             label=label,

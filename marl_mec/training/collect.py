@@ -61,9 +61,9 @@ class CoreCollector:
 
 
 class SlotSolvingCollector(CoreCollector):
-    """The hybrid learner's view of the batched core: it acts the UAV's displacement (3 numbers in [-1, 1]); each
-    row's slot solver (``ReferencePolicy.slot_actions``, one per row's scenario) makes the rest of the slot's
-    decisions on the state the learner saw, and the core steps the whole action. One UAV.
+    """The hybrid learner's view of the batched core: it acts the UAVs' displacements (3 numbers each in [-1, 1], UAV
+    after UAV); each row's slot solver (``ReferencePolicy.slot_actions``, one per row's scenario) makes the rest of
+    the slot's decisions on the state the learner saw, and the core steps the whole action.
 
     :param env: the batched core, observing the paper's state.
     :param solvers: one reference per row (a population's members each with their own scenario values).
@@ -74,7 +74,7 @@ class SlotSolvingCollector(CoreCollector):
         if len(solvers) != env.num_envs:
             raise ValueError(f"{len(solvers)} slot solvers for {env.num_envs} rows")
         self.solvers = solvers
-        self.action_space = action_box((3,))
+        self.action_space = action_box((3 * env.core.M,))
 
     def step(self, actions: np.ndarray) -> Step:
         state = as_observation(self.env.core.observe("state"))  # what the learner acted on
