@@ -283,6 +283,21 @@ def test_shared_agent_policy_matches_supersuit_with_several_uavs():
         vec.close()
 
 
+def test_a_uavs_profile_may_compare_the_hybrid(tmp_path):
+    """The hybrid is a REDQ-family learner of any M: a uavs profile may list it, its settings go to its own section."""
+    import yaml
+
+    from marl_mec.studies.uavs import LABELS, uav_jobs
+
+    profile = tmp_path / "mine.yaml"
+    profile.write_text(
+        yaml.safe_dump({"uavs": {"methods": ["redq", "hybrid"], "users": 6, "learner": ["utd_ratio=3"]}})
+    )
+    jobs = {Path(j.run_dir).name: j.overrides for j in uav_jobs(profile, 1, tmp_path)}
+    assert {"run.algo=hybrid", "scenario.num_uavs=3", "hybrid.utd_ratio=3"} <= set(jobs["hybrid_M3_seed0"])
+    assert "hybrid" in LABELS
+
+
 def test_reproduce_uavs_smoke(tmp_path):
     import csv
 

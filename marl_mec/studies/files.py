@@ -135,7 +135,7 @@ class UavsProfile:
     users: int = param(30, lo=1, hi=1000, doc="K")
     uav_counts: tuple[int, ...] = param((1, 2, 3), lo=1, hi=8, doc="the M grid")
     methods: tuple[str, ...] = param(
-        ("ma-redq", "redq"), choices=("ma-redq", "redq"), doc="the REDQ-family learners compared"
+        ("ma-redq", "redq"), choices=("ma-redq", "redq", "hybrid"), doc="the REDQ-family learners compared"
     )
     common: tuple[str, ...] = param((), doc="--set overrides of every run")
     learner: tuple[str, ...] = param((), doc="settings of the learner's own section (key=value)")

@@ -24,6 +24,7 @@ LABELS = {
     "redq": "REDQ (single agent)",
     "random": "uniform random",
     "reference": "optimisation reference",
+    "hybrid": "hybrid (learned flight, solved slots)",
 }
 FLOORS = ("random", "reference")  # evaluated, not trained: one value on the evaluation seeds
 
