@@ -108,6 +108,7 @@ REPORTS = (
     "calibration",
     "figures",
     "hybrid",
+    "compute",
     "benchmarl",
     "reproduce_quick",
     "compare_formulations_quick",
