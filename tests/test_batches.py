@@ -340,3 +340,34 @@ def test_the_seconds_curves_draw_each_member_of_a_population_at_its_share_of_the
     curves(dirs, 2, "compute", tmp_path, x="steps")
     steps = [float(r["steps"]) for r in csv.DictReader((tmp_path / "curves.csv").open())]
     assert steps == [1000, 2000, 5000, 10000]
+
+
+def test_the_table_says_each_variants_budget_where_they_differ(tmp_path):
+    """The table's first line states the runs' budget: the steps where every variant has the same; each variant's
+    where they differ (a calibration's candidates), a budget of seconds with its clock (the compute comparison)."""
+    from marl_mec.studies.compare import table
+
+    spec = tmp_path / "budgets.yaml"
+    spec.write_text(
+        "variants:\n"
+        "  a: {label: A, algo: redq, settings: []}\n"
+        "  b: {label: B, algo: redq, settings: [run.total_steps=300]}\n"
+        "  c: {label: C, algo: ppo, settings: [run.time_budget_s=30, run.time_clock=cpu, run.total_steps=9000]}\n"
+    )
+    table({}, 1, "smoke", comparison=spec, where=tmp_path)
+    first = (tmp_path / "table.md").read_text().splitlines()[0]
+    steps = f"{profile_steps('smoke'):,}"
+    assert first.startswith(
+        f"Profile `smoke`: per run A: {steps} environment steps; B: 300 environment steps; "
+        "C: 30 CPU-seconds (as many steps as fit, at most 9,000), 1 training seeds"
+    )
+    spec.write_text("variants:\n  a: {label: A, algo: redq, settings: []}\n  b: {label: B, algo: ppo, settings: []}\n")
+    table({}, 1, "smoke", comparison=spec, where=tmp_path)
+    assert (tmp_path / "table.md").read_text().startswith(f"Profile `smoke`: {steps} environment steps per run, 1 ")
+
+
+def profile_steps(profile):
+    """The profile's environment steps per run."""
+    from marl_mec.studies.compare import run_config
+
+    return run_config(profile, "redq", 0, None, "formulations").run.total_steps

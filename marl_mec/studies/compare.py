@@ -258,7 +258,7 @@ def table(
         write_csv(where / "orderings.csv", claims)
     cfg = run_config(profile, next(iter(variants)), 0, base, comparison)
     (where / "table.md").write_text(
-        f"Profile `{files.stem(profile)}`: {cfg.run.total_steps:,} environment steps per run, {n_seeds} training seeds per method, every policy "
+        f"Profile `{files.stem(profile)}`: {_budgets(profile, base, comparison)}, {n_seeds} training seeds per method, every policy "
         f"evaluated on the same {cfg.run.eval_episodes} seeds ({cfg.run.eval_seed} + i). Intervals are 95% percentile "
         "bootstrap intervals over training seeds (the floors': Student-t over evaluation episodes); IQM where seeds "
         '>= 5; "significant": the interval of the difference excludes 0. Core-seconds: each run\'s training CPU '
@@ -271,6 +271,24 @@ def table(
         + "\n"
     )
     return rows
+
+
+def _budgets(profile: str | Path, base: str | Path | None, comparison: str | Path) -> str:
+    """What each run is given, for the table's first line: the steps when every variant has the same, else each
+    variant's (a budget of seconds is named with its clock: the run takes as many steps as fit)."""
+    spec = files.comparison(comparison)
+    budgets = {}
+    for m, variant in spec.variants.items():
+        run = run_config(profile, m, 0, base, comparison).run
+        budgets[variant.label] = (
+            f"{run.time_budget_s:,.0f} {'CPU' if run.time_clock == 'cpu' else 'wall-clock'}-seconds (as many "
+            f"steps as fit, at most {run.total_steps:,})"
+            if run.time_budget_s > 0
+            else f"{run.total_steps:,} environment steps"
+        )
+    if len(set(budgets.values())) == 1:
+        return f"{next(iter(budgets.values()))} per run"
+    return "per run " + "; ".join(f"{label}: {b}" for label, b in budgets.items())
 
 
 def curve_rows(
