@@ -3,17 +3,24 @@
 # reports/converged/algorithms/table.md, alone on one thread) as a budget of CPU seconds (run.time_budget_s on
 # run.time_clock=cpu: core-seconds, so a run that shares its cores with other work is charged only for the seconds it
 # computes), and takes as many environment steps as fit (run.total_steps only caps them); evaluations are spaced for
-# about 20 a run at each learner's rate and count in its budget. REDQ is the converged study's runs, reused (bfloat16, pinned by the profile, on a machine
-# with native bfloat16: on one without it the same runs take longer, so the others' budgets are, if anything, the
-# tighter). Its report: reports/compute/.
-description: "PPO, A2C, IPPO and the hybrid at REDQ's converged core-seconds, K = 15"
+# about 20 a run at each learner's rate and count in its budget. Its report: reports/compute/.
+# Core-seconds are only comparable on one kind of machine: the converged REDQ runs (`redq`, reused) trained in
+# bfloat16 on a machine with native bfloat16 (AMX), where REDQ takes 2.5x the steps a core-second it takes on an
+# AVX2-only one (reports/bench: 10.4 against 4.1 steps/s, one thread), so at equal core-seconds it is the budgeted
+# `redq_cpu` (the converged recipe, capped at its 20,000 steps, float32 pinned: the fast kind without native
+# bfloat16) that the claims compare, trained where the others are; `redq` stays as the equal-samples row.
+description: "REDQ, PPO, A2C, IPPO and the hybrid at REDQ's converged core-seconds, K = 15"
 title: learners at equal compute (2,640 core-seconds a run)
 curves: [steps, seconds]
 variants:
   redq:
-    label: REDQ, G = 20, 20k steps (converged)
+    label: REDQ, G = 20, 20k steps (converged, native bf16)
     algo: redq
     settings: []
+  redq_cpu:
+    label: REDQ, G = 20, 2,640 s
+    algo: redq
+    settings: [redq.precision=float32, run.time_budget_s=2640, run.time_clock=cpu]
   ppo:
     label: PPO, 2,640 s
     algo: ppo
@@ -35,8 +42,8 @@ variants:
     settings: [hybrid.utd_ratio=5, hybrid.precision=float32, run.time_budget_s=2640, run.time_clock=cpu,
       run.total_steps=1000000, run.eval_every=4000, run.checkpoint_every=4000]
 claims:
-- {better: hybrid, worse: redq, paper: ''}
-- {better: redq, worse: ppo, paper: ''}
-- {better: redq, worse: a2c, paper: ''}
-- {better: redq, worse: ippo, paper: ''}
+- {better: hybrid, worse: redq_cpu, paper: ''}
+- {better: redq_cpu, worse: ppo, paper: ''}
+- {better: redq_cpu, worse: a2c, paper: ''}
+- {better: redq_cpu, worse: ippo, paper: ''}
 - {better: hybrid, worse: reference, paper: ''}
