@@ -7,8 +7,8 @@ every result file records of the machine."""
 
 from marl_mec.bench.env import bench_env
 from marl_mec.bench.learners import EAGER_MODES, MODES
-from marl_mec.bench.machine import machine
 from marl_mec.bench.parts import PARTS, bench_parts
 from marl_mec.bench.redq import bench_redq
+from marl_mec.training.machine import machine
 
 __all__ = ["EAGER_MODES", "MODES", "PARTS", "bench_env", "bench_parts", "bench_redq", "machine"]

@@ -9,7 +9,7 @@ from typing import Any
 from unittest import mock
 
 from marl_mec.bench.learners import calls_per_s, paper_learner, split_mode
-from marl_mec.bench.machine import machine
+from marl_mec.training.machine import machine
 
 PARTS = ("gather", "draw", "critics", "actor", "step")
 

@@ -9,7 +9,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from marl_mec.bench.learners import EAGER_MODES, MODES, calls_per_s, paper_learner, split_mode
-from marl_mec.bench.machine import machine
+from marl_mec.training.machine import machine
 
 
 class _ReferenceEnsemble:

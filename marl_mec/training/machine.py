@@ -1,4 +1,4 @@
-"""What a benchmark ran on, recorded beside its figures."""
+"""What a run or a benchmark ran on, recorded beside its figures."""
 
 from __future__ import annotations
 
