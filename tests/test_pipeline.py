@@ -1,6 +1,7 @@
 """The training pipeline as a user runs it: CLI, TensorBoard, eval.csv, checkpoints, resume, determinism."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -49,6 +50,9 @@ def test_smoke_config_via_cli_writes_everything(tmp_path, capsys):
     assert summary["steps"] == 400 and summary["critic_updates"] > 0 and summary["energy_J_mean"] > 0
     assert summary["train_episodes"] == 8 and summary["eval_episodes"] == 2
     assert {"energy_J_ci95", "deadline_violation_rate_mean", "outage_rate_mean", "wall_s"} <= summary.keys()
+    # what its core-seconds were worth: the machine and its speed per CPU-second
+    assert summary["machine"]["cpu"] and summary["machine"]["cores"] >= 1
+    assert all(math.isfinite(v) and v > 0 for v in summary["machine"]["speed"].values())
     rows = read_eval_csv(run / "eval.csv")
     assert [r["step"] for r in rows] == [200, 400]
     cfg_text = (run / "config.yaml").read_text()
@@ -388,3 +392,15 @@ def test_a_time_budget_ends_the_run_on_a_whole_step_evaluated_and_finished(tmp_p
     assert 0 < summary["steps"] < total and summary["wall_s"] >= 1.5
     assert eval_rows(tmp_path / "run")[-1]["step"] == summary["steps"]  # evaluated where it ended
     assert finished(Job(str(tmp_path / "run"), tuple(settings), None))
+
+
+def test_the_machines_speed_counts_cpu_seconds_of_a_fixed_work(monkeypatch):
+    """Per CPU-second (what a budget on the CPU clock charges), of a fixed amount of work: a fake CPU clock that
+    advances 1 ms a reading gives exactly 200 env steps and 100 products of 256 x 256 a millisecond."""
+    import marl_mec.training.machine as machine
+
+    ticks = iter(range(10**6))
+    monkeypatch.setattr(machine.time, "process_time", lambda: next(ticks) * 1e-3)
+    speed = machine.speed.__wrapped__(repeats=2)
+    assert speed["env_steps_per_cpu_s"] == pytest.approx(200 / 1e-3)
+    assert speed["matmul_float32_gflop_per_cpu_s"] == pytest.approx(100 * 2 * 256**3 / 1e-3 / 1e9)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import statistics
+import time
 from typing import Any
 
 import numpy as np
@@ -37,4 +40,46 @@ def machine() -> dict[str, Any]:
         "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
         "last_level_cache_bytes": last_level_cache_bytes(),
         "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+    }
+
+
+@functools.cache
+def speed(repeats: int = 3) -> dict[str, float]:
+    """How fast this machine does the two kinds of work a learner spends its core-seconds on, per CPU-second on one
+    thread: steps of the single-agent env at the paper's K = 15 under fixed random actions (Python and numpy on small
+    arrays, where PPO, A2C and IPPO spend theirs) and float32 products of 256 x 256 matrices (the critics' update,
+    where REDQ and the hybrid spend theirs); medians of ``repeats``, measured once per process (about 0.3 s).
+
+    Every run's ``summary.json`` records it beside :func:`machine`: virtual machines that report the same CPU model
+    differ by up to 1.7x in a learner's steps a core-second, so a budget in core-seconds is the same budget only
+    where these read alike."""
+    import torch
+
+    from marl_mec.envs import MecEnv
+
+    env = MecEnv(num_users=15)
+    actions = np.random.default_rng(0).random((200, env.action_space.shape[0]))
+    gen = torch.Generator().manual_seed(0)
+    a, b = (torch.randn(256, 256, generator=gen) for _ in range(2))
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    env_rates, mm_rates = [], []
+    try:
+        for _ in range(repeats):
+            env.reset(seed=0)
+            t0 = time.process_time()
+            for act in actions:
+                *_, terminated, truncated, _ = env.step(act)
+                if terminated or truncated:
+                    env.reset()
+            env_rates.append(len(actions) / (time.process_time() - t0))
+            t0 = time.process_time()
+            for _ in range(100):
+                torch.mm(a, b)
+            mm_rates.append(100 * 2 * 256**3 / (time.process_time() - t0) / 1e9)
+    finally:
+        torch.set_num_threads(old)
+    return {
+        "env_steps_per_cpu_s": float(statistics.median(env_rates)),
+        "matmul_float32_gflop_per_cpu_s": float(statistics.median(mm_rates)),
     }

@@ -21,6 +21,7 @@ from marl_mec import __version__
 from marl_mec.algos.base import Stats, Times
 from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict, dump_config
 from marl_mec.evaluation.evaluate import eval_seeds, evaluate_policy, summarise
+from marl_mec.training.machine import machine, speed
 
 EVAL_FIELDS = (
     "step",
@@ -129,6 +130,8 @@ class Recorder:
             "eval_episodes": cfg.run.eval_episodes,
         } | fields
         summary |= {k: v for k, v in final.items() if k not in ("step", "wall_s", "cpu_s", "episodes")}
+        # what its core-seconds were worth: machines of one CPU model name differ (machine.speed)
+        summary["machine"] = machine() | {"speed": speed()}
         atomic_write(self.run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         return summary
 
