@@ -371,3 +371,28 @@ def profile_steps(profile):
     from marl_mec.studies.compare import run_config
 
     return run_config(profile, "redq", 0, None, "formulations").run.total_steps
+
+
+def test_the_table_names_each_runs_machine_where_runs_recorded_one(tmp_path):
+    """Core-seconds are one budget only on machines alike: the table lists each run's machine and speed (from its
+    summary), says "not recorded" for a run that predates the record, and holds no such section where none has one."""
+    from marl_mec.studies.compare import _machines
+
+    fast = {
+        "cpu": "CPU X",
+        "flags": ["avx2", "amx_bf16"],
+        "speed": {"env_steps_per_cpu_s": 2000.0, "matmul_float32_gflop_per_cpu_s": 60.0},
+    }
+    dirs = {}
+    for (m, s), mach in {("a", 0): fast, ("a", 1): None, ("b", 0): fast | {"flags": []}, ("b", 5): fast}.items():
+        d = dirs[(m, s)] = tmp_path / f"{m}{s}"
+        d.mkdir()
+        (d / "summary.json").write_text(json.dumps({"steps": 1} | ({"machine": mach} if mach else {})))
+    lines = _machines(dirs, 2, {"a": "A", "b": "B"})
+    rows = [line for line in lines if line.startswith("| A") or line.startswith("| B")]
+    assert rows == [
+        "| A, seed 0 | CPU X (avx2, amx_bf16) | 2,000 | 60.0 |",
+        "| A, seed 1 | not recorded (trained before runs recorded it) | — | — |",
+        "| B, seed 0 | CPU X (none of those listed) | 2,000 | 60.0 |",
+    ]  # seed 5 is not one of the table's 2 seeds
+    assert _machines({k: v for k, v in dirs.items() if k == ("a", 1)}, 2, {"a": "A"}) == []

@@ -256,6 +256,7 @@ def table(
         lines.append(f"| {labels[a]} < {labels[b]} | {paper or '—'} | {describe(o)} | {verdict(o)} |")
     if claims:
         write_csv(where / "orderings.csv", claims)
+    lines += _machines(dirs, n_seeds, labels)
     cfg = run_config(profile, next(iter(variants)), 0, base, comparison)
     (where / "table.md").write_text(
         f"Profile `{files.stem(profile)}`: {_budgets(profile, base, comparison)}, {n_seeds} training seeds per method, every policy "
@@ -271,6 +272,33 @@ def table(
         + "\n"
     )
     return rows
+
+
+def _machines(dirs: dict[tuple[str, int], Path], n_seeds: int, labels: dict[str, str]) -> list[str]:
+    """The table's lines naming where each run trained and how fast that machine was a CPU-second (its summary's
+    ``machine``), where any run recorded one: core-seconds are one budget only between machines that read alike."""
+    found = {key: s.get("machine") for key, d in dirs.items() if key[1] < n_seeds for s in summaries([d])}
+    if not any(found.values()):
+        return []
+    lines = [
+        "",
+        "Where each run trained (its `summary.json`'s `machine`): core-seconds are one budget only between runs "
+        "whose machines read alike.",
+        "",
+        "| run | machine | env steps / CPU-second | float32 GFLOP / CPU-second |",
+        "|---|---|---|---|",
+    ]
+    for (m, seed), mach in sorted(found.items(), key=lambda kv: (list(labels).index(kv[0][0]), kv[0][1])):
+        if not mach:
+            lines.append(f"| {labels[m]}, seed {seed} | not recorded (trained before runs recorded it) | — | — |")
+            continue
+        flags = ", ".join(mach["flags"]) or "none of those listed"
+        speed = mach["speed"]
+        lines.append(
+            f"| {labels[m]}, seed {seed} | {mach['cpu']} ({flags}) | {speed['env_steps_per_cpu_s']:,.0f} | "
+            f"{speed['matmul_float32_gflop_per_cpu_s']:.1f} |"
+        )
+    return lines
 
 
 def _budgets(profile: str | Path, base: str | Path | None, comparison: str | Path) -> str:
