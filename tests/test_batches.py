@@ -309,7 +309,9 @@ def test_a_claim_against_the_reference_is_judged_with_the_reference_held_fixed(t
 def test_the_seconds_curves_draw_each_member_of_a_population_at_its_share_of_the_process(tmp_path):
     """A population's evaluation rows carry its process's seconds (three members, three times each one's work):
     the curves against core-seconds place each member at its share, as the table's core-seconds column does, and
-    a run's CPU seconds win over its wall-clock ones. The points are written beside the figure."""
+    a run's CPU seconds win over its wall-clock ones; runs are compared at the same seconds, so a run with fewer
+    evaluations (a slower machine, the same budget) never draws the curve back in time. The points are written
+    beside the figure."""
     import csv
 
     from marl_mec.studies.compare import curves
@@ -329,13 +331,18 @@ def test_the_seconds_curves_draw_each_member_of_a_population_at_its_share_of_the
         ("redq", 1): run("redq1", 3, [(1000, 330.0, nan, 11.0), (2000, 660.0, nan, 9.0)]),
         # PPO alone, time-sharing a core: its CPU seconds are half its wall seconds
         ("ppo", 0): run("ppo0", 1, [(5000, 40.0, 20.0, 11.0), (10000, 80.0, 40.0, 10.5)]),
+        # PPO on a slower machine: one evaluation in the same budget, later than the other's last
+        ("ppo", 1): run("ppo1", 1, [(5000, 80.0, 80.0, 12.0)]),
     }
     curves(dirs, 2, "compute", tmp_path, x="seconds")
     rows = list(csv.DictReader((tmp_path / "curves_seconds.csv").open()))
-    seconds = {(r["method"], i % 2): float(r["seconds"]) for i, r in enumerate(rows)}
-    assert seconds == {("redq", 0): 105.0, ("redq", 1): 210.0, ("ppo", 0): 20.0, ("ppo", 1): 40.0}
-    assert [float(r["energy_J_mean"]) for r in rows] == [11.5, 9.5, 11.0, 10.5]
-    assert [int(r["seeds"]) for r in rows] == [2, 2, 1, 1]
+    got = {
+        m: [(float(r["seconds"]), float(r["energy_J_mean"]), int(r["seeds"])) for r in rows if r["method"] == m]
+        for m in ("redq", "ppo")
+    }
+    # at each second a run was evaluated: every run evaluated by then, at its latest evaluation (the last kept)
+    assert got["redq"] == [(100.0, 12.0, 1), (110.0, 11.5, 2), (200.0, 10.5, 2), (220.0, 9.5, 2)]
+    assert got["ppo"] == [(20.0, 11.0, 1), (40.0, 10.5, 1), (80.0, 11.25, 2)]  # never back in time
     assert (tmp_path / "curves_seconds.png").stat().st_size > 3000
     curves(dirs, 2, "compute", tmp_path, x="steps")
     steps = [float(r["steps"]) for r in csv.DictReader((tmp_path / "curves.csv").open())]

@@ -19,8 +19,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from marl_mec.config import Config, ConfigError, load_config
 from marl_mec.evaluation.evaluate import random_reference
 from marl_mec.studies import files
@@ -28,9 +26,9 @@ from marl_mec.studies.jobs import Job, run_jobs
 from marl_mec.studies.tables import (
     core_seconds,
     energy_curve,
+    energy_curve_over_seconds,
     finished_runs,
     over_seeds,
-    per_evaluation,
     per_seed,
     reference_row,
     steps_to_final,
@@ -323,9 +321,9 @@ def curve_rows(
     dirs: dict[tuple[str, int], Path], n_seeds: int, comparison: str | Path = "formulations", x: str = "steps"
 ) -> list[dict[str, Any]]:
     """The curves' points, per variant and evaluation: ``x`` (environment steps, or with ``x`` "seconds" the
-    training core-seconds of ``tables.core_seconds``, each run's share of its population's process, mean over the
-    runs that reached the evaluation), the evaluation energy's mean and 95% bootstrap interval over the training
-    seeds that finished, and their count."""
+    training core-seconds of ``tables.core_seconds``, each run's share of its population's process, the runs compared
+    at the same seconds: ``tables.energy_curve_over_seconds``), the evaluation energy's mean and 95% bootstrap
+    interval over the training seeds that finished, and their count."""
     spec = files.comparison(comparison)
     out: list[dict[str, Any]] = []
     for m, variant in spec.variants.items():
@@ -338,7 +336,7 @@ def curve_rows(
         else:
             # a population's rows carry its process's seconds: each member is drawn at its share of them
             shares = [[core_seconds(r, summary.get("population", 1)) for r in rows] for summary, rows in done]
-            curve = energy_curve(runs, [float(np.mean(v)) for v in per_evaluation(shares, float)], x)
+            curve = energy_curve_over_seconds(runs, shares, x)
         out += [{"method": m, "label": variant.label} | r for r in curve]
     return out
 
@@ -374,7 +372,7 @@ def curves(
         xs = [r[x] for r in series]
         spans.append(max(xs))
         style = series_style(i)
-        label = f"{series[0]['label']} ({seed_count(series[0]['seeds'])})"
+        label = f"{series[0]['label']} ({seed_count(max(r['seeds'] for r in series))})"
         ax.plot(xs, [r["energy_J_mean"] for r in series], marker="o", ms=3, label=label, **style)  # type: ignore[arg-type]
         lo, hi = [r["energy_J_ci_lo"] for r in series], [r["energy_J_ci_hi"] for r in series]
         ax.fill_between(xs, lo, hi, color=style["color"], alpha=0.2)

@@ -84,6 +84,36 @@ def energy_curve(
     return rows
 
 
+def energy_curve_over_seconds(
+    runs: Sequence[Sequence[dict[str, Any]]], seconds: Sequence[Sequence[float]], x: str = "seconds"
+) -> list[dict[str, Any]]:
+    """A curve against training core-seconds: runs whose evaluations fall at different seconds (a budget of seconds
+    on machines of different speeds, evaluations spaced in steps) are compared at the same seconds, not at the same
+    evaluation's index (which drew a curve that ran backwards where one run had fewer evaluations). At each second
+    any run was evaluated, each run evaluated by then gives its latest evaluation (a run that ended keeps its last
+    policy): the mean and 95% bootstrap interval over them, and how many they are (``seeds``)."""
+    from bisect import bisect_right
+
+    from marl_mec.evaluation.significance import point
+
+    rows = []
+    for t in sorted({s for ts in seconds for s in ts}):
+        values = [
+            run[bisect_right(ts, t) - 1]["energy_J_mean"] for run, ts in zip(runs, seconds, strict=True) if ts[0] <= t
+        ]
+        st = point(values)
+        rows.append(
+            {
+                x: t,
+                "energy_J_mean": st["mean"],
+                "energy_J_ci_lo": st["ci_lo"],
+                "energy_J_ci_hi": st["ci_hi"],
+                "seeds": len(values),
+            }
+        )
+    return rows
+
+
 def steps_to_final(run_dirs: Sequence[str | Path], tolerance: float = 0.02) -> float:
     """How soon a learner gets where it ends: the first evaluation step from which the evaluation energy, mean over
     the finished runs, stays within ``tolerance`` of its final value (over the evaluations every run reached; NaN
