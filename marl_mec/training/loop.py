@@ -81,6 +81,33 @@ def crossed(before: int, after: int, every: int) -> bool:
     return before // every != after // every
 
 
+def refuse_other_configuration(
+    path: Path, theirs_all: Sequence[Config], mine_all: Sequence[Config], section: str
+) -> None:
+    """Raise ``CheckpointError`` unless the checkpoint at ``path`` was made by this very run (or population): the
+    same members, each with the same scenario, learner, env, seed and learner settings (``run.<section>``); the
+    settings of ``RESUMABLE_CHANGES`` may differ."""
+    if len(theirs_all) != len(mine_all):
+        raise CheckpointError(f"checkpoint {path} holds {len(theirs_all)} members; this run has {len(mine_all)}")
+    for p, (theirs, mine) in enumerate(zip(theirs_all, mine_all, strict=True)):
+        same = (
+            theirs.scenario == mine.scenario
+            and theirs.run.algo == mine.run.algo
+            and theirs.run.env == mine.run.env
+            and theirs.run.num_envs == mine.run.num_envs
+            and theirs.run.seed == mine.run.seed
+            and getattr(theirs.run, section) == getattr(mine.run, section)
+        )
+        if not same:
+            mine_flat = flat_keys(config_to_dict(mine))
+            diff = [k for k, v in flat_keys(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
+            diff = [k for k in diff if k not in RESUMABLE_CHANGES]
+            who = "" if len(mine_all) == 1 else f" (member {p})"
+            raise CheckpointError(
+                f"checkpoint {path} belongs to another configuration{who} (differs in {', '.join(diff)})"
+            )
+
+
 class Trainer:
     """Runs one off-policy learner of the registry for ``run.total_steps`` environment steps, resumable: a solo run,
     or a population of P same-shaped runs trained in one process (``cfgs`` a list; ``population_key`` equal).
@@ -203,26 +230,7 @@ class Trainer:
             dims = (payload["obs_dim"], payload["act_dim"])
         except (KeyError, TypeError, ConfigError) as exc:
             raise CheckpointError(f"checkpoint {path} has no readable run configuration: {exc}") from None
-        if len(theirs_all) != self.P:
-            raise CheckpointError(f"checkpoint {path} holds {len(theirs_all)} members; this run has {self.P}")
-        section = self.spec.section
-        for p, (theirs, mine) in enumerate(zip(theirs_all, self.cfgs, strict=True)):
-            same = (
-                theirs.scenario == mine.scenario
-                and theirs.run.algo == mine.run.algo
-                and theirs.run.env == mine.run.env
-                and theirs.run.num_envs == mine.run.num_envs
-                and theirs.run.seed == mine.run.seed
-                and getattr(theirs.run, section) == getattr(mine.run, section)
-            )
-            if not same:
-                mine_flat = flat_keys(config_to_dict(mine))
-                diff = [k for k, v in flat_keys(config_to_dict(theirs)).items() if mine_flat.get(k) != v]
-                diff = [k for k in diff if k not in RESUMABLE_CHANGES]
-                who = "" if self.P == 1 else f" (member {p})"
-                raise CheckpointError(
-                    f"checkpoint {path} belongs to another configuration{who} (differs in {', '.join(diff)})"
-                )
+        refuse_other_configuration(path, theirs_all, self.cfgs, self.spec.section)
         if dims != (self.obs_dim, self.act_dim):
             raise CheckpointError(f"checkpoint {path}: dimensions {dims[0]}/{dims[1]} differ")
         obs = to_arrays(payload.get("obs"))
