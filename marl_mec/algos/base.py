@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import time
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -17,6 +18,14 @@ from marl_mec.algos.buffer import ReplayBuffer
 Stats = Mapping[str, Tensor]
 """Named statistics of one update, one value per population member (tensors [P]), e.g.
 ``{"losses/critic": ..., "charts/alpha": ...}``: logged as they come."""
+
+
+class TrainingInterrupted(Exception):
+    """SIGINT/SIGTERM arrived; a checkpoint was written at ``step``."""
+
+    def __init__(self, signum: int, step: int, path: Path) -> None:
+        super().__init__(f"interrupted by signal {signum} at step {step}; checkpoint {path}; resume with --resume")
+        self.signum, self.step, self.path = signum, step, path
 
 
 Times = Mapping[str, float]

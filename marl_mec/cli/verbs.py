@@ -72,9 +72,9 @@ def holds_run(run_dir: Path) -> bool:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from marl_mec.algos.base import TrainingInterrupted
     from marl_mec.algos.registry import algo_spec
     from marl_mec.training.checkpoint import CheckpointError
-    from marl_mec.training.loop import TrainingInterrupted
     from marl_mec.training.recorder import read_run_config
     from marl_mec.training.run import POPULATION_FILE, train, train_population
 

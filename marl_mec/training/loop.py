@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from marl_mec import __version__
-from marl_mec.algos.base import Learner, RunClock, Stats, params_checksum
+from marl_mec.algos.base import Learner, RunClock, Stats, TrainingInterrupted, params_checksum
 from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy, BoxScaling, Policy
 from marl_mec.algos.precision import resolve_device
@@ -39,14 +39,6 @@ from marl_mec.training.checkpoint import (
 from marl_mec.training.collect import restore_collector
 from marl_mec.training.recorder import Recorder
 from marl_mec.training.resolve import check_population, make_collector, make_env, resolve_run
-
-
-class TrainingInterrupted(Exception):
-    """SIGINT/SIGTERM arrived; a checkpoint was written at ``step``."""
-
-    def __init__(self, signum: int, step: int, path: Path) -> None:
-        super().__init__(f"interrupted by signal {signum} at step {step}; checkpoint {path}; resume with --resume")
-        self.signum, self.step, self.path = signum, step, path
 
 
 @dataclass
