@@ -209,6 +209,22 @@ def test_a_run_that_cannot_resume_restarts_and_says_so(tmp_path, capsys):
     assert len(list((tmp_path / "superseded").glob("*/ref/config.yaml"))) == 1  # the partial run kept, aside
 
 
+def test_an_interrupted_sb3_run_in_a_batch_resumes_from_its_checkpoint(tmp_path, capsys):
+    settings = ("scenario.num_users=3", "scenario.num_slots=10", "run.algo=a2c", "run.total_steps=1200")
+    settings += ("run.eval_every=400", "run.eval_episodes=2", "run.checkpoint_every=400")
+    full, part = Job(str(tmp_path / "full"), settings), Job(str(tmp_path / "part"), settings)
+    assert run_jobs([full], workers=1) == [] and run_jobs([part], workers=1) == []
+    for name in ("summary.json", "actor.pt"):  # as if killed after its last checkpoint
+        (Path(part.run_dir) / name).unlink()
+    capsys.readouterr()
+    assert run_jobs([part], workers=1) == [] and finished(part)
+    captured = capsys.readouterr()
+    assert "resuming from its checkpoint" in captured.out + captured.err
+    assert not (tmp_path / "superseded").exists()  # resumed, not moved aside and restarted
+    a, b = (json.loads((Path(j.run_dir) / "summary.json").read_text()) for j in (full, part))
+    assert a["actor_checksum"] == b["actor_checksum"] and b["cpu_s"] >= a["cpu_s"] * 0.5
+
+
 def test_train_refuses_a_directory_holding_a_run_of_any_learner(tmp_path, capsys):
     from marl_mec.cli import main
 

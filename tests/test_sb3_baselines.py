@@ -1,5 +1,6 @@
 """PPO and A2C (SB3) on the single-agent MDP: the batched-core VecEnv against single envs, SB3's conventions,
-learning with a negative control, the shared run directory, and weights-only export."""
+learning with a negative control, the shared run directory, weights-only export, and resume bit for bit (IPPO's
+too)."""
 
 from __future__ import annotations
 
@@ -101,11 +102,79 @@ def test_sb3_run_directory_and_weights_only_policy(tmp_path, capsys):
     assert again["energy_J_mean"] == pytest.approx(summary["energy_J_mean"], rel=1e-9)
 
 
-def test_sb3_learners_refuse_run_num_envs_and_resume(tmp_path):
+def test_sb3_learners_refuse_run_num_envs_and_another_runs_checkpoint(tmp_path):
+    from marl_mec.training.checkpoint import CheckpointError
+
     with pytest.raises(ConfigError, match="a2c.copies"):
         train(load_config(None, [*SMALL, "run.algo=a2c", "run.num_envs=2"]), tmp_path / "x")
-    with pytest.raises(ConfigError, match="not resumable"):
+    with pytest.raises(CheckpointError, match="does not exist"):
         train(load_config(None, [*SMALL, "run.algo=ppo"]), tmp_path / "y", resume=tmp_path / "y")
+    ppo = [*SMALL, "run.algo=ppo", "run.total_steps=600", "run.checkpoint_every=400", "run.eval_every=600"]
+    train(load_config(None, ppo), tmp_path / "ppo")
+    with pytest.raises(CheckpointError, match="another configuration"):  # another learner's, or another seed's
+        train(load_config(None, [*ppo, "run.algo=a2c"]), tmp_path / "a2c", resume=tmp_path / "ppo")
+    with pytest.raises(CheckpointError, match="another configuration"):
+        train(load_config(None, [*ppo, "run.seed=1"]), tmp_path / "seed1", resume=tmp_path / "ppo")
+    assert not (tmp_path / "a2c").exists() and not (tmp_path / "seed1").exists()  # refused before any file
+    with pytest.raises(ConfigError, match="does not train"):
+        train(load_config(None, [*SMALL, "run.algo=reference"]), tmp_path / "ref", resume=tmp_path / "ppo")
+
+
+def _eval_rows(run_dir):
+    from marl_mec.training.recorder import read_eval_csv
+
+    return read_eval_csv(run_dir / "eval.csv", clocks=False)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "ippo"])
+def test_an_sb3_run_resumed_from_its_checkpoint_equals_the_uninterrupted_run(tmp_path, algo):
+    """The part run stops mid-rollout at 600 steps; its checkpoint is where a rollout started after 400 (rollouts of
+    128 env steps for PPO, 40 for A2C, 512 for IPPO): resumed to 1,200, every evaluation and the weights equal the
+    run that went through."""
+    from marl_mec.training.checkpoint import load_checkpoint
+
+    sets = [*SMALL, f"run.algo={algo}", "run.eval_every=400", "run.checkpoint_every=400", "run.eval_episodes=2"]
+    full = train(load_config(None, [*sets, "run.total_steps=1200"]), tmp_path / "full")
+    train(load_config(None, [*sets, "run.total_steps=600"]), tmp_path / "part")
+    step = load_checkpoint(tmp_path / "part")["step"]
+    assert 400 <= step < 600
+    resumed = train(load_config(None, [*sets, "run.total_steps=1200"]), tmp_path / "part", resume=tmp_path / "part")
+    assert resumed["steps"] == full["steps"] == 1200
+    assert resumed["actor_checksum"] == full["actor_checksum"]
+    assert resumed["energy_J_mean"] == full["energy_J_mean"]
+    assert _eval_rows(tmp_path / "part") == _eval_rows(tmp_path / "full")  # the part's own end at 600 replaced
+    assert resumed["cpu_s"] >= load_checkpoint(tmp_path / "part")["state"]["arrays"]["loop"]["times"]["cpu_s"]
+
+
+def test_a_sigterm_checkpoints_an_sb3_run_at_its_next_rollout_and_the_resumed_run_equals_the_uninterrupted(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from marl_mec.training.checkpoint import load_checkpoint
+
+    sets = [*SMALL, "run.algo=ppo", "run.total_steps=8192", "run.eval_every=4096", "run.checkpoint_every=512"]
+    sets += ["run.eval_episodes=2"]
+    full = train(load_config(None, sets), tmp_path / "full")
+    run = tmp_path / "run"
+    args = [sys.executable, "-m", "marl_mec.cli", "train", "--no-baselines", "--run-dir", str(run)]
+    args += [a for s in sets for a in ("--set", s)]
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120  # an event, not a fixed sleep: the first checkpoint (training is under way)
+    while time.time() < deadline and not (run / "checkpoints" / "latest.pt").exists() and p.poll() is None:
+        time.sleep(0.02)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert "interrupted by signal" in err and "--resume" in err and "Traceback" not in err
+    step = load_checkpoint(run)["step"]
+    # the first checkpoint at 512; the signal answered where a later rollout started (PPO's: 16 steps x 8 copies)
+    assert 640 <= step < 8192 and step % 128 == 0
+    assert not (run / "summary.json").exists()
+    resumed = train(load_config(None, sets), run, resume=run)
+    assert resumed["actor_checksum"] == full["actor_checksum"] and resumed["steps"] == 8192
+    assert _eval_rows(run) == _eval_rows(tmp_path / "full")
 
 
 @pytest.mark.slow  # minutes of training: `pytest -m slow`

@@ -76,6 +76,24 @@ class Reporter(Protocol):
     def close(self) -> None: ...
 
 
+class Checkpoints(Protocol):
+    """The checkpoints of a learner with its own loop (``AlgoSpec.resumable``): the training layer's
+    ``RunCheckpoints`` (``marl_mec.training.run``) writes the file (atomic, weights-only, with the run's configuration)
+    and checks, before the learner sees it, that a checkpoint resumed from belongs to this very run.
+
+    A state is a dict whose ``"arrays"`` entry holds numpy arrays and plain data (carried as tensors in the file and
+    given back as arrays) and whose other entries hold tensors and plain data as they are (state dicts, RNG states).
+    ``resumed``: the state of the checkpoint this run resumes from, ``None`` on a fresh start."""
+
+    resumed: dict[str, Any] | None
+
+    def save(self, state: dict[str, Any], step: int) -> Path: ...
+
+    def unfit(self, reason: str) -> Exception:
+        """The error to raise when the resumed state does not fit the learner (naming the checkpoint)."""
+        ...
+
+
 class RunClock:
     """A run's seconds of training (collection, updates, evaluations) on two clocks, carried over a resume:
     wall-clock, and this process's CPU time over all its threads (core-seconds: a run that shares its cores with

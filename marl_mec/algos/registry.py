@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium as gym
 import torch
 
-from marl_mec.algos.base import Learner, Reporter
+from marl_mec.algos.base import Checkpoints, Learner, Reporter
 from marl_mec.algos.policy import ActorPolicy, Policy
 from marl_mec.algos.redq import REDQ
 from marl_mec.config import ConfigError, ReferenceConfig
@@ -36,10 +36,13 @@ class AlgoSpec:
     :param build: ``(obs_dim, act_dim, hyperparameters, device, seeds, layout) -> Learner`` for off-policy learners,
         one member per seed (a population; a solo run is one seed); ``layout`` is the env's ``agent_layout()``
         (or ``None``).
-    :param run: ``(config, open_reporter, make_env) -> summary`` for a learner with its own loop: it checks its
-        settings, opens the run directory (``open_reporter() -> Reporter``), trains (or plans) and reports into
-        it, evaluating on ``make_env()``, and closes it.
+    :param run: ``(config, open_reporter, make_env, checkpoints) -> summary`` for a learner with its own loop: it
+        checks its settings, opens the run directory (``open_reporter() -> Reporter``), trains (or plans) and
+        reports into it, evaluating on ``make_env()``, and closes it; a ``resumable`` one checkpoints through
+        ``checkpoints`` (``Checkpoints``) and resumes from ``checkpoints.resumed``.
     :param doc: one line for ``--help``.
+    :param resumable: a learner with its own loop that checkpoints and resumes bit for bit (the shared loop's
+        learners always do).
     :param solves_slots: the learner acts the UAVs' displacements alone and the reference's slot solver makes the
         rest of each slot's decisions, in training (the collector) and in acting (``HybridPolicy``).
     """
@@ -49,9 +52,10 @@ class AlgoSpec:
     observation: str
     kind: str
     build: Callable[[int, int, Any, torch.device, list[int], dict[str, Any] | None], Learner] | None
-    run: Callable[[Any, Callable[[], Reporter], Callable[[], gym.Env]], dict[str, Any]] | None
+    run: Callable[[Any, Callable[[], Reporter], Callable[[], gym.Env], Checkpoints], dict[str, Any]] | None
     doc: str
     solves_slots: bool = False
+    resumable: bool = False
 
 
 def _build_redq(obs_dim: int, act_dim: int, cfg: Any, device: torch.device, seeds: list[int], layout: Any) -> Learner:
@@ -77,19 +81,25 @@ def _build_ma_redq(
     return REDQ(obs_dim, act_dim, cfg, device, seed=seeds, actor_spec=spec, critic_obs_dim=layout["state_dim"])
 
 
-def _run_sb3(cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env]) -> dict[str, Any]:
+def _run_sb3(
+    cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env], checkpoints: Checkpoints
+) -> dict[str, Any]:
     from marl_mec.algos.sb3 import train_sb3  # SB3 is imported only by the runs that use it
 
-    return train_sb3(cfg, rec, make_env)
+    return train_sb3(cfg, rec, make_env, checkpoints)
 
 
-def _run_reference(cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env]) -> dict[str, Any]:
+def _run_reference(
+    cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env], checkpoints: Checkpoints
+) -> dict[str, Any]:
     from marl_mec.algos.reference import run_reference
 
     return run_reference(cfg, rec, make_env)
 
 
-def _run_benchmarl(cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env]) -> dict[str, Any]:
+def _run_benchmarl(
+    cfg: Any, rec: Callable[[], Reporter], make_env: Callable[[], gym.Env], checkpoints: Checkpoints
+) -> dict[str, Any]:
     from marl_mec.algos.benchmarl import require_benchmarl
 
     require_benchmarl()
@@ -122,7 +132,14 @@ ALGOS: dict[str, AlgoSpec] = {
             "multi-agent REDQ: UAV and user actors, one centralised critic ensemble on (state, joint action)",
         ),
         AlgoSpec(
-            "ippo", "ippo", "agents", "sb3", None, _run_sb3, "SB3 PPO, one policy shared by every agent (SuperSuit)"
+            "ippo",
+            "ippo",
+            "agents",
+            "sb3",
+            None,
+            _run_sb3,
+            "SB3 PPO, one policy shared by every agent (SuperSuit)",
+            resumable=True,
         ),
         AlgoSpec(
             "ppo",
@@ -132,6 +149,7 @@ ALGOS: dict[str, AlgoSpec] = {
             None,
             _run_sb3,
             "SB3 PPO on the paper's single-agent MDP (batched-core VecEnv)",
+            resumable=True,
         ),
         AlgoSpec(
             "a2c",
@@ -141,6 +159,7 @@ ALGOS: dict[str, AlgoSpec] = {
             None,
             _run_sb3,
             "SB3 A2C on the paper's single-agent MDP (batched-core VecEnv)",
+            resumable=True,
         ),
         AlgoSpec(
             "reference",

@@ -12,6 +12,9 @@ env has agents x copies entries, so SB3's timesteps are agent-steps; every budge
 
 from __future__ import annotations
 
+import random
+import signal
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -19,7 +22,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import VecEnv
 
-from marl_mec.algos.base import Reporter, RunClock, params_checksum
+from marl_mec.algos.base import Checkpoints, Reporter, RunClock, TrainingInterrupted, params_checksum
 from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError
 from marl_mec.envs.actions import action_box, observation_box
@@ -196,9 +199,16 @@ def ippo_policy_from_export(saved: dict[str, Any], layout: dict[str, Any]) -> Sh
     return SharedAgentPolicy(_rebuild_policy(saved, saved["obs_width"], saved["act_width"]), layout)
 
 
-def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Callable[[], Any]) -> dict[str, Any]:
+def train_sb3(
+    cfg: Config, open_reporter: Callable[[], Reporter], make_env: Callable[[], Any], checkpoints: Checkpoints
+) -> dict[str, Any]:
     """Train ``ippo``, ``ppo`` or ``a2c`` for ``run.total_steps`` environment steps into the run directory that
-    ``open_reporter`` opens, evaluating every ``run.eval_every`` on ``make_env()``."""
+    ``open_reporter`` opens, evaluating every ``run.eval_every`` on ``make_env()``.
+
+    Checkpoints (``checkpoints``) are taken where SB3 starts a rollout, the first after every ``run.checkpoint_every``
+    environment steps, and where a SIGINT/SIGTERM is answered (at the next rollout's start: ``TrainingInterrupted``):
+    there SB3's state is its networks, optimiser, counters, last observations and the global RNGs, with the envs'
+    states, so a resumed run (``checkpoints.resumed``) goes on bit for bit."""
     from stable_baselines3 import A2C, PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.utils import set_random_seed
@@ -223,27 +233,81 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
         eval_env.close()
         stride = sum(g["n_agents"] for g in layout["groups"].values())  # SuperSuit: one entry per agent and copy
         vec, seeded = ippo_vec_env(cfg, hp.copies)
+        cores = [v.par_env.unwrapped for v in seeded.vec_envs]  # the parallel envs SuperSuit steps, one per copy
         as_policy: Any = lambda p: SharedAgentPolicy(p, layout)  # noqa: E731
     else:
         stride = 1
         vec = seeded = CoreVecEnv(cfg, hp.copies)
+        cores = [vec.env]
         as_policy = StatePolicy
-    rec = open_reporter()
-    rows: list[dict[str, float]] = []
-    clock = RunClock(run)
+    common = dict(
+        learning_rate=hp.learning_rate,
+        n_steps=hp.n_steps,
+        gamma=hp.discount,
+        gae_lambda=hp.gae_lambda,
+        ent_coef=hp.ent_coef,
+        policy_kwargs=_policy_kwargs(hp.hidden_sizes, hp.num_hidden_layers),
+        device=device,
+        verbose=0,
+    )
+    # SB3's seed= (and set_random_seed on the model) fails on SuperSuit's vector env: seed the RNGs and the envs'
+    # reset instead (the same for every SB3 learner here).
+    set_random_seed(run.seed)
+    if algo == "ippo":
+        seeded.reset(seed=run.seed)
+    else:
+        seeded.seed(run.seed)
+    model: A2C | PPO
+    if algo == "a2c":
+        model = A2C("MlpPolicy", vec, **common)
+    else:
+        model = PPO(
+            "MlpPolicy", vec, batch_size=hp.batch_size, n_epochs=hp.n_epochs, clip_range=hp.clip_range, **common
+        )
     state: dict[str, Any] = {
         "episodes": 0,
         "next_eval": run.eval_every,
+        "next_checkpoint": run.checkpoint_every,
         "returns": np.zeros(hp.copies),
         "out_of_time": False,
     }
-    bar = tqdm(total=run.total_steps, disable=not run.progress, unit="step", dynamic_ncols=True)
+    rows: list[dict[str, float]] = []
+    times = {"wall_s": 0.0, "cpu_s": 0.0}
+    if checkpoints.resumed is not None:
+        try:
+            loop = _restore(model, cores, checkpoints.resumed)
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            vec.close()
+            raise checkpoints.unfit(f"{type(exc).__name__}: {exc}") from None
+        state |= loop["state"]
+        rows, times = loop["rows"], loop["times"]
+    rec = open_reporter()
+    clock = RunClock(run, times["wall_s"], times["cpu_s"])
+    bar = tqdm(
+        total=run.total_steps,
+        initial=model.num_timesteps // stride,
+        disable=not run.progress,
+        unit="step",
+        dynamic_ncols=True,
+    )
+    received: list[int] = []  # a signal to answer at the next rollout's start
 
     class Report(BaseCallback):  # type: ignore[misc]
-        """SB3's steps into the run directory: episodes, losses and evaluations at environment steps."""
+        """SB3's steps into the run directory: episodes, losses and evaluations at environment steps; checkpoints
+        where a rollout starts."""
 
         def env_steps(self) -> int:
             return self.num_timesteps // stride
+
+        def _on_rollout_start(self) -> None:
+            step = self.env_steps()
+            if not received and step < state["next_checkpoint"]:
+                return
+            state["next_checkpoint"] = (step // run.checkpoint_every + 1) * run.checkpoint_every
+            loop = {"state": state, "rows": rows, "times": clock.times()}
+            path = checkpoints.save(_snapshot(self.model, cores, loop), step)
+            if received:
+                raise TrainingInterrupted(received[0], step, path)
 
         def _on_step(self) -> bool:
             step = self.env_steps()
@@ -275,34 +339,24 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
             self.model.policy.set_training_mode(False)
             rec.evaluate(as_policy(self.model.policy), make_env, rows, step, clock.times())
 
-    common = dict(
-        learning_rate=hp.learning_rate,
-        n_steps=hp.n_steps,
-        gamma=hp.discount,
-        gae_lambda=hp.gae_lambda,
-        ent_coef=hp.ent_coef,
-        policy_kwargs=_policy_kwargs(hp.hidden_sizes, hp.num_hidden_layers),
-        device=device,
-        verbose=0,
+    in_main = threading.current_thread() is threading.main_thread()
+    handlers = (
+        {s: signal.signal(s, lambda signum, _: received.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+        if in_main
+        else {}
     )
     try:
-        # SB3's seed= (and set_random_seed on the model) fails on SuperSuit's vector env: seed the RNGs and the
-        # envs' reset instead (the same for every SB3 learner here).
-        set_random_seed(run.seed)
-        if algo == "ippo":
-            seeded.reset(seed=run.seed)
-        else:
-            seeded.seed(run.seed)
-        model: A2C | PPO
-        if algo == "a2c":
-            model = A2C("MlpPolicy", vec, **common)
-        else:
-            model = PPO(
-                "MlpPolicy", vec, batch_size=hp.batch_size, n_epochs=hp.n_epochs, clip_range=hp.clip_range, **common
-            )
         report = Report()
-        model.learn(total_timesteps=run.total_steps * stride, callback=report, log_interval=None)  # type: ignore[arg-type]
+        left = run.total_steps * stride - model.num_timesteps
+        model.learn(  # type: ignore[arg-type]
+            total_timesteps=left,
+            callback=report,
+            log_interval=None,
+            reset_num_timesteps=checkpoints.resumed is None,
+        )
     finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
         bar.close()
         vec.close()
         rec.close()
@@ -344,3 +398,49 @@ def train_sb3(cfg: Config, open_reporter: Callable[[], Reporter], make_env: Call
         },
         rows,
     )
+
+
+def _snapshot(model: Any, cores: list[Any], loop: dict[str, Any]) -> dict[str, Any]:
+    """SB3's state where a rollout starts (its buffer empty, the last update done), with the envs' and the loop's:
+    tensors and plain data, numpy arrays under ``"arrays"`` (``Checkpoints``)."""
+    return {
+        "policy": model.policy.state_dict(),
+        "optimizer": model.policy.optimizer.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+        "python_rng": random.getstate(),
+        "arrays": {
+            "numpy_rng": np.random.get_state(legacy=False),  # SB3's minibatches draw from numpy's global generator
+            "num_timesteps": int(model.num_timesteps),
+            "n_updates": int(model._n_updates),
+            "episode_num": int(model._episode_num),
+            "last_obs": np.array(model._last_obs, copy=True),
+            "last_episode_starts": np.array(model._last_episode_starts, copy=True),
+            "envs": [c.state_dict() for c in cores],
+            "loop": loop,
+        },
+    }
+
+
+def _restore(model: Any, cores: list[Any], saved: dict[str, Any]) -> dict[str, Any]:
+    """Put ``_snapshot``'s state back into a new model and its envs; returns the loop's part."""
+    arrays = saved["arrays"]
+    if len(arrays["envs"]) != len(cores):
+        raise ValueError(f"{len(arrays['envs'])} env states for {len(cores)} envs")
+    expected = (model.n_envs, *model.observation_space.shape)
+    if np.shape(arrays["last_obs"]) != expected:
+        raise ValueError(f"observations of shape {np.shape(arrays['last_obs'])}, not {expected}")
+    for core, env_state in zip(cores, arrays["envs"], strict=True):
+        core.load_state_dict(env_state)
+    model.policy.load_state_dict(saved["policy"])
+    model.policy.optimizer.load_state_dict(saved["optimizer"])
+    model.num_timesteps = int(arrays["num_timesteps"])
+    model._n_updates, model._episode_num = int(arrays["n_updates"]), int(arrays["episode_num"])
+    model._last_obs = np.asarray(arrays["last_obs"], dtype=np.float32)
+    model._last_episode_starts = np.asarray(arrays["last_episode_starts"], dtype=bool)
+    torch.set_rng_state(saved["torch_rng"])
+    version, internal, gauss = saved["python_rng"]
+    random.setstate((version, tuple(internal), gauss))
+    np.random.set_state(arrays["numpy_rng"])
+    loop = arrays["loop"]
+    loop["state"]["returns"] = np.asarray(loop["state"]["returns"], dtype=np.float64)
+    return loop

@@ -129,7 +129,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if population is not None:
             cfgs, dirs, pop_dir = population
             summaries = train_population(cfgs, dirs, pop_dir, resume=resume is not None)
-        elif args.seeds and resume is None:  # SB3 learners and the reference: one process a run, one after another
+        elif args.seeds and resume is None:  # learners with their own loop: one run after another
             summaries = [train(c, run_dir / f"seed_{c.run.seed}") for c in cfgs]
         else:
             summaries = [train(cfg, run_dir, resume=resume)]

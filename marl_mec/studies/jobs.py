@@ -4,9 +4,9 @@
 - A finished or partial run made with *other* settings is never deleted: the batch refuses before any work
   starts (``BatchConflict``, exit 2), naming the runs and the settings that differ, unless asked to move them
   aside (``supersede``: under ``ROOT/superseded/<time>/``) and run them again.
-- An interrupted off-policy run resumes from its latest checkpoint (a population from its population's); a run
-  that cannot resume (SB3 learners, the reference, a run with no checkpoint yet) is moved aside, restarted, and
-  said so.
+- An interrupted run resumes from its latest checkpoint (a population from its population's; SB3's learners from
+  where a rollout started); a run that cannot resume (the reference, BenchMARL's learners, a run with no
+  checkpoint yet) is moved aside, restarted, and said so.
 - Same-shaped off-policy jobs are packed into populations (``population``; by default enough to keep every worker
   busy, at most ``MAX_POPULATION``), trained together in one process; the packing is computed over all of a
   batch's jobs, finished or not, so a rerun finds the same populations and their checkpoints.
@@ -165,8 +165,8 @@ def run_jobs(
                         j.run_dir,
                         root,
                         stamp,
-                        "interrupted with no checkpoint to resume from (SB3 runs and "
-                        "the reference cannot resume); starting it again",
+                        "interrupted with no checkpoint to resume from (the reference and "
+                        "BenchMARL's learners cannot resume); starting it again",
                     )
         elif u.population_dir is None:
             tqdm.write(f"{u.jobs[0].run_dir}: resuming from its checkpoint")

@@ -14,9 +14,18 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from marl_mec import __version__
 from marl_mec.algos.registry import algo_spec
-from marl_mec.config import Config, ConfigError
-from marl_mec.training.loop import Trainer
+from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict
+from marl_mec.training.checkpoint import (
+    FORMAT,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+    to_arrays,
+    to_tensors,
+)
+from marl_mec.training.loop import Trainer, refuse_other_configuration
 from marl_mec.training.recorder import Recorder, atomic_write
 from marl_mec.training.resolve import make_env, resolve_run
 
@@ -27,17 +36,60 @@ def train(cfg: Config, run_dir: str | Path, resume: str | Path | None = None) ->
     cfg = resolve_run(cfg)  # every kind's config.yaml records the resolved settings (jobs.finished compares them)
     spec = algo_spec(cfg.run.algo)
     if spec.run is not None:
-        if resume is not None:
+        if resume is not None and not spec.resumable:
             why = (
                 "does not train; run it again (it only evaluates)"
                 if spec.kind == "planner"
                 else "runs are not resumable (their own loop's state is not checkpointed); start the run again"
             )
             raise ConfigError(f"--resume: {cfg.run.algo} {why}")
+        store = RunCheckpoints(cfg, Path(run_dir), Path(resume) if resume is not None else None, spec.section)
         # the recorder is opened by the learner once its settings are checked: a refused run leaves no files
-        return spec.run(cfg, lambda: Recorder(cfg, Path(run_dir)), lambda: make_env(cfg))
+        return spec.run(cfg, lambda: Recorder(cfg, Path(run_dir), purge_step=store.step), lambda: make_env(cfg), store)
     trainer = Trainer(cfg, run_dir)
     return trainer.run(Path(resume) if resume is not None else None)[0]
+
+
+class RunCheckpoints:
+    """The checkpoints of a learner with its own loop (``Checkpoints``): ``run_dir/checkpoints/{latest,previous}.pt``,
+    written atomically with the run's configuration; the state's ``"arrays"`` travel as tensors.
+
+    :param resume: the checkpoint to resume from; loaded and checked here (``CheckpointError``, nothing written,
+        when it is not this very run's), its state then in ``resumed`` and its step in ``step``.
+    :param section: the learner's config section (``run.<section>`` must be the checkpoint's).
+    """
+
+    def __init__(self, cfg: Config, run_dir: Path, resume: Path | None, section: str) -> None:
+        self.cfg, self.run_dir, self.directory = cfg, run_dir, run_dir / "checkpoints"
+        self.resumed: dict[str, Any] | None = None
+        self.step: int | None = None
+        self.path: Path | None = None
+        if resume is None:
+            return
+        payload = load_checkpoint(resume)
+        try:
+            theirs = [config_from_dict(c) for c in payload["configs"]]
+            state, step = payload["state"], int(payload["step"])
+            state = state | {"arrays": to_arrays(state["arrays"])}
+        except (KeyError, TypeError, ValueError, ConfigError) as exc:
+            raise CheckpointError(f"checkpoint {resume} is not a checkpoint of a {cfg.run.algo} run ({exc})") from None
+        refuse_other_configuration(resume, theirs, [cfg], section)
+        self.path, self.resumed, self.step = resume, state, step
+
+    def unfit(self, reason: str) -> CheckpointError:
+        return CheckpointError(f"checkpoint {self.path} does not fit this {self.cfg.run.algo} run: {reason}")
+
+    def save(self, state: dict[str, Any], step: int) -> Path:
+        payload = {
+            "format": FORMAT,
+            "version": __version__,
+            "configs": [config_to_dict(self.cfg)],
+            "run_dirs": [str(self.run_dir)],
+            "algo": self.cfg.run.algo,
+            "step": int(step),
+            "state": state | {"arrays": to_tensors(state["arrays"])},
+        }
+        return save_checkpoint(self.directory, payload)
 
 
 POPULATION_FILE = "population.json"
