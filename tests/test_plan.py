@@ -184,6 +184,17 @@ def test_runs_at_equal_compute_train_alone_and_cost_at_most_their_seconds(tmp_pa
     assert unit["seconds_seed0"] == unit["seconds_seed1"] == "solo"
     cost = {Path(r.job.run_dir).name: r.cost_s for r in result["jobs"]}
     assert 0 < cost["seconds_seed0"] <= 3.0 and cost["seconds_seed1"] <= 3.0
+    # an interrupted one costs the seconds it has left on its clock: 2.5 CPU-seconds of its 3 spent by its last
+    # evaluation (9 on the wall clock)
+    run = dirs[("seconds", 0)]
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "latest.pt").write_bytes(b"")
+    (run / "eval.csv").write_text("step,wall_s,cpu_s,return_mean\n100,9.0,2.5,-1.0\n")
+    for clock, most in (("cpu", 0.5), ("wall", 0.0)):
+        spec = _comparison(tmp_path, seconds=f"run.time_budget_s=3, run.time_clock={clock}, run.total_steps=10000000")
+        jobs, dirs = compare_jobs([str(spec)], "smoke", None, out, None)
+        resumed = [r for r in plan_batch(list(jobs.values()), out, 1, 2)["jobs"] if Path(r.job.run_dir) == run]
+        assert resumed[0].status == "resume" and 0 <= resumed[0].cost_s <= most + 1e-9, (clock, resumed[0])
 
 
 def test_only_trains_the_methods_named_and_sweeps_only_their_learners(tmp_path, capsys):

@@ -46,16 +46,19 @@ class PlannedJob:
     cost_s: float
 
 
-def _steps_done(run_dir: Path) -> int:
-    """The last evaluated step of an interrupted run (its checkpoint is at or near it: the profiles checkpoint
-    where they evaluate)."""
+def _done(run_dir: Path, clock: str) -> tuple[int, float]:
+    """The last evaluated step of an interrupted run and its seconds on ``clock`` (``run.time_clock``) by then (its
+    checkpoint is at or near it: the profiles checkpoint where they evaluate)."""
     from marl_mec.training.recorder import read_eval_csv
 
     try:
         rows = read_eval_csv(run_dir / "eval.csv")
     except (OSError, ValueError, KeyError):
-        return 0
-    return int(rows[-1]["step"]) if rows else 0
+        return 0, 0.0
+    if not rows:
+        return 0, 0.0
+    seconds = rows[-1].get("cpu_s" if clock == "cpu" else "wall_s", 0.0)
+    return int(rows[-1]["step"]), 0.0 if seconds != seconds else float(seconds)  # NaN: a run that predates the clock
 
 
 def _shape(cfg: Any) -> str:
@@ -188,7 +191,8 @@ def plan_batch(
         elif settings_diff(j):
             status, left = "conflict", cfg.run.total_steps
         elif resumable(u) is not None:
-            status, left = "resume", max(0, cfg.run.total_steps - _steps_done(Path(j.run_dir)))
+            done, spent = _done(Path(j.run_dir), cfg.run.time_clock)
+            status, left = "resume", max(0, cfg.run.total_steps - done)
         else:
             status, left = "train", cfg.run.total_steps
         cost = 0.0
@@ -196,7 +200,7 @@ def plan_batch(
             what, per = step_cost(j, cache)
             cost = per * (cfg.run.eval_episodes if what == "episode" else _costed_steps(cfg, left))
             if cfg.run.time_budget_s:  # a run at equal compute ends once its seconds are spent, whatever its steps
-                cost = min(cost, cfg.run.time_budget_s)
+                cost = min(cost, max(0.0, cfg.run.time_budget_s - (spent if status == "resume" else 0.0)))
         rows.append(PlannedJob(j, status, left, _unit_name(u, root), cost))
     return {
         "jobs": rows,
