@@ -348,10 +348,10 @@ def train_sb3(
     try:
         report = Report()
         left = run.total_steps * stride - model.num_timesteps
-        model.learn(  # type: ignore[arg-type]
+        model.learn(
             total_timesteps=left,
             callback=report,
-            log_interval=None,
+            log_interval=None,  # type: ignore[arg-type]
             reset_num_timesteps=checkpoints.resumed is None,
         )
     finally:
