@@ -4,12 +4,11 @@
 from __future__ import annotations
 
 import statistics
-import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from marl_mec.bench.learners import EAGER_MODES, MODES, calls_per_s, paper_learner, split_mode
-from marl_mec.training.machine import machine
+from marl_mec.training.machine import machine, matmul_gflops
 
 
 class _ReferenceEnsemble:
@@ -83,23 +82,7 @@ def critic_update_flop(learner: Any) -> float:
 def matmul_peak_gflops(dtype_name: str, threads: int, size: int = 2048, repeats: int = 5) -> float:
     """The machine's large-product rate on ``threads`` threads: GFLOP/s of a ``size`` x ``size`` matrix product in
     ``dtype_name`` (float32 or bfloat16), median of ``repeats``: the ceiling the update's products are held to."""
-    import torch
-
-    dtype = torch.bfloat16 if dtype_name == "bfloat16" else torch.float32
-    old = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        gen = torch.Generator().manual_seed(0)
-        a, b = (torch.randn(size, size, generator=gen).to(dtype) for _ in range(2))
-        torch.mm(a, b)
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            torch.mm(a, b)
-            times.append(time.perf_counter() - t0)
-    finally:
-        torch.set_num_threads(old)
-    return 2 * size**3 / statistics.median(times) / 1e9
+    return matmul_gflops(size, dtype_name, threads, repeats=repeats)
 
 
 def _bare_products(learner: Any) -> Callable[[], None]:

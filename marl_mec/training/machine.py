@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import statistics
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -53,33 +54,51 @@ def speed(repeats: int = 3) -> dict[str, float]:
     Every run's ``summary.json`` records it beside :func:`machine`: virtual machines that report the same CPU model
     differ by up to 1.7x in a learner's steps a core-second, so a budget in core-seconds is the same budget only
     where these read alike."""
-    import torch
-
     from marl_mec.envs import MecEnv
 
     env = MecEnv(num_users=15)
     actions = np.random.default_rng(0).random((200, env.action_space.shape[0]))
-    gen = torch.Generator().manual_seed(0)
-    a, b = (torch.randn(256, 256, generator=gen) for _ in range(2))
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    env_rates, mm_rates = [], []
-    try:
-        for _ in range(repeats):
-            env.reset(seed=0)
-            t0 = time.process_time()
-            for act in actions:
-                *_, terminated, truncated, _ = env.step(act)
-                if terminated or truncated:
-                    env.reset()
-            env_rates.append(len(actions) / (time.process_time() - t0))
-            t0 = time.process_time()
-            for _ in range(100):
-                torch.mm(a, b)
-            mm_rates.append(100 * 2 * 256**3 / (time.process_time() - t0) / 1e9)
-    finally:
-        torch.set_num_threads(old)
+    env_rates = []
+    for _ in range(repeats):
+        env.reset(seed=0)
+        t0 = time.process_time()
+        for act in actions:
+            *_, terminated, truncated, _ = env.step(act)
+            if terminated or truncated:
+                env.reset()
+        env_rates.append(len(actions) / (time.process_time() - t0))
     return {
         "env_steps_per_cpu_s": float(statistics.median(env_rates)),
-        "matmul_float32_gflop_per_cpu_s": float(statistics.median(mm_rates)),
+        "matmul_float32_gflop_per_cpu_s": matmul_gflops(256, calls=100, repeats=repeats, clock=time.process_time),
     }
+
+
+def matmul_gflops(
+    size: int,
+    dtype_name: str = "float32",
+    threads: int = 1,
+    calls: int = 1,
+    repeats: int = 5,
+    clock: Callable[[], float] = time.perf_counter,
+) -> float:
+    """GFLOP a second of ``calls`` products of two ``size`` x ``size`` matrices in ``dtype_name`` (float32 or
+    bfloat16) on ``threads`` threads, after one product to warm up: the median of ``repeats`` on ``clock``
+    (``time.perf_counter``: wall-clock seconds; ``time.process_time``: CPU seconds)."""
+    import torch
+
+    dtype = torch.bfloat16 if dtype_name == "bfloat16" else torch.float32
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        gen = torch.Generator().manual_seed(0)
+        a, b = (torch.randn(size, size, generator=gen).to(dtype) for _ in range(2))
+        torch.mm(a, b)
+        times = []
+        for _ in range(repeats):
+            t0 = clock()
+            for _ in range(calls):
+                torch.mm(a, b)
+            times.append(clock() - t0)
+    finally:
+        torch.set_num_threads(old)
+    return float(calls * 2 * size**3 / statistics.median(times) / 1e9)
