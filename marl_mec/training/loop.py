@@ -73,6 +73,18 @@ def crossed(before: int, after: int, every: int) -> bool:
     return before // every != after // every
 
 
+def checkpoint_header(cfgs: Sequence[Config], run_dirs: Sequence[Path]) -> dict[str, Any]:
+    """What every checkpoint begins with: its format and the package's version, and the run's (or population's)
+    configurations, directories and learner, which ``refuse_other_configuration`` checks on resume."""
+    return {
+        "format": FORMAT,
+        "version": __version__,
+        "configs": [config_to_dict(c) for c in cfgs],
+        "run_dirs": [str(d) for d in run_dirs],
+        "algo": cfgs[0].run.algo,
+    }
+
+
 def refuse_other_configuration(
     path: Path, theirs_all: Sequence[Config], mine_all: Sequence[Config], section: str
 ) -> None:
@@ -192,12 +204,7 @@ class Trainer:
 
     # ------------------------------------------------------------------------------------- checkpoint
     def _payload(self) -> dict[str, Any]:
-        return {
-            "format": FORMAT,
-            "version": __version__,
-            "configs": [config_to_dict(c) for c in self.cfgs],
-            "run_dirs": [str(d) for d in self.run_dirs],
-            "algo": self.cfg.run.algo,
+        return checkpoint_header(self.cfgs, self.run_dirs) | {
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
             "learner": self.learner.state_dict(),

@@ -14,18 +14,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from marl_mec import __version__
 from marl_mec.algos.registry import algo_spec
-from marl_mec.config import Config, ConfigError, config_from_dict, config_to_dict
+from marl_mec.config import Config, ConfigError, config_from_dict
 from marl_mec.training.checkpoint import (
-    FORMAT,
     CheckpointError,
     load_checkpoint,
     save_checkpoint,
     to_arrays,
     to_tensors,
 )
-from marl_mec.training.loop import Trainer, refuse_other_configuration
+from marl_mec.training.loop import Trainer, checkpoint_header, refuse_other_configuration
 from marl_mec.training.recorder import Recorder, atomic_write
 from marl_mec.training.resolve import make_env, resolve_run
 
@@ -80,12 +78,7 @@ class RunCheckpoints:
         return CheckpointError(f"checkpoint {self.path} does not fit this {self.cfg.run.algo} run: {reason}")
 
     def save(self, state: dict[str, Any], step: int) -> Path:
-        payload = {
-            "format": FORMAT,
-            "version": __version__,
-            "configs": [config_to_dict(self.cfg)],
-            "run_dirs": [str(self.run_dir)],
-            "algo": self.cfg.run.algo,
+        payload = checkpoint_header([self.cfg], [self.run_dir]) | {
             "step": int(step),
             "state": state | {"arrays": to_tensors(state["arrays"])},
         }
