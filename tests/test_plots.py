@@ -61,9 +61,3 @@ def test_a_figure_redrawn_from_the_same_data_is_the_same_file(tmp_path):
     time.sleep(1.1)  # past the PDF date's one-second resolution
     second = [p.read_bytes() for p in _figure(3, tmp_path / "b")[0]]
     assert first == second
-
-
-def test_a_legend_counts_one_seed_in_the_singular():
-    from marl_mec.studies.plots import seed_count
-
-    assert [seed_count(n) for n in (0, 1, 3)] == ["0 seeds", "1 seed", "3 seeds"]

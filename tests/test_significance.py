@@ -75,6 +75,12 @@ def test_against_a_floor_only_the_learning_side_needs_the_seeds():
     assert not sig.ordering([1.0, 2.5, 3.0], [2.0], fixed_b=True)["significant"]  # its interval holds 0
 
 
+def test_a_claim_counts_its_seeds_in_words_and_a_floor_as_no_seed():
+    assert sig.describe(sig.ordering([1.0, 1.1, 1.2], [2.0], fixed_b=True)).endswith("; 3 seeds vs a fixed value")
+    assert sig.describe(sig.ordering([1.0, 1.1, 1.2], [2.0])).endswith("; 3 seeds vs 1 seed")
+    assert sig.describe(sig.ordering([], [2.0, 2.1])) == "n/a (0 seeds vs 2 seeds)"
+
+
 def test_over_seeds_rows_carry_the_statistics_and_the_missing_seeds():
     runs = [
         {

@@ -148,6 +148,7 @@ def ordering(
             "significant": False,
             "seeds_a": int(x.size),
             "seeds_b": int(y.size),
+            "fixed_b": fixed_b,
         }
     diff = float(x.mean() - y.mean())
     lo, hi = _two_sample_ci(x, y, _mean_difference, confidence)
@@ -167,7 +168,19 @@ def ordering(
         ),
         "seeds_a": int(x.size),
         "seeds_b": int(y.size),
+        "fixed_b": fixed_b,
     }
+
+
+def seed_count(n: int) -> str:
+    """A count of training seeds in words: "1 seed", "3 seeds"."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
+def _sides(o: dict[str, Any]) -> str:
+    """Both sides' seeds in words; a side that does not learn is one value on the evaluation seeds, not a seed."""
+    b = "a fixed value" if o.get("fixed_b") else seed_count(o["seeds_b"])
+    return f"{seed_count(o['seeds_a'])} vs {b}"
 
 
 def verdict(o: dict[str, Any]) -> str:
@@ -183,9 +196,9 @@ def verdict(o: dict[str, Any]) -> str:
 def describe(o: dict[str, Any]) -> str:
     """A claimed ordering in words: saving, difference with its interval, P(A < B), seeds."""
     if o["holds"] is None:
-        return f"n/a (seeds: {o['seeds_a']} vs {o['seeds_b']})"
+        return f"n/a ({_sides(o)})"
     saving = f"{o['saving_pct']:.1f}% less" if o["saving_pct"] >= 0 else f"{-o['saving_pct']:.1f}% more"
     return (
         f"{saving}; difference {o['diff']:+.2f} J [{o['diff_lo']:+.2f}, {o['diff_hi']:+.2f}]; "
-        f"P(A<B) = {o['poi']:.2f} [{o['poi_lo']:.2f}, {o['poi_hi']:.2f}]; {o['seeds_a']} vs {o['seeds_b']} seeds"
+        f"P(A<B) = {o['poi']:.2f} [{o['poi_lo']:.2f}, {o['poi_hi']:.2f}]; {_sides(o)}"
     )

@@ -358,7 +358,8 @@ def curves(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from marl_mec.studies.plots import finish_figure, seed_count, series_style
+    from marl_mec.evaluation.significance import seed_count
+    from marl_mec.studies.plots import finish_figure, series_style
 
     stem = where / ("curves" if x == "steps" else "curves_seconds")
     rows = curve_rows(dirs, n_seeds, comparison, x)

@@ -65,11 +65,6 @@ def _algo(run_dir: Path) -> str:
     return str(run.get("algo", "policy"))
 
 
-def seed_count(n: int) -> str:
-    """A legend's count of training seeds: "1 seed", "3 seeds"."""
-    return f"{n} seed" if n == 1 else f"{n} seeds"
-
-
 def series_style(i: int) -> dict[str, str]:
     """The colour and line style of a figure's ``i``-th series: matplotlib's ten cycle colours, then the same ten
     dashed, then dotted, so that no two of up to 30 series look alike (a comparison holds up to a dozen variants)."""

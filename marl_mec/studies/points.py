@@ -8,10 +8,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from marl_mec.evaluation.significance import seed_count
 from marl_mec.studies import files
 from marl_mec.studies.files import Figure, ReproduceProfile
 from marl_mec.studies.jobs import Job
-from marl_mec.studies.plots import seed_count
 from marl_mec.studies.tables import energy_curve, finished_evaluations, over_seeds, summaries
 
 DEFAULT_JITTER = 2.0

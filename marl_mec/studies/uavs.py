@@ -104,7 +104,8 @@ def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str | Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from marl_mec.studies.plots import save_figure, seed_count
+    from marl_mec.evaluation.significance import seed_count
+    from marl_mec.studies.plots import save_figure
 
     fig, ax = plt.subplots(figsize=(5.6, 4.0), dpi=120)
     p = _profile(profile)
