@@ -4,6 +4,8 @@ learners and the loop share."""
 from __future__ import annotations
 
 import hashlib
+import signal
+import threading
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -26,6 +28,24 @@ class TrainingInterrupted(Exception):
     def __init__(self, signum: int, step: int, path: Path) -> None:
         super().__init__(f"interrupted by signal {signum} at step {step}; checkpoint {path}; resume with --resume")
         self.signum, self.step, self.path = signum, step, path
+
+
+INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
+
+
+def defer_interrupts(record: Callable[[int], None]) -> dict[int, Any]:
+    """Route SIGINT/SIGTERM to ``record`` (their number), for the learner to answer where it can checkpoint; the
+    handlers they replace, for ``restore_interrupts``. Python delivers signals to the main thread only, so a run in
+    a worker thread (a Ray Tune trial) leaves them to its host and replaces nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, lambda signum, _: record(signum)) for s in INTERRUPTS}
+
+
+def restore_interrupts(old: Mapping[int, Any]) -> None:
+    """Put back the handlers ``defer_interrupts`` replaced."""
+    for s, h in old.items():
+        signal.signal(s, h)
 
 
 Times = Mapping[str, float]

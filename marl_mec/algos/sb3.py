@@ -13,8 +13,6 @@ env has agents x copies entries, so SB3's timesteps are agent-steps; every budge
 from __future__ import annotations
 
 import random
-import signal
-import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -22,7 +20,15 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env import VecEnv
 
-from marl_mec.algos.base import Checkpoints, Reporter, RunClock, TrainingInterrupted, params_checksum
+from marl_mec.algos.base import (
+    Checkpoints,
+    Reporter,
+    RunClock,
+    TrainingInterrupted,
+    defer_interrupts,
+    params_checksum,
+    restore_interrupts,
+)
 from marl_mec.algos.precision import resolve_device
 from marl_mec.config import Config, ConfigError
 from marl_mec.envs.actions import action_box, observation_box
@@ -339,12 +345,7 @@ def train_sb3(
             self.model.policy.set_training_mode(False)
             rec.evaluate(as_policy(self.model.policy), make_env, rows, step, clock.times())
 
-    in_main = threading.current_thread() is threading.main_thread()
-    handlers = (
-        {s: signal.signal(s, lambda signum, _: received.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
-        if in_main
-        else {}
-    )
+    handlers = defer_interrupts(received.append)
     try:
         report = Report()
         left = run.total_steps * stride - model.num_timesteps
@@ -355,8 +356,7 @@ def train_sb3(
             reset_num_timesteps=checkpoints.resumed is None,
         )
     finally:
-        for s, h in handlers.items():
-            signal.signal(s, h)
+        restore_interrupts(handlers)
         bar.close()
         vec.close()
         rec.close()

@@ -7,13 +7,10 @@ from __future__ import annotations
 
 import functools
 import math
-import signal
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import gymnasium as gym
@@ -21,7 +18,15 @@ import numpy as np
 import torch
 
 from marl_mec import __version__
-from marl_mec.algos.base import Learner, RunClock, Stats, TrainingInterrupted, params_checksum
+from marl_mec.algos.base import (
+    Learner,
+    RunClock,
+    Stats,
+    TrainingInterrupted,
+    defer_interrupts,
+    params_checksum,
+    restore_interrupts,
+)
 from marl_mec.algos.buffer import ReplayBuffer
 from marl_mec.algos.policy import ActorPolicy, BoxScaling, Policy
 from marl_mec.algos.precision import resolve_device
@@ -262,7 +267,7 @@ class Trainer:
             torch.cuda.set_rng_state_all(payload["cuda_rng"])
 
     # -------------------------------------------------------------------------------------------- loop
-    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+    def _on_signal(self, signum: int) -> None:
         self._signal = signum
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
@@ -295,16 +300,12 @@ class Trainer:
             st.eval_rows = [[] for _ in range(P)]
             st.last_eval_energy = [float("nan")] * P
         collector, learner, buffer = self.collector, self.learner, self.buffer
-        # Interrupts checkpoint and stop cleanly; Python delivers signals to the main thread only, so a run in a
-        # worker thread (a Ray Tune trial) leaves them to its host.
+        # Interrupts checkpoint and stop cleanly (answered where a step ends).
         # Flush denormals to zero while training on a CPU: early in training Adam's second moments and some
         # gradients fall into the denormal range, where x86 arithmetic is many times slower (measured on the
         # performance page). Values below 1e-38 change nothing a learner can see. The processor flag is per thread and global to it, so it is cleared again at the end.
         flush = self.device.type == "cpu" and torch.set_flush_denormal(True)
-        in_main = threading.current_thread() is threading.main_thread()
-        old_handlers = (
-            {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
-        )
+        old_handlers = defer_interrupts(self._on_signal)
         desc = None if P == 1 else f"population of {P}"
         bar = tqdm(
             total=run.total_steps, initial=st.step, disable=not run.progress, unit="step", dynamic_ncols=True, desc=desc
@@ -379,8 +380,7 @@ class Trainer:
             bar.close()
             for rec in recs:
                 rec.close()
-            for s, h in old_handlers.items():
-                signal.signal(s, h)
+            restore_interrupts(old_handlers)
         st.wall_s, st.cpu_s = clock.wall_s, clock.cpu_s
         self.checkpoint()
         summaries = []
