@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from interrupt import sigterm_when
 
 from marl_mec.cli import main
 from marl_mec.config import load_config
@@ -295,13 +296,8 @@ def test_sigterm_writes_checkpoint_and_exits_clearly(tmp_path):
         "--set",
         "run.eval_every=100000",
     ]
-    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120  # an event, not a fixed sleep: the first checkpoint (training is under way)
-    while time.time() < deadline and not (run / "checkpoints" / "latest.pt").exists() and p.poll() is None:
-        time.sleep(0.05)
-    p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=120)
-    assert p.returncode == 128 + signal.SIGTERM
+    rc, err = sigterm_when(args, run / "checkpoints" / "latest.pt")  # the first checkpoint: training is under way
+    assert rc == 128 + signal.SIGTERM, err
     assert "interrupted by signal" in err and "--resume" in err and "Traceback" not in err
     step = load_checkpoint(run)["loop"]["step"]
     assert step > 0

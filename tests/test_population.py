@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from interrupt import sigterm_when
 
 from marl_mec.algos import REDQ, ReplayBuffer
 from marl_mec.algos.buffer import Batch
@@ -335,16 +336,9 @@ def test_an_ma_redq_population_stopped_by_sigterm_checkpoints_and_resumes_bit_fo
     cli = [sys.executable, "-m", "marl_mec.cli", "train", *sets, "--seeds", "0", "1", "--no-baselines", "--run-dir"]
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
     subprocess.run([*cli, str(tmp_path / "full")], check=True, capture_output=True, env=env)
-    proc = subprocess.Popen(
-        [*cli, str(tmp_path / "stopped")], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env
-    )
-    wait = time.monotonic() + 120
-    while not (tmp_path / "stopped" / "seed_0" / "eval.csv").is_file():  # training has begun (its first evaluation)
-        assert proc.poll() is None and time.monotonic() < wait, "the run ended or stalled before its first evaluation"
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 128 + signal.SIGTERM, err  # checkpointed and stopped, said so
+    # training has begun: its first evaluation
+    rc, err = sigterm_when([*cli, str(tmp_path / "stopped")], tmp_path / "stopped" / "seed_0" / "eval.csv", env=env)
+    assert rc == 128 + signal.SIGTERM, err  # checkpointed and stopped, said so
     assert (tmp_path / "stopped" / "population" / "checkpoints" / "latest.pt").is_file()
     assert not (tmp_path / "stopped" / "seed_0" / "summary.json").exists()
     resume = [sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(tmp_path / "stopped"), "--no-baselines"]

@@ -148,9 +148,9 @@ def test_an_sb3_run_resumed_from_its_checkpoint_equals_the_uninterrupted_run(tmp
 
 def test_a_sigterm_checkpoints_an_sb3_run_at_its_next_rollout_and_the_resumed_run_equals_the_uninterrupted(tmp_path):
     import signal
-    import subprocess
     import sys
-    import time
+
+    from interrupt import sigterm_when
 
     from marl_mec.training.checkpoint import load_checkpoint
 
@@ -160,13 +160,8 @@ def test_a_sigterm_checkpoints_an_sb3_run_at_its_next_rollout_and_the_resumed_ru
     run = tmp_path / "run"
     args = [sys.executable, "-m", "marl_mec.cli", "train", "--no-baselines", "--run-dir", str(run)]
     args += [a for s in sets for a in ("--set", s)]
-    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120  # an event, not a fixed sleep: the first checkpoint (training is under way)
-    while time.time() < deadline and not (run / "checkpoints" / "latest.pt").exists() and p.poll() is None:
-        time.sleep(0.02)
-    p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=120)
-    assert p.returncode == 128 + signal.SIGTERM, err
+    rc, err = sigterm_when(args, run / "checkpoints" / "latest.pt")  # the first checkpoint: training is under way
+    assert rc == 128 + signal.SIGTERM, err
     assert "interrupted by signal" in err and "--resume" in err and "Traceback" not in err
     step = load_checkpoint(run)["step"]
     # the first checkpoint at 512; the signal answered where a later rollout started (PPO's: 16 steps x 8 copies)
