@@ -13,10 +13,15 @@ def sigterm_when(args: Sequence[str], ready: Path, env: Mapping[str, str] | None
     """Start ``args``, send it SIGTERM as soon as ``ready`` exists (an event, not a fixed sleep: training is under
     way), and return its exit status and standard error."""
     proc = subprocess.Popen(list(args), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
-    deadline = time.monotonic() + timeout
-    while not ready.exists():
-        assert proc.poll() is None and time.monotonic() < deadline, f"the run ended or stalled before {ready.name}"
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=timeout)
-    return proc.returncode, err
+    try:
+        deadline = time.monotonic() + timeout
+        while not ready.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, f"the run ended or stalled before {ready.name}"
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=timeout)
+        return proc.returncode, err
+    finally:
+        if proc.poll() is None:  # a failed test leaves no training process behind
+            proc.kill()
+            proc.communicate()
