@@ -182,3 +182,20 @@ def test_a_profile_file_out_of_range_is_a_named_error(tmp_path, capsys):
     assert main(["compare", "formulations", "--profile", str(prof), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "compare.seeds: 0 is out of range; allowed [1, 100]" in err and not (tmp_path / "out").exists()
+
+
+def test_no_train_draws_the_finished_runs_and_trains_nothing(tmp_path, capsys):
+    # A campaign between its stages: the references finished, every learner still to train.
+    out = tmp_path / "rep"
+    assert main(["reproduce", "users", "--profile", "smoke", "--out", str(out), "--only", "reference"]) == 0
+    runs = sorted(p.name for p in (out / "runs").iterdir())
+    assert runs and all(r.startswith("reference") for r in runs)
+    (out / "users.csv").unlink()
+    assert main(["reproduce", "users", "--profile", "smoke", "--out", str(out), "--no-train"]) == 0
+    assert sorted(p.name for p in (out / "runs").iterdir()) == runs and not (out / "sweep").exists()
+    rows = {r["method"]: r for r in csv.DictReader((out / "users.csv").open())}
+    assert float(rows["reference"]["energy_J_mean"]) > 0
+    assert int(rows["redq"]["seeds"]) == 0 and int(rows["ppo"]["seeds"]) == 0  # drawn as missing, not trained
+    assert "n/a" in (out / "headline.md").read_text()
+    assert main(["reproduce", "uavs", "--profile", "smoke", "--out", str(tmp_path / "uavs"), "--no-train"]) == 0
+    assert not (tmp_path / "uavs" / "uavs").exists() and (tmp_path / "uavs" / "uavs.csv").is_file()

@@ -390,6 +390,12 @@ def add_verbs(verbs: Any) -> None:
         "ppo a2c reference first); the figures and headline.md hold every point, unfinished ones marked missing",
     )
     add_batch_args(rp)
+    rp.add_argument(
+        "--no-train",
+        dest="train",
+        action="store_false",
+        help="train nothing: the figures, CSVs and headline.md of the runs finished so far (the others marked missing)",
+    )
     rp.set_defaults(func=_cmd_reproduce)
 
     pl = verbs.add_parser("plot", help="figures of a run (PNG and PDF): the evaluation curve with reference lines")
@@ -501,7 +507,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.what == "uavs":
         from marl_mec.studies.uavs import reproduce_uavs
 
-        result = reproduce_uavs(args.profile, **batch)
+        result = reproduce_uavs(args.profile, train=args.train, **batch)
         for r in result["rows"]:
             print(
                 f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} J [{r['energy_J_ci_lo']:.3f}, "
@@ -512,7 +518,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         return _report_failed(result["failed"])
     from marl_mec.studies.paper import reproduce_paper
 
-    result = reproduce_paper(args.what, args.profile, only=args.only, **batch)
+    result = reproduce_paper(args.what, args.profile, only=args.only, train=args.train, **batch)
     print(result["headline"])
     print(f"figures (PNG, PDF), their CSVs, sweep.csv and headline.md in {out}", file=sys.stderr)
     return _report_failed(result["failed"])

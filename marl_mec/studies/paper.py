@@ -147,26 +147,34 @@ def reproduce_paper(
     population: int | None = None,
     supersede: bool = False,
     only: Sequence[str] | None = None,
+    train: bool = True,
 ) -> dict[str, Any]:
     """Sweep the swept baselines, train (or reuse) every run of ``figure`` (a name, a path to a figure file, or
     ``all``: every named figure, in their ``order``), then write the figures, their CSVs and ``headline.md`` into ``out``.
     ``only``: train the points of those methods alone (a campaign in stages: the cheap learners first); the figures
-    and the headline hold every point, those not finished marked missing."""
+    and the headline hold every point, those not finished marked missing. ``train`` False: no sweep and no run, only
+    the figures and the headline of the runs finished so far (a campaign's state between its stages)."""
     batch, figures, points, swept = paper_batch(figure, profile, seeds, Path(out), only)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if not train:
+        swept = []
     tuned = _tuned(out, swept) | (sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {})
     batch.tuned = tuned
     jobs = batch.jobs(points)
-    failed = run_jobs(
-        jobs,
-        workers,
-        desc=f"reproduce {files.stem(figure)} ({batch.profile})",
-        backend=backend,
-        ray_address=ray_address,
-        population=population,
-        supersede=supersede,
-        root=out,
+    failed = (
+        run_jobs(
+            jobs,
+            workers,
+            desc=f"reproduce {files.stem(figure)} ({batch.profile})",
+            backend=backend,
+            ray_address=ray_address,
+            population=population,
+            supersede=supersede,
+            root=out,
+        )
+        if train
+        else []
     )
     results = {name: PLOTS[spec.plot](batch, spec, name) for name, spec in figures.items()}
     text = headline(batch, figures)

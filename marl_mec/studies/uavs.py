@@ -66,22 +66,28 @@ def reproduce_uavs(
     ray_address: str | None = None,
     population: int | None = None,
     supersede: bool = False,
+    train: bool = True,
 ) -> dict[str, Any]:
-    """Train (or reuse) every run, then write ``uavs.csv`` and ``uavs.png``/``.pdf`` into ``out``."""
+    """Train (or reuse) every run, then write ``uavs.csv`` and ``uavs.png``/``.pdf`` into ``out``; ``train`` False:
+    only those of the runs finished so far."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     p = _profile(profile)
     n = seeds or p.seeds
     jobs = uav_jobs(profile, seeds, out)
-    failed = run_jobs(
-        jobs,
-        workers,
-        desc=f"reproduce uavs ({files.stem(profile)})",
-        backend=backend,
-        ray_address=ray_address,
-        population=population,
-        supersede=supersede,
-        root=out,
+    failed = (
+        run_jobs(
+            jobs,
+            workers,
+            desc=f"reproduce uavs ({files.stem(profile)})",
+            backend=backend,
+            ray_address=ray_address,
+            population=population,
+            supersede=supersede,
+            root=out,
+        )
+        if train
+        else []
     )
     rows = []
     for u in p.uav_counts:
