@@ -47,3 +47,8 @@ claims:
 - {better: redq_cpu, worse: a2c, paper: ''}
 - {better: redq_cpu, worse: ippo, paper: ''}
 - {better: hybrid, worse: reference, paper: ''}
+# The ranking's neighbours, added once IPPO's three seeds ended below REDQ's (2026-12-22): the claims above test the
+# orderings the study set out to test; these two say whether the ranking by mean is significant where it was not
+# foreseen.
+- {better: ippo, worse: redq_cpu, paper: ''}
+- {better: hybrid, worse: ippo, paper: ''}
