@@ -22,6 +22,7 @@ COMPARISONS = {
     "hybrid": (["hybrid"], "converged"),
     "compute": (["compute"], "converged"),
     "benchmarl": (["benchmarl"], "converged"),
+    "hybrid_uavs": (["hybrid_uavs"], "converged"),
 }
 
 
