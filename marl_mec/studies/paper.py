@@ -162,19 +162,15 @@ def reproduce_paper(
     tuned = _tuned(out, swept) | (sweep(profile, out, workers, backend, ray_address, supersede, swept) if swept else {})
     batch.tuned = tuned
     jobs = batch.jobs(points)
-    failed = (
-        run_jobs(
-            jobs,
-            workers,
-            desc=f"reproduce {files.stem(figure)} ({batch.profile})",
-            backend=backend,
-            ray_address=ray_address,
-            population=population,
-            supersede=supersede,
-            root=out,
-        )
-        if train
-        else []
+    failed = run_jobs(
+        jobs if train else [],  # no jobs: run_jobs trains nothing and returns none failed
+        workers,
+        desc=f"reproduce {files.stem(figure)} ({batch.profile})",
+        backend=backend,
+        ray_address=ray_address,
+        population=population,
+        supersede=supersede,
+        root=out,
     )
     results = {name: PLOTS[spec.plot](batch, spec, name) for name, spec in figures.items()}
     text = headline(batch, figures)

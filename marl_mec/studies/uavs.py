@@ -75,19 +75,15 @@ def reproduce_uavs(
     p = _profile(profile)
     n = seeds or p.seeds
     jobs = uav_jobs(profile, seeds, out)
-    failed = (
-        run_jobs(
-            jobs,
-            workers,
-            desc=f"reproduce uavs ({files.stem(profile)})",
-            backend=backend,
-            ray_address=ray_address,
-            population=population,
-            supersede=supersede,
-            root=out,
-        )
-        if train
-        else []
+    failed = run_jobs(
+        jobs if train else [],  # no jobs: run_jobs trains nothing and returns none failed
+        workers,
+        desc=f"reproduce uavs ({files.stem(profile)})",
+        backend=backend,
+        ray_address=ray_address,
+        population=population,
+        supersede=supersede,
+        root=out,
     )
     rows = []
     for u in p.uav_counts:
