@@ -112,13 +112,7 @@ class ReferencePolicy:
             uav_cpu_hz=cpu_hz,
             rate_up=rate_up,
             rate_relay=rate_relay,
-            eps=c.compression_eps,
-            user_cpu_hz=c.user_cpu_hz,
-            bs_cpu_hz=c.bs_cpu_hz,
-            kappa_user=c.kappa_user,
-            kappa_uav=c.kappa_uav,
-            user_tx_power_w=c.user_tx_power_w,
-            uav_tx_power_w=c.uav_tx_power_w,
+            **self.core.cost_constants,
         ), alpha
 
     def score(self, costs: model.TaskCosts) -> Array:

@@ -198,7 +198,8 @@ class MecCore:
             path_loss_exponent=c.path_loss_exponent,
         )
         self._fading = (c.fading_b1, c.fading_b2, c.fading_c1, c.fading_c2)
-        self._costs = dict(
+        # the scenario's constants of model.task_costs, for every caller of it (the env, the reference's slot solver)
+        self.cost_constants = dict(
             eps=c.compression_eps,
             user_cpu_hz=c.user_cpu_hz,
             bs_cpu_hz=c.bs_cpu_hz,
@@ -503,7 +504,7 @@ class MecCore:
             uav_cpu_hz=cpu_hz,
             rate_up=rate_up,
             rate_relay=rate_relay,
-            **self._costs,
+            **self.cost_constants,
         )
 
         # Flight: clip into the box; the commanded displacement is what was actually flown.
