@@ -40,12 +40,13 @@ def tiny(steps, *extra):
     return load_config(None, [*TINY, f"run.total_steps={steps}", *extra])
 
 
-@pytest.mark.parametrize("uavs", [1, 2])
-def test_the_learner_acts_only_through_the_displacement(uavs):
+@pytest.mark.parametrize("uavs,scale", [(1, 0.0), (2, 0.0), (1, 0.5), (2, 0.5)])
+def test_the_learner_acts_only_through_the_displacement(uavs, scale):
     """In training the collector steps (the learner's 3 numbers a UAV, the solver's decisions on the state it saw):
     the same transitions as the whole action built from the reference's slot solver by hand, rows of a population
-    each with the solver of its own scenario."""
-    cfg = tiny(100, "run.num_envs=2", f"scenario.num_uavs={uavs}")
+    each with the solver of its own scenario. A residual flight (``scale`` > 0) is the reference's own flight plus
+    ``scale`` times the learner's numbers, clipped to the action box."""
+    cfg = tiny(100, "run.num_envs=2", f"scenario.num_uavs={uavs}", f"hybrid.residual_scale={scale}")
     members = [cfg, cfg.with_overrides(["scenario.scheme=no_compression", "run.seed=1"])]
     collector = make_collector(cfg, members)
     assert collector.action_space.shape == (3 * uavs,)
@@ -57,7 +58,10 @@ def test_the_learner_acts_only_through_the_displacement(uavs):
     for _ in range(12):  # across the end of an episode
         np.testing.assert_array_equal(obs, mine)
         move = rng.uniform(-1, 1, (4, 3 * uavs))
-        whole = np.concatenate([move, np.stack([s.slot_actions(o) for s, o in zip(solvers, mine)])], axis=1)
+        flight = move
+        if scale:
+            flight = np.clip(np.stack([s.act(o)[: 3 * uavs] for s, o in zip(solvers, mine)]) + scale * move, -1, 1)
+        whole = np.concatenate([flight, np.stack([s.slot_actions(o) for s, o in zip(solvers, mine)])], axis=1)
         out = collector.step(move)
         nxt, reward, _, truncated, _ = by_hand.step(whole)
         np.testing.assert_array_equal(out.reward, reward)
@@ -83,6 +87,41 @@ def test_the_acting_policy_is_the_actor_s_flight_and_the_solver_s_slot():
     np.testing.assert_array_equal(acts[:, 3:], solver.slot_actions(obs))
     # the reference is the same solver with its greedy flight
     np.testing.assert_array_equal(solver.act(obs[0])[3:], solver.slot_actions(obs[0]))
+
+
+def test_a_residual_flight_with_no_correction_is_the_reference():
+    """At a correction of zero the residual hybrid acts the reference's whole action; a correction moves only the
+    flight, by its scale, within the action box."""
+    cfg = tiny(100)
+
+    class Flight:
+        def __init__(self, value):
+            self.value = value
+
+        def act(self, obs, deterministic=True):
+            return np.full((*np.shape(obs)[:-1], 3), self.value)
+
+    solver = ReferencePolicy(cfg.scenario, cfg.run.reference)
+    obs = MecVectorEnv(3, cfg.scenario).reset(seed=4)[0]
+    reference = np.stack([solver.act(o) for o in obs])
+    np.testing.assert_array_equal(HybridPolicy(Flight(0.0), solver, 0.3).act(obs), reference)
+    moved = HybridPolicy(Flight(1.0), solver, 1.0).act(obs)
+    assert (reference[:, :3] > 0).any()  # where the sum leaves the box, it is clipped to it
+    np.testing.assert_allclose(moved[:, :3], np.clip(reference[:, :3] + 1.0, -1, 1))
+    np.testing.assert_array_equal(moved[:, 3:], reference[:, 3:])
+
+
+def test_a_residual_hybrid_keeps_its_scale_in_its_policy_file(tmp_path, capsys):
+    """The residual scale travels in ``actor.pt`` (a plain number): the run evaluates again to the same energy, and
+    a file whose scale is out of range is refused by name."""
+    run = train(tiny(100, "run.eval_every=100", "hybrid.residual_scale=0.5"), tmp_path / "res")
+    saved = torch.load(tmp_path / "res" / "actor.pt", weights_only=True)
+    assert saved["residual_scale"] == 0.5
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "res"), "--episodes", "2"]) == 0
+    assert json.loads(capsys.readouterr().out)["energy_J_mean"] == pytest.approx(run["energy_J_mean"], rel=1e-12)
+    with pytest.raises(ValueError, match="residual_scale"):
+        policy_from_file(saved | {"residual_scale": 7.0}, MecEnv(tiny(100).scenario))
 
 
 def test_a_hybrid_run_resumes_bit_for_bit_and_evaluates_again_identically(tmp_path, capsys):

@@ -276,10 +276,25 @@ class ReferencePolicy:
         x = np.asarray(obs, dtype=np.float64)
         if x.ndim == 2:
             return np.stack([self.act(row) for row in x])
+        return np.concatenate([self.flight_actions(x), self.slot_actions(x)])
+
+    def flight_actions(self, obs: np.ndarray) -> np.ndarray:
+        """The greedy flight in the envs' [-1, 1] actions (3 M: UAV after UAV); (B, 3 M) for a batch."""
+        x = np.asarray(obs, dtype=np.float64)
+        if x.ndim == 2:
+            return np.stack([self.flight_actions(row) for row in x])
         positions, _, _ = self.decode(x)
         move = self.plan_move(positions).ravel()
-        flight = to_actions(np.clip((move / self.scenario.max_step_m + 1.0) / 2.0, 0.0, 1.0))  # inside the ball
-        return np.concatenate([flight, self.slot_actions(x)])
+        return to_actions(np.clip((move / self.scenario.max_step_m + 1.0) / 2.0, 0.0, 1.0))  # inside the ball
+
+    def hybrid_actions(self, obs: np.ndarray, flown: np.ndarray, residual_scale: float = 0.0) -> np.ndarray:
+        """The whole action of the hybrid learner, whose actor acted ``flown`` (3 M numbers in [-1, 1]) on ``obs``:
+        its flight (``residual_scale`` 0) or the greedy flight plus ``residual_scale`` times it, clipped (a residual
+        flight), then the slot solver's decisions; (B, ...) for a batch."""
+        flight = np.asarray(flown, dtype=np.float64)
+        if residual_scale:
+            flight = np.clip(self.flight_actions(obs) + residual_scale * flight, -1.0, 1.0)
+        return np.concatenate([flight, self.slot_actions(obs)], axis=-1)
 
     def slot_actions(self, obs: np.ndarray) -> np.ndarray:
         """The slot's decisions but the flight, in the envs' [-1, 1] actions ((M + 2) K: each UAV's CPU weights, the
@@ -305,15 +320,16 @@ class HybridPolicy:
     slot solver decides the rest of the slot on the same state (``ReferencePolicy.slot_actions``).
 
     :param flight: a policy acting the displacement on the paper's state.
-    :param solver: the reference of the scenario, for its slot solver.
+    :param solver: the reference of the scenario, for its slot solver (and its greedy flight).
+    :param residual_scale: > 0: ``flight`` acts a correction to the greedy flight (``run.hybrid.residual_scale``).
     """
 
-    def __init__(self, flight: Any, solver: ReferencePolicy) -> None:
-        self.flight, self.solver = flight, solver
+    def __init__(self, flight: Any, solver: ReferencePolicy, residual_scale: float = 0.0) -> None:
+        self.flight, self.solver, self.residual_scale = flight, solver, residual_scale
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         move = np.asarray(self.flight.act(obs, deterministic=deterministic))
-        return np.concatenate([move, self.solver.slot_actions(obs)], axis=-1)
+        return self.solver.hybrid_actions(obs, move, self.residual_scale)
 
 
 def allocate(value: Array, units: int) -> NDArray[np.int64]:

@@ -262,8 +262,11 @@ def _rebuild_hybrid(saved: dict[str, Any], env: gym.Env) -> Policy:
             f"the env's spaces are {env.observation_space.shape}/{env.action_space.shape}; the policy was "
             f"trained on ({saved['obs_dim']},) observations, flying {saved['act_dim']} of the actions"
         )
+    scale = saved.get("residual_scale", 0.0)  # files written before the residual flight fly alone
+    if not isinstance(scale, float | int) or not 0.0 <= scale <= 2.0:
+        raise ValueError(f"residual_scale: {scale!r}; a hybrid policy file holds a number in [0, 2]")
     flight = ActorPolicy(actor_from_export(saved), action_box((saved["act_dim"],)))
-    return HybridPolicy(flight, ReferencePolicy(scenario, ReferenceConfig(**saved["reference"])))
+    return HybridPolicy(flight, ReferencePolicy(scenario, ReferenceConfig(**saved["reference"])), float(scale))
 
 
 POLICY_FILES: dict[str | None, PolicyFile] = {

@@ -64,6 +64,16 @@ class HybridConfig(RedqConfig):
     """The hybrid learner (``--algo hybrid``): REDQ of these settings learning the UAVs' displacements alone, every
     slot's other decisions solved by the reference's slot solver (its grids: ``run.reference``)."""
 
+    residual_scale: float = param(
+        0.0,
+        lo=0,
+        hi=2,
+        doc="0: the actor flies alone; > 0: a residual flight, the actor's action times this added to the "
+        "reference's greedy flight (in the envs' [-1, 1] actions, then clipped), so that the policy starts at "
+        "the reference's flight and learns a correction to it",
+        source="[decision] (residual policy learning)",
+    )
+
 
 @dataclass(frozen=True)
 class OnPolicyConfig:

@@ -67,19 +67,25 @@ class SlotSolvingCollector(CoreCollector):
 
     :param env: the batched core, observing the paper's state.
     :param solvers: one reference per row (a population's members each with their own scenario values).
+    :param residual_scale: one per row: > 0, the learner acts a correction to the greedy flight
+        (``run.hybrid.residual_scale``).
     """
 
-    def __init__(self, env: MecVectorEnv, solvers: list[Any]) -> None:
+    def __init__(self, env: MecVectorEnv, solvers: list[Any], residual_scale: list[float] | None = None) -> None:
         super().__init__(env)
         if len(solvers) != env.num_envs:
             raise ValueError(f"{len(solvers)} slot solvers for {env.num_envs} rows")
         self.solvers = solvers
+        self.residual_scale = residual_scale or [0.0] * env.num_envs
         self.action_space = action_box((3 * env.core.M,))
 
     def step(self, actions: np.ndarray) -> Step:
         state = as_observation(self.env.core.observe("state"))  # what the learner acted on
-        rest = np.stack([solver.slot_actions(row) for solver, row in zip(self.solvers, state, strict=True)])
-        return super().step(np.concatenate([np.asarray(actions, dtype=np.float64), rest], axis=1))
+        whole = [
+            solver.hybrid_actions(row, flown, scale)
+            for solver, row, flown, scale in zip(self.solvers, state, actions, self.residual_scale, strict=True)
+        ]
+        return super().step(np.stack(whole))
 
 
 class GymCollector:

@@ -196,7 +196,7 @@ class Trainer:
         from marl_mec.algos.reference import HybridPolicy, ReferencePolicy
 
         c = self.cfgs[p]
-        return HybridPolicy(policy, ReferencePolicy(c.scenario, c.run.reference))
+        return HybridPolicy(policy, ReferencePolicy(c.scenario, c.run.reference), c.run.hybrid.residual_scale)
 
     def policy_file(self, p: int) -> dict[str, Any]:
         """Member p's ``actor.pt``: its actor's export (and, for a learner that flies only, the solver's grids)."""
@@ -204,7 +204,12 @@ class Trainer:
         if self.spec.solves_slots:
             from dataclasses import asdict
 
-            exported |= {"kind": "hybrid", "reference": asdict(self.cfgs[p].run.reference)}
+            run = self.cfgs[p].run
+            exported |= {
+                "kind": "hybrid",
+                "reference": asdict(run.reference),
+                "residual_scale": float(run.hybrid.residual_scale),
+            }
         return exported
 
     # ------------------------------------------------------------------------------------- checkpoint

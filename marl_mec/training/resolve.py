@@ -45,7 +45,10 @@ def make_collector(cfg: Config, members: Sequence[Config] | None = None) -> Core
             solvers = {}  # one solver per distinct scenario (a population's members may differ in row values)
             for m in members:
                 solvers.setdefault(repr(m.scenario), ReferencePolicy(m.scenario, m.run.reference))
-            return SlotSolvingCollector(env, [solvers[repr(m.scenario)] for m in members for _ in range(run.num_envs)])
+            per_row = [m for m in members for _ in range(run.num_envs)]
+            return SlotSolvingCollector(
+                env, [solvers[repr(m.scenario)] for m in per_row], [m.run.hybrid.residual_scale for m in per_row]
+            )
         return CoreCollector(env)
     if run.num_envs != 1 or len(members) != 1:
         raise ConfigError(
