@@ -36,6 +36,16 @@ TINY = [
 ]
 
 
+def into_ball(solver, flight):
+    """Each UAV's move of ``flight`` (3 M actions) shrunk to at most the robust radius, by hand."""
+    limit = solver.radius / solver.scenario.max_step_m
+    out = []
+    for m in np.reshape(flight, (-1, 3)):
+        n = np.linalg.norm(m)
+        out.append(m * limit / n if n > limit else m)
+    return np.concatenate(out)
+
+
 def tiny(steps, *extra):
     return load_config(None, [*TINY, f"run.total_steps={steps}", *extra])
 
@@ -45,7 +55,7 @@ def test_the_learner_acts_only_through_the_displacement(uavs, scale):
     """In training the collector steps (the learner's 3 numbers a UAV, the solver's decisions on the state it saw):
     the same transitions as the whole action built from the reference's slot solver by hand, rows of a population
     each with the solver of its own scenario. A residual flight (``scale`` > 0) is the reference's own flight plus
-    ``scale`` times the learner's numbers, clipped to the action box."""
+    ``scale`` times the learner's numbers, each UAV's move shrunk into the robust ball."""
     cfg = tiny(100, "run.num_envs=2", f"scenario.num_uavs={uavs}", f"hybrid.residual_scale={scale}")
     members = [cfg, cfg.with_overrides(["scenario.scheme=no_compression", "run.seed=1"])]
     collector = make_collector(cfg, members)
@@ -60,12 +70,14 @@ def test_the_learner_acts_only_through_the_displacement(uavs, scale):
         move = rng.uniform(-1, 1, (4, 3 * uavs))
         flight = move
         if scale:
-            flight = np.clip(np.stack([s.act(o)[: 3 * uavs] for s, o in zip(solvers, mine)]) + scale * move, -1, 1)
+            flight = np.stack([into_ball(s, s.act(o)[: 3 * uavs] + scale * m) for s, o, m in zip(solvers, mine, move)])
         whole = np.concatenate([flight, np.stack([s.slot_actions(o) for s, o in zip(solvers, mine)])], axis=1)
         out = collector.step(move)
         nxt, reward, _, truncated, _ = by_hand.step(whole)
-        np.testing.assert_array_equal(out.reward, reward)
-        np.testing.assert_array_equal(out.next_obs, nxt)
+        # the same transitions; the ball's shrinking by hand rounds differently in the last bit
+        same = np.testing.assert_array_equal if not scale else lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-12)
+        same(out.reward, reward)
+        same(out.next_obs, nxt)
         obs, mine = out.obs, (by_hand.reset()[0] if truncated.all() else nxt)
     # the solvers differ where the members' scenarios do: member 1 plans without compression
     assert collector.solvers[0] is collector.solvers[1] and collector.solvers[2] is not collector.solvers[0]
@@ -91,7 +103,7 @@ def test_the_acting_policy_is_the_actor_s_flight_and_the_solver_s_slot():
 
 def test_a_residual_flight_with_no_correction_is_the_reference():
     """At a correction of zero the residual hybrid acts the reference's whole action; a correction moves only the
-    flight, by its scale, within the action box."""
+    flight, by its scale, and never beyond the robust radius (the speed chance constraint: no outage is bought)."""
     cfg = tiny(100)
 
     class Flight:
@@ -105,9 +117,12 @@ def test_a_residual_flight_with_no_correction_is_the_reference():
     obs = MecVectorEnv(3, cfg.scenario).reset(seed=4)[0]
     reference = np.stack([solver.act(o) for o in obs])
     np.testing.assert_array_equal(HybridPolicy(Flight(0.0), solver, 0.3).act(obs), reference)
-    moved = HybridPolicy(Flight(1.0), solver, 1.0).act(obs)
-    assert (reference[:, :3] > 0).any()  # where the sum leaves the box, it is clipped to it
-    np.testing.assert_allclose(moved[:, :3], np.clip(reference[:, :3] + 1.0, -1, 1))
+    moved = HybridPolicy(Flight(1.0), solver, 0.3).act(obs)
+    by_hand = np.stack([into_ball(solver, r + 0.3) for r in reference[:, :3]])
+    np.testing.assert_allclose(moved[:, :3], by_hand, rtol=1e-12)
+    assert (moved[:, :3] != reference[:, :3]).any()
+    speed = np.linalg.norm(moved[:, :3], axis=1) * cfg.scenario.max_step_m
+    assert speed.max() <= solver.radius * (1 + 1e-12) and np.isclose(speed.max(), solver.radius)  # shrunk onto it
     np.testing.assert_array_equal(moved[:, 3:], reference[:, 3:])
 
 

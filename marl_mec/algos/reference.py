@@ -289,11 +289,18 @@ class ReferencePolicy:
 
     def hybrid_actions(self, obs: np.ndarray, flown: np.ndarray, residual_scale: float = 0.0) -> np.ndarray:
         """The whole action of the hybrid learner, whose actor acted ``flown`` (3 M numbers in [-1, 1]) on ``obs``:
-        its flight (``residual_scale`` 0) or the greedy flight plus ``residual_scale`` times it, clipped (a residual
-        flight), then the slot solver's decisions; (B, ...) for a batch."""
+        its flight (``residual_scale`` 0) or a residual flight, then the slot solver's decisions; (B, ...) for a
+        batch. The residual flight is the greedy flight plus ``residual_scale`` times ``flown``, each UAV's move
+        shrunk into the robust ball the greedy one keeps (its speed chance constraint): the greedy moves run at that
+        ball's edge, so a correction outward would otherwise buy energy with speed outages."""
         flight = np.asarray(flown, dtype=np.float64)
         if residual_scale:
-            flight = np.clip(self.flight_actions(obs) + residual_scale * flight, -1.0, 1.0)
+            moves = (self.flight_actions(obs) + residual_scale * flight).reshape(*flight.shape[:-1], -1, 3)
+            limit = self.radius / self.scenario.max_step_m  # the robust radius in the actions' units
+            norm = np.sqrt((moves * moves).sum(-1, keepdims=True))
+            # the greedy moves lie on the ball up to rounding: only what leaves it by more is shrunk (so that a zero
+            # correction is the greedy flight bit for bit)
+            flight = (moves * np.where(norm > limit * (1 + 1e-9), limit / norm, 1.0)).reshape(flight.shape)
         return np.concatenate([flight, self.slot_actions(obs)], axis=-1)
 
     def slot_actions(self, obs: np.ndarray) -> np.ndarray:
