@@ -23,6 +23,7 @@ COMPARISONS = {
     "compute": (["compute"], "converged"),
     "benchmarl": (["benchmarl"], "converged"),
     "hybrid_uavs": (["hybrid_uavs"], "converged"),
+    "hybrid_residual": (["hybrid_residual"], "converged"),
 }
 
 
