@@ -363,16 +363,18 @@ def test_a_resumed_run_carries_both_clocks_and_its_budget_over_from_the_checkpoi
     """A run under a time budget that is interrupted and resumed is charged for the seconds before the
     interruption: its evaluation rows' wall and CPU seconds run on across the resume (never start again from 0), and
     it ends once the seconds of both sessions together reach the budget."""
-    sets = {"run.eval_every": 100, "run.checkpoint_every": 100, "run.time_budget_s": 3, "run.time_clock": "cpu"}
-    first = train(tiny(300, **sets), tmp_path / "run")  # ends on its steps, well inside its 3 s
-    assert not first["out_of_time"] and 0 < first["cpu_s"] < 3
+    # 300 tiny steps take 2-3 CPU-seconds alone, more on a loaded machine: the first run must end on its steps
+    budget = 8
+    sets = {"run.eval_every": 100, "run.checkpoint_every": 100, "run.time_budget_s": budget, "run.time_clock": "cpu"}
+    first = train(tiny(300, **sets), tmp_path / "run")  # ends on its steps, inside its budget
+    assert not first["out_of_time"] and 0 < first["cpu_s"] < budget
     resumed = train(tiny(10_000_000, **sets), tmp_path / "run", resume=tmp_path / "run")
     assert resumed["out_of_time"] and resumed["steps"] > 300 and resumed["steps_this_session"] < resumed["steps"]
     rows = read_eval_csv(tmp_path / "run" / "eval.csv")
     for clock in ("wall_s", "cpu_s"):
         values = [r[clock] for r in rows]
         assert values == sorted(values), (clock, values)
-    assert 3 <= resumed["cpu_s"] < 3 + first["cpu_s"]  # the session spent what the first left of the budget
+    assert budget <= resumed["cpu_s"] < budget + first["cpu_s"]  # the session spent what the first left of the budget
 
 
 @pytest.mark.parametrize("algo", ["redq", "ppo"])
