@@ -170,6 +170,8 @@ def plot_lines(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
 def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
     """Grouped bars of the first panel's metric over the figure's axis (task sizes), the reference marked."""
     plt = _plt()
+    from matplotlib import patheffects
+
     panel = spec.panels[0]
     points = figure_points(spec, batch.p)
     rows = [batch.row(pt) for pt in points]
@@ -205,14 +207,17 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
             mew=2,
             color="k",
             markeredgecolor=f"C{i}",
+            path_effects=[patheffects.withStroke(linewidth=4, foreground="k")],  # seen on its own bar's colour too
             label=method_name(pts[0].method),
         )
     ax.set_xticks(x, [f"[{d[0] / 1e6:g}, {d[1] / 1e6:g}]" for d in tasks])
     ax.set(xlabel=spec.xlabel, ylabel=panel.ylabel)
     ax.set_title(f"{panel.title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=7, ncol=2)
-    _save(fig, batch.out / panel.name)
+    # below the axes: the tallest bars reach the top, where a legend inside would cover them
+    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.16), borderaxespad=0.0)
+    fig.tight_layout()
+    save_figure(fig, batch.out / panel.name, bbox_inches="tight")
     return rows + refs
 
 
