@@ -25,9 +25,9 @@ def _plt() -> Any:
     return plt
 
 
-def _save(fig: Any, stem: Path) -> list[Path]:
+def _save(fig: Any, stem: Path, **savefig: Any) -> list[Path]:
     fig.tight_layout()
-    return save_figure(fig, stem)
+    return save_figure(fig, stem, **savefig)
 
 
 def plot_convergence(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
@@ -216,8 +216,7 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
     ax.grid(alpha=0.3, axis="y")
     # below the axes: the tallest bars reach the top, where a legend inside would cover them
     ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.16), borderaxespad=0.0)
-    fig.tight_layout()
-    save_figure(fig, batch.out / panel.name, bbox_inches="tight")
+    _save(fig, batch.out / panel.name, bbox_inches="tight")
     return rows + refs
 
 
