@@ -164,3 +164,26 @@ def test_torchrl_gym_and_pettingzoo_wrappers():
     td = par.rollout(10)
     assert td["uav", "action"].shape == (10, 1, 6) and td["user", "action"].shape == (10, 3, 2)
     assert td["next", "user", "reward"].shape == (10, 3, 1)
+
+
+def test_policies_and_collectors_name_a_space_they_cannot_act_in():
+    """Every learner here acts in a Box: a discrete space is refused at construction, naming the field, not deep
+    inside the first action."""
+    from gymnasium import spaces
+
+    from marl_mec.algos.policy import ActorPolicy, RandomPolicy
+    from marl_mec.training.collect import GymCollector
+
+    discrete = spaces.Discrete(3)
+    for make in (lambda: RandomPolicy(discrete), lambda: ActorPolicy(torch.nn.Identity(), discrete)):
+        with pytest.raises(TypeError, match=r"action_space: a gymnasium Box is needed .*Discrete\(3\)"):
+            make()
+
+    class DiscreteEnv(gym.Env):
+        observation_space = spaces.Box(0.0, 1.0, (2,), np.float32)
+        action_space = discrete
+
+    with pytest.raises(TypeError, match="action_space: a gymnasium Box"):
+        GymCollector(DiscreteEnv())
+    box = spaces.Box(-1.0, 1.0, (4,), np.float32)
+    assert RandomPolicy(box, seed=0).act(np.zeros(2)).shape == (4,)

@@ -88,6 +88,8 @@ class JointActor(nn.Module):
     :param population: P.
     """
 
+    gather: Tensor  # a buffer: the flat joint order from the groups' concatenated actions
+
     def __init__(self, spec: dict[str, Any], population: int = 1) -> None:
         super().__init__()
         self.spec, self.population = spec, population

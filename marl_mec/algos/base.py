@@ -61,9 +61,11 @@ class Learner(Protocol):
     ``export(p)`` is member p's acting policy as weights-only data (what its ``actor.pt`` holds).
     """
 
-    actor: nn.Module
     updates: int
     population: int
+
+    @property
+    def actor(self) -> nn.Module: ...  # read-only here, so a learner's own actor class satisfies it
 
     def update(self, buffer: ReplayBuffer) -> Stats: ...
 

@@ -72,6 +72,8 @@ class EnsembleCritic(nn.Module):
     :param population: P.
     """
 
+    offsets: Tensor  # a buffer: the first critic row of each member
+
     def __init__(self, obs_dim: int, act_dim: int, members: int, hidden: int, layers: int, population: int = 1) -> None:
         super().__init__()
         self.members, self.population = members, population

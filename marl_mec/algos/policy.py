@@ -14,11 +14,19 @@ class Policy(Protocol):
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray: ...
 
 
+def as_box(space: spaces.Space, field: str = "action_space") -> spaces.Box:
+    """``space`` itself where it is a ``Box`` (what every learner here acts in), else a TypeError naming ``field``."""
+    if not isinstance(space, spaces.Box):
+        raise TypeError(f"{field}: a gymnasium Box is needed (continuous actions in [low, high]), got {space!r}")
+    return space
+
+
 class BoxScaling:
     """The affine map between the actors' [-1, 1] and a ``Box`` space's [low, high]: the identity, exactly, on a
     [-1, 1] box (this package's envs), so that actions pass unchanged to the env's own map onto its decisions."""
 
-    def __init__(self, action_space: spaces.Box) -> None:
+    def __init__(self, action_space: spaces.Space) -> None:
+        action_space = as_box(action_space)
         self.low = action_space.low.astype(np.float64)
         self.scale = (action_space.high - action_space.low).astype(np.float64) / 2.0
         self.identity = bool(np.all(action_space.low == -1.0) and np.all(action_space.high == 1.0))
@@ -39,7 +47,7 @@ class ActorPolicy(BoxScaling):
     :param device: where the actor lives.
     """
 
-    def __init__(self, actor: nn.Module, action_space: spaces.Box, device: torch.device | str = "cpu") -> None:
+    def __init__(self, actor: nn.Module, action_space: spaces.Space, device: torch.device | str = "cpu") -> None:
         super().__init__(action_space)
         self.actor, self.device = actor, torch.device(device)
 
@@ -55,8 +63,8 @@ class ActorPolicy(BoxScaling):
 class RandomPolicy:
     """Uniform random actions from the space, with its own generator."""
 
-    def __init__(self, action_space: spaces.Box, seed: int = 0) -> None:
-        self.space, self.rng = action_space, np.random.default_rng(seed)
+    def __init__(self, action_space: spaces.Space, seed: int = 0) -> None:
+        self.space, self.rng = as_box(action_space), np.random.default_rng(seed)
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         return self.rng.uniform(self.space.low, self.space.high)

@@ -103,8 +103,8 @@ class REDQ:
         # bfloat16 autocast: matmuls in bf16 with fp32 accumulation, weights and Adam state stay fp32.
         self.precision = resolve_precision(cfg.precision, self.device)
         self._autocast = self.precision == "bfloat16"
-        self._online = list(self.critic.parameters())
-        self._target = list(self.critic_target.parameters())
+        self._online: list[Tensor] = list(self.critic.parameters())
+        self._target: list[Tensor] = list(self.critic_target.parameters())
         fast = compiled if cfg.compile else _as_is
         self._critic_losses = fast(self.critic_losses)
         self.draw_next_action = fast(self.next_action)  # what an update calls (compiled with compile: true)

@@ -37,8 +37,10 @@ from marl_mec.algos.base import Reporter, RunClock
 from marl_mec.config import ConfigError, ReferenceConfig, ScenarioConfig
 from marl_mec.envs.actions import to_actions
 from marl_mec.envs.core import MecCore
+from marl_mec.type_aliases import Array, Operand
 
-Array = NDArray[np.float64]
+#: A slot's plan: float arrays (gamma, alpha, CPU Hz, predicted costs) and int ones (serving UAV, CPU units), (K,).
+Plan = dict[str, NDArray[Any]]
 
 # Infeasible choices rank after every feasible one: their score is this many joules plus their delay in seconds.
 INFEASIBLE_J = 1e6
@@ -93,7 +95,7 @@ class ReferencePolicy:
         return uav, np.take_along_axis(up, uav[..., None], -1)[..., 0], np.take_along_axis(relay, uav, -1)
 
     def costs(
-        self, bits: Array, density: Array, rate_up: Array, rate_relay: Array, cpu_hz: Array
+        self, bits: Array, density: Array, rate_up: Array, rate_relay: Array, cpu_hz: Operand
     ) -> tuple[model.TaskCosts, Array]:
         """(the model's costs, the balancing relay share) on the gamma grid (last axis); the task and rates broadcast
         as (..., K, 1), the CPU as (..., K, F) or (..., 1, 1)."""
@@ -120,7 +122,7 @@ class ReferencePolicy:
         late = costs.delay > self.scenario.deadline_s
         return np.where(late, INFEASIBLE_J + np.minimum(costs.delay, 1e9), costs.user_energy)
 
-    def plan_slot(self, positions: Array, bits: Array, density: Array) -> dict[str, Array]:
+    def plan_slot(self, positions: Array, bits: Array, density: Array) -> Plan:
         """The slot's decisions at the UAVs' planned ``positions`` (M, 3) (or (3,) for one UAV) for tasks ``bits``,
         ``density`` (K,): each user's serving UAV, gamma, alpha, CPU units (of its UAV's ``cpu_units``), CPU Hz and
         predicted energy, delay and score. One problem per UAV, over the users it serves."""
@@ -139,7 +141,7 @@ class ReferencePolicy:
                     plan[key][served] = value
         return plan
 
-    def plan_users(self, bits: Array, density: Array, rate_up: Array, rate_relay: Array) -> dict[str, Array]:
+    def plan_users(self, bits: Array, density: Array, rate_up: Array, rate_relay: Array) -> Plan:
         """One UAV's slot over the users it serves (their tasks and rates (n,)): gamma, alpha, its CPU units per
         user, CPU Hz, and each user's predicted energy, delay and score."""
         S, F_max = self.cfg.cpu_units, self.scenario.uav_cpu_hz

@@ -223,7 +223,8 @@ def _rebuild_sb3(saved: dict[str, Any], env: gym.Env) -> Policy:
 def _rebuild_shared(saved: dict[str, Any], env: gym.Env) -> Policy:
     from marl_mec.algos.sb3 import ippo_policy_from_export
 
-    return ippo_policy_from_export(saved, env.unwrapped.agent_layout())
+    inner: Any = env.unwrapped  # one of this package's envs: it has agent_layout()
+    return ippo_policy_from_export(saved, inner.agent_layout())
 
 
 def _rebuild_reference(saved: dict[str, Any], env: gym.Env) -> Policy:
@@ -251,7 +252,8 @@ def _rebuild_hybrid(saved: dict[str, Any], env: gym.Env) -> Policy:
     from marl_mec.algos.reference import HybridPolicy, ReferencePolicy
     from marl_mec.envs.actions import action_box
 
-    scenario = env.unwrapped.scenario
+    inner: Any = env.unwrapped  # one of this package's envs: it has its scenario
+    scenario = inner.scenario
     flown = 3 * scenario.num_uavs
     if (
         env.observation_space.shape != (saved["obs_dim"],)

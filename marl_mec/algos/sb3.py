@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
 from marl_mec.algos.base import (
@@ -360,7 +361,7 @@ def train_sb3(
         bar.close()
         vec.close()
         rec.close()
-    obs_width, act_width = int(model.observation_space.shape[0]), int(model.action_space.shape[0])
+    obs_width, act_width = spaces.flatdim(model.observation_space), spaces.flatdim(model.action_space)  # flat boxes
     sizes = {"hidden": hp.hidden_sizes, "layers": hp.num_hidden_layers}
     if algo == "ippo":
         rec.export(

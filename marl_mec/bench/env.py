@@ -19,11 +19,11 @@ def bench_env(
     single = MecEnv(num_users=num_users, num_uavs=num_uavs)
     par = MecParallelEnv(num_users=num_users, num_uavs=num_uavs)
     vec = MecVectorEnv(batch, num_users=num_users, num_uavs=num_uavs)
-    flat = rng.random((steps, single.action_space.shape[0]))
+    flat = rng.random((steps, single.parallel.core.action_dim))
     agents = par.possible_agents
     par_actions = [{a: rng.random(par.action_space(a).shape) for a in agents} for _ in range(min(steps, 500))]
     vec_steps = max(20, steps // 50)
-    vec_actions = rng.random((4, batch, single.action_space.shape[0]))
+    vec_actions = rng.random((4, batch, single.parallel.core.action_dim))
 
     def run_single() -> float:
         single.reset(seed=1)

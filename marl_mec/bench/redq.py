@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import statistics
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -205,7 +206,7 @@ def bench_redq(
                             P * calls_per_s(products[prec, P], updates, device)
                         )
                 raw.setdefault(f"{kind}|{prec}|{th}|{P}", []).append(
-                    P * calls_per_s(lambda lr=learner, b=buffer: lr.update(b), steps, device)
+                    P * calls_per_s(functools.partial(learner.update, buffer), steps, device)
                 )
             raw.setdefault(f"reference|{th}", []).append(calls_per_s(reference_step, updates, device))
     med = {k: float(statistics.median(v)) for k, v in raw.items()}

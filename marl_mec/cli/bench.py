@@ -35,7 +35,7 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
     from marl_mec.bench import bench_env, machine
 
     out = _out(args, "env")
-    result = bench_env(
+    result: dict[str, Any] = bench_env(
         num_users=args.num_users, batch=args.batch, repeats=args.repeats, steps=args.steps, num_uavs=args.num_uavs
     )
     try:

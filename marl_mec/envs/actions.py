@@ -15,12 +15,13 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from marl_mec.type_aliases import Array32
+
 ACTION_LOW, ACTION_HIGH = -1.0, 1.0
 SPACE_DTYPE = np.float32  # every view's spaces, actions and observations
-Array = NDArray[np.float32]  # what the views hand out and take
 
 
-def as_observation(x: NDArray[np.float64]) -> Array:
+def as_observation(x: NDArray[np.float64]) -> Array32:
     """The core's float64 observation values as the views hand them out (``SPACE_DTYPE``)."""
     return x.astype(SPACE_DTYPE)
 

@@ -18,15 +18,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from marl_mec import model
 from marl_mec.config import ScenarioConfig
-
-Array = NDArray[np.float64]
+from marl_mec.type_aliases import Array
 
 
 class Decisions(NamedTuple):
@@ -103,7 +102,7 @@ class EpisodeStats(NamedTuple):
 def _where_rows(mask: NDArray[np.bool_], yes: Array | float, no: Array) -> Array:
     """``yes`` in the rows of ``mask`` and ``no`` elsewhere (arrays batch first); no copy when all rows agree."""
     if mask.all():
-        return np.broadcast_to(yes, no.shape).copy() if np.ndim(yes) == 0 else yes
+        return np.broadcast_to(yes, no.shape).copy() if np.ndim(yes) == 0 else yes  # type: ignore[return-value]  # not 0-d: an array
     if not mask.any():
         return no
     return np.where(mask.reshape(-1, *([1] * (no.ndim - 1))), yes, no)
@@ -299,7 +298,7 @@ class MecCore:
             raise ValueError(f"env state: batch size and (K, M, N) are {got}, this env has {want}")
         arrays = {}
         for k in self._STATE_ARRAYS:
-            mine, theirs = getattr(self, k), state.get(k)
+            mine, theirs = getattr(self, k), cast(Any, state.get(k))
             if (mine is None) != (theirs is None) or (mine is not None and np.shape(theirs) != mine.shape):
                 raise ValueError(f"env state: {k} has shape {np.shape(theirs)}, expected {np.shape(mine)}")
             arrays[k] = None if theirs is None else np.array(theirs, dtype=mine.dtype)
@@ -515,7 +514,7 @@ class MecCore:
         if M == 1:
             e_uav_sum = model.uav_slot_energy(costs.e_relay, costs.e_uav, e_fly[:, 0])[:, None]
         else:  # each UAV pays for the users it serves
-            e_uav_sum = np.einsum("bk,bkm->bm", costs.e_relay + costs.e_uav, served) + e_fly
+            e_uav_sum = np.einsum("bk,bkm->bm", costs.e_relay + costs.e_uav, served) + e_fly  # type: ignore[arg-type]  # float by bool
         energy_cum = self.energy_cum + e_uav_sum
         cmd_norm = np.sqrt(np.add.reduce(cmd * cmd, axis=-1))
         if len(self._std_groups) == 1:
@@ -595,9 +594,9 @@ class MecCore:
         misses = sum(np.count_nonzero(s.delay > self.cfg.deadline_s, axis=-1) for s in slots)
         return EpisodeStats(
             energy_j=np.sum([s.energy_sum for s in slots], axis=0),
-            deadline_violation_rate=misses / (n * self.K),
+            deadline_violation_rate=np.asarray(misses / (n * self.K)),
             outage_rate=np.sum([s.speed_violation for s in slots], axis=(0, 2)) / (n * self.M),
-            battery_violation=(self.energy_cum > self.cfg.uav_battery_j).any(axis=-1),
+            battery_violation=np.asarray((self.energy_cum > self.cfg.uav_battery_j).any(axis=-1)),
             mean_speed_ok_probability=np.sum([s.speed_ok_probability for s in slots], axis=(0, 2)) / (n * self.M),
             episode_return=np.sum([s.reward for s in slots], axis=0),
             length=np.full(self.B, n),

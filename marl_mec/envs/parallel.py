@@ -14,7 +14,6 @@ from pettingzoo import ParallelEnv
 
 from marl_mec.config import Config, ScenarioConfig, scenario_from
 from marl_mec.envs.actions import (
-    Array,
     action_box,
     as_observation,
     checked_action,
@@ -24,6 +23,7 @@ from marl_mec.envs.actions import (
 )
 from marl_mec.envs.core import SLOT_KEYS, EpisodeStats, MecCore, SlotResult
 from marl_mec.rng import generator_from_state
+from marl_mec.type_aliases import Array32
 
 Positions = NDArray[np.float64]
 
@@ -48,7 +48,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
     :param overrides: scenario fields to override, e.g. ``num_users=9``.
     """
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "name": "marl_mec_v0",
         "render_modes": ["rgb_array", "human"],
         "is_parallelizable": True,
@@ -94,20 +94,20 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
         return self.action_spaces[agent]
 
     # ----------------------------------------------------------------------------------------- observe
-    def state(self) -> Array:
+    def state(self) -> Array32:
         """Global state: the single-agent state plus n/N."""
         return as_observation(self.core.observe_state(with_slot=True)[0])
 
-    def _observations(self) -> dict[str, Array]:
+    def _observations(self) -> dict[str, Array32]:
         uavs, users = self.core.observe_groups()
-        obs: dict[str, Array] = dict(zip(self.uav_agents, as_observation(uavs[0]), strict=True))
+        obs: dict[str, Array32] = dict(zip(self.uav_agents, as_observation(uavs[0]), strict=True))
         obs.update(zip(self.user_agents, as_observation(users[0]), strict=True))
         return obs
 
     # --------------------------------------------------------------------------------------- lifecycle
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, Array], dict[str, dict]]:
+    ) -> tuple[dict[str, Array32], dict[str, dict]]:
         if seed is not None or self.np_random is None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         self.core.reset([self.np_random])
@@ -175,7 +175,7 @@ class MecParallelEnv(ParallelEnv):  # type: ignore[misc]
 
     def step(
         self, actions: dict[str, Any]
-    ) -> tuple[dict[str, Array], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict]]:
+    ) -> tuple[dict[str, Array32], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict]]:
         agents = self.agents
         flat, clipped = self.joint_action(actions)
         result, info = self.step_joint(flat, clipped)

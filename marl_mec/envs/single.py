@@ -10,11 +10,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marl_mec.config import Config, ScenarioConfig
-from marl_mec.envs.actions import Array, action_box, as_observation, checked_action, observation_box
+from marl_mec.envs.actions import action_box, as_observation, checked_action, observation_box
 from marl_mec.envs.parallel import MecParallelEnv
+from marl_mec.type_aliases import Array32
 
 
-class MecEnv(gym.Env[Array, Array]):
+class MecEnv(gym.Env[Array32, Array32]):
     """Observation: 2K+4 values in [0, 1] (plus 2K user positions with ``randomize_layout``); action: 3K+3 in
     [-1, 1] ordered [trajectory (3), CPU weights (K), alpha (K), gamma (K)], mapped onto the model's [0, 1]
     decisions by ``envs.actions.to_decisions``. Spaces and observations are float32.
@@ -40,26 +41,28 @@ class MecEnv(gym.Env[Array, Array]):
         self.scenario = self.parallel.scenario
         self.render_mode = render_mode
         core = self.parallel.core
-        self.observation_space = observation_box(core.observation_dim(observation))
+        self.observation_space = observation_box(core.observation_dim(observation))  # type: ignore[assignment]  # gymnasium types a Box over every dtype
         self.observation = observation
-        self.action_space = action_box((core.action_dim,))
+        self.action_space = action_box((core.action_dim,))  # type: ignore[assignment]  # gymnasium types a Box over every dtype
         self._shape = self.action_space.shape
 
-    def _obs(self) -> Array:
+    def _obs(self) -> Array32:
         return as_observation(self.parallel.core.observe(self.observation)[0])
 
     def agent_layout(self) -> dict[str, Any]:
         """With ``observation="agents"``: where the state and each agent group sit (``MecCore.agent_layout``)."""
         return self.parallel.core.agent_layout()
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Array, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Array32, dict[str, Any]]:
         super().reset(seed=seed)
         # One generator for both views: seeding here seeds the parallel env's np_random identically.
         self.parallel.np_random = self.np_random
         self.parallel.reset(seed=None, options=options)
         return self._obs(), {}
 
-    def step(self, action: Array) -> tuple[Array, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Array32) -> tuple[Array32, float, bool, bool, dict[str, Any]]:
         flat, clipped = checked_action("agent", action, self._shape)  # type: ignore[arg-type]
         result, info = self.parallel.step_joint(flat, clipped)
         truncated = not self.parallel.agents

@@ -7,15 +7,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from marl_mec.config import Config, ScenarioConfig, scenario_from
-from marl_mec.envs.actions import Array, action_box, as_observation, clip_to_box, observation_box, to_decisions
+from marl_mec.envs.actions import action_box, as_observation, clip_to_box, observation_box, to_decisions
 from marl_mec.envs.core import MecCore
 from marl_mec.rng import generator_from_state
+from marl_mec.type_aliases import Array32
 
 
 class MecVectorEnv(VectorEnv):  # type: ignore[misc]
@@ -34,6 +36,8 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    single_observation_space: spaces.Box  # narrower than VectorEnv's Space: both are boxes
+    single_action_space: spaces.Box
 
     def __init__(
         self,
@@ -57,7 +61,7 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
 
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Array, dict[str, Any]]:
+    ) -> tuple[Array32, dict[str, Any]]:
         B = self.num_envs
         if seed is None:
             seeds: Sequence[int | None] = [None] * B
@@ -73,12 +77,12 @@ class MecVectorEnv(VectorEnv):  # type: ignore[misc]
         self._needs_reset = False
         return self._observe(), {}
 
-    def _observe(self) -> Array:
+    def _observe(self) -> Array32:
         return as_observation(self.core.observe(self.observation))
 
     def step(
-        self, actions: Array
-    ) -> tuple[Array, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        self, actions: Array32
+    ) -> tuple[Array32, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         B = self.num_envs
         if self._needs_reset:
             if self._rngs is None:

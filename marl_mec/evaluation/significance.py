@@ -18,11 +18,12 @@ the number of seeds beside every figure so that the reader can weigh that.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from scipy import stats
+
+from marl_mec.type_aliases import Samples
 
 CONFIDENCE = 0.95
 RESAMPLES = 10_000
@@ -31,12 +32,12 @@ SIGNIFICANCE_MIN_SEEDS = 3  # with 2 seeds a side the bootstrap interval is only
 SEED = 0  # the bootstrap's own generator: tables are reproducible
 
 
-def _clean(values: Sequence[float]) -> np.ndarray:
+def _clean(values: Samples) -> np.ndarray:
     x = np.asarray(values, dtype=float)
     return x[np.isfinite(x)]
 
 
-def bootstrap_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float]:
+def bootstrap_ci(values: Samples, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """The percentile-bootstrap interval of the mean; ``(x, x)`` for one value, NaNs for none."""
     x = _clean(values)
     if x.size == 0:
@@ -55,14 +56,14 @@ def bootstrap_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> tup
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def iqm(values: Sequence[float]) -> float:
+def iqm(values: Samples) -> float:
     """The interquartile mean: the mean of the middle 50% (25% trimmed from each end), NaN below
     ``IQM_MIN_SEEDS`` values."""
     x = _clean(values)
     return float(stats.trim_mean(x, 0.25)) if x.size >= IQM_MIN_SEEDS else math.nan
 
 
-def point(values: Sequence[float]) -> dict[str, float | int]:
+def point(values: Samples) -> dict[str, float | int]:
     """Mean, bootstrap interval, IQM and the number of seeds of one method at one point."""
     x = _clean(values)
     lo, hi = bootstrap_ci(x)
@@ -75,7 +76,7 @@ def point(values: Sequence[float]) -> dict[str, float | int]:
     }
 
 
-def probability_of_improvement(a: Sequence[float], b: Sequence[float]) -> float:
+def probability_of_improvement(a: Samples, b: Samples) -> float:
     """P(A < B): the chance that a seed of A uses less energy than a seed of B, over all pairs (ties count 1/2)."""
     x, y = _clean(a), _clean(b)
     if x.size == 0 or y.size == 0:
@@ -124,9 +125,7 @@ def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: flo
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def ordering(
-    a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE, fixed_b: bool = False
-) -> dict[str, Any]:
+def ordering(a: Samples, b: Samples, confidence: float = CONFIDENCE, fixed_b: bool = False) -> dict[str, Any]:
     """The claim "A < B" (less energy) over training seeds: the difference of means mean(A) - mean(B) with its
     bootstrap interval, the relative saving 1 - mean(A)/mean(B) in %, P(A < B) with its interval, whether it
     holds by the mean, and whether it is significant: the interval of the difference lies below 0, with at least

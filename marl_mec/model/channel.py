@@ -3,29 +3,30 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+
+from marl_mec.type_aliases import Array, Operand
 
 _LN2 = np.log(2.0)
 
 
-def elevation_sine(altitude_m: ArrayLike, distance_m: ArrayLike) -> NDArray[np.float64]:
+def elevation_sine(altitude_m: Operand, distance_m: Operand) -> Array:
     """u = H / d, the sine of the elevation angle seen from the ground node."""
     return np.divide(altitude_m, distance_m)
 
 
-def logistic_fading(elev_sine: ArrayLike, b1: float, b2: float, c1: float, c2: float) -> NDArray[np.float64]:
+def logistic_fading(elev_sine: Operand, b1: float, b2: float, c1: float, c2: float) -> Array:
     """v(u) = C1 + C2 / (1 + exp(-(B1 + B2 u))): mean channel power versus elevation (You & Zhang 2019)."""
     return c1 + c2 / (1.0 + np.exp(np.multiply(elev_sine, -b2) - b1))
 
 
-def rician_k_factor(elev_sine: ArrayLike, k_min_db: float, k_max_db: float) -> NDArray[np.float64]:
+def rician_k_factor(elev_sine: Operand, k_min_db: float, k_max_db: float) -> Array:
     """K(theta) = K_min (K_max/K_min)^(2 theta / pi): K-factor rising exponentially with the elevation angle."""
     theta = np.arcsin(np.clip(np.asarray(elev_sine, dtype=float), 0.0, 1.0))
     k_db = k_min_db + (k_max_db - k_min_db) * (2.0 * theta / np.pi)
     return 10.0 ** (k_db / 10.0)
 
 
-def rician_power(k_factor: ArrayLike, normals: ArrayLike) -> NDArray[np.float64]:
+def rician_power(k_factor: Operand, normals: Operand) -> Array:
     """|g|^2 of a unit-mean Rician coefficient; ``normals[..., 0:2]`` are two standard normal draws."""
     k = np.asarray(k_factor, dtype=float)
     z = np.asarray(normals, dtype=float)
@@ -37,14 +38,14 @@ def rician_power(k_factor: ArrayLike, normals: ArrayLike) -> NDArray[np.float64]
 
 
 def link_rate(
-    bandwidth_hz: ArrayLike,
-    tx_power_w: ArrayLike,
-    channel_power: ArrayLike,
-    distance_m: ArrayLike,
+    bandwidth_hz: Operand,
+    tx_power_w: Operand,
+    channel_power: Operand,
+    distance_m: Operand,
     gain_ref: float,
     noise_psd_w_per_hz: float,
     path_loss_exponent: float,
-) -> NDArray[np.float64]:
+) -> Array:
     """r = B log2(1 + beta0 p v / (B N0 d^alpha)) in bit/s; N0 is a density, so the noise power is B N0."""
     path = np.square(distance_m) if path_loss_exponent == 2.0 else np.power(distance_m, path_loss_exponent)
     snr = (

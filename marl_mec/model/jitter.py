@@ -8,10 +8,9 @@ and the probability that it stays within v_max delta is a non-central chi-square
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 from scipy import special
 
-Array = NDArray[np.float64]
+from marl_mec.type_aliases import Array, Operand
 
 
 def draw_jitter(rng: np.random.Generator, std_m: float, shape: tuple[int, ...]) -> Array:
@@ -19,7 +18,7 @@ def draw_jitter(rng: np.random.Generator, std_m: float, shape: tuple[int, ...]) 
     return std_m * rng.standard_normal(shape)
 
 
-def speed_ok_probability(displacement_norm_m: ArrayLike, max_step_m: float, jitter_std_m: float) -> Array:
+def speed_ok_probability(displacement_norm_m: Operand, max_step_m: float, jitter_std_m: float) -> Array:
     """P_ok(d^) = F_ncx2((v_max delta)^2 / sigma^2; 3, ||d^||^2 / sigma^2), sigma^2 = 2 eps0^2.
 
     With no jitter it is the indicator of ||d^|| <= v_max delta (to a relative 1e-9, so that a displacement
@@ -29,7 +28,7 @@ def speed_ok_probability(displacement_norm_m: ArrayLike, max_step_m: float, jitt
     if jitter_std_m == 0.0:
         return (r <= max_step_m * (1.0 + 1e-9)).astype(float)
     var = 2.0 * jitter_std_m**2
-    return special.chndtr(max_step_m**2 / var, 3.0, r * r / var)  # type: ignore[no-any-return]
+    return special.chndtr(max_step_m**2 / var, 3.0, r * r / var)
 
 
 def max_safe_displacement(max_step_m: float, jitter_std_m: float, rho: float) -> float:

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
-Array = NDArray[np.float64]
+from marl_mec.type_aliases import Array, Operand
 
 
 def propulsion_power(
-    horizontal_speed_mps: ArrayLike,
-    vertical_speed_mps: ArrayLike,
+    horizontal_speed_mps: Operand,
+    vertical_speed_mps: Operand,
     *,
     blade_power_w: float,
     induced_power_w: float,
@@ -39,17 +38,17 @@ def propulsion_power(
     return blade + parasite + induced + np.abs(vertical_speed_mps) * climb_power_w_per_mps
 
 
-def flight_speeds(displacement_m: ArrayLike, slot_s: float) -> tuple[Array, Array]:
+def flight_speeds(displacement_m: Operand, slot_s: float) -> tuple[Array, Array]:
     """(v_h, v_v) = (||d_xy|| / delta, |d_z| / delta) of a commanded displacement (..., 3)."""
     d = np.asarray(displacement_m, dtype=float)
     return np.sqrt(np.square(d[..., 0]) + np.square(d[..., 1])) / slot_s, np.abs(d[..., 2]) / slot_s
 
 
-def flight_energy(power_w: ArrayLike, slot_s: float) -> Array:
+def flight_energy(power_w: Operand, slot_s: float) -> Array:
     """e_fly = delta P_fly."""
     return np.multiply(power_w, slot_s)
 
 
-def uav_slot_energy(e_relay: ArrayLike, e_uav: ArrayLike, e_fly: ArrayLike) -> Array:
+def uav_slot_energy(e_relay: Operand, e_uav: Operand, e_fly: Operand) -> Array:
     """E_u,sum = sum_k (e_relay + e_uav) + e_fly; users on the last axis of the first two arguments."""
     return np.add.reduce(np.add(e_relay, e_uav), axis=-1) + e_fly

@@ -11,7 +11,16 @@ import numpy as np
 from marl_mec.config import load_config
 from marl_mec.studies.files import Figure
 from marl_mec.studies.plots import save_figure
-from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_label, method_name, x_of
+from marl_mec.studies.points import (
+    DEFAULT_JITTER,
+    Batch,
+    Point,
+    figure_points,
+    method_label,
+    method_name,
+    task_label,
+    x_of,
+)
 from marl_mec.studies.tables import error_bars, reference_row, write_csv
 
 
@@ -120,14 +129,14 @@ def _lines(
             lw=1,
             label=method_name("reference"),
         )
-    for m, pts in own.items():
+    for m, scheme_pts in own.items():
         ax.plot(
-            [x_of(p) for p in sorted(pts, key=x_of)],
+            [x_of(p) for p in sorted(scheme_pts, key=x_of)],
             [r[column] for r in own_rows[m]],
             ":",
             lw=1.2,
             color=f"C{methods.index(m)}",
-            label=method_name(pts[0].method),
+            label=method_name(scheme_pts[0].method),
         )
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.set_title(f"{title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
@@ -210,7 +219,7 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
             path_effects=[patheffects.withStroke(linewidth=4, foreground="k")],  # seen on its own bar's colour too
             label=method_name(pts[0].method),
         )
-    ax.set_xticks(x, [f"[{d[0] / 1e6:g}, {d[1] / 1e6:g}]" for d in tasks])
+    ax.set_xticks(x, [task_label(d) for d in tasks])
     ax.set(xlabel=spec.xlabel, ylabel=panel.ylabel)
     ax.set_title(f"{panel.title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3, axis="y")

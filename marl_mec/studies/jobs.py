@@ -188,7 +188,7 @@ def _run_local(units: list[Unit], workers: int, total: int, done: int, desc: str
     errors.mkdir(parents=True, exist_ok=True)
     queue = list(units)
     tries = dict.fromkeys(units, 0)
-    running: dict[int, tuple[Unit, Path, Any]] = {}  # a process's sentinel -> its unit, error file, process
+    running: dict[Any, tuple[Unit, Path, Any]] = {}  # a process's sentinel -> its unit, error file, process
     failed: list[Job] = []
     with tqdm(total=total, initial=done, unit="run", desc=desc) as bar:
         while queue or running:
@@ -200,7 +200,7 @@ def _run_local(units: list[Unit], workers: int, total: int, done: int, desc: str
                 proc.start()
                 running[proc.sentinel] = (u, err, proc)
             for s in wait(list(running)):
-                u, err, proc = running.pop(s)  # type: ignore[call-overload]
+                u, err, proc = running.pop(s)
                 proc.join()
                 if proc.exitcode == 0:
                     bar.update(len(u.jobs))
@@ -279,7 +279,7 @@ def _run_ray(units: list[Unit], address: str | None, desc: str) -> list[Job]:
     finally:
         if started:
             ray.shutdown()
-    failed = []
+    failed: list[Any] = []
     for result in grid:
         if result.error is not None:
             dirs = {j["run_dir"] for j in result.config["unit"]["jobs"]}

@@ -83,7 +83,8 @@ def sweep(
         supersede=supersede,
         root=out,
     )
-    rows, best = [], {}
+    rows: list[dict[str, Any]] = []
+    best: dict[str, tuple[dict[str, Any], list[str]]] = {}  # algo -> (its best row, its settings)
     for algo, hp, settings, dirs in trials:
         r = {"algo": algo} | hp | over_seeds(summaries(dirs), len(dirs))
         rows.append(r)

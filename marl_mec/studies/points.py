@@ -17,6 +17,11 @@ from marl_mec.studies.tables import energy_curve, finished_evaluations, over_see
 DEFAULT_JITTER = 2.0
 
 
+def task_label(task: tuple[float, float] | None) -> str:
+    """A task-size range as the tables and the task-size axis write it, in Mbit: ``[1.5, 1.75]``, or ``default``."""
+    return "default" if task is None else f"[{task[0] / 1e6:g}, {task[1] / 1e6:g}]"
+
+
 @dataclass(frozen=True)
 class Point:
     """One method in one scenario; ``task`` None is the scenario's default task sizes."""
@@ -90,9 +95,13 @@ class Batch:
         ref = over_seeds(summaries([self.run_dir(point.reference(), 0)]))
         mine = point.scheme_reference()
         own = ref if mine == point.reference() else over_seeds(summaries([self.run_dir(mine, 0)]))
-        task = "default" if point.task is None else f"[{point.task[0] / 1e6:g}, {point.task[1] / 1e6:g}]"
         return (
-            {"method": point.method, "users": point.users, "jitter_m": point.jitter, "task_Mbit": task}
+            {
+                "method": point.method,
+                "users": point.users,
+                "jitter_m": point.jitter,
+                "task_Mbit": task_label(point.task),
+            }
             | r
             | {
                 "reference_energy_J": ref["energy_J_mean"],

@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 
+from marl_mec.algos.policy import as_box
 from marl_mec.envs.actions import action_box, as_observation
 from marl_mec.envs.vector import MecVectorEnv
 from marl_mec.training.env_state import EpisodeLog, env_state, restore_env
@@ -95,7 +96,7 @@ class GymCollector:
 
     def __init__(self, env: gym.Env) -> None:
         self.env, self.log = env, EpisodeLog()
-        self.observation_space, self.action_space = env.observation_space, env.action_space
+        self.observation_space, self.action_space = env.observation_space, as_box(env.action_space)
 
     def agent_layout(self) -> dict[str, Any] | None:
         return None

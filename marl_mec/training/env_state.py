@@ -43,7 +43,7 @@ class EpisodeLog:
 
 def env_state(env: gym.Env, log: EpisodeLog) -> dict[str, Any]:
     """The env's state as tensors and plain data (``state_dict()`` where it has one, else its episode log)."""
-    inner = env.unwrapped
+    inner: Any = env.unwrapped  # duck-typed: any env, with or without state_dict()
     if callable(getattr(inner, "state_dict", None)):
         return {"kind": "state_dict", "state": to_tensors(inner.state_dict())}
     return {"kind": "replay", "start": log.start, "actions": to_tensors(list(log.actions))}
@@ -55,7 +55,7 @@ def restore_env(make_env: Callable[[], gym.Env], state: dict[str, Any], obs: Any
     :raises CheckpointError: when the state does not fit the env, or the replay does not reach ``obs``.
     """
     env = make_env()
-    inner = env.unwrapped
+    inner: Any = env.unwrapped  # duck-typed, as in env_state
     try:
         if state["kind"] == "state_dict":
             if not callable(getattr(inner, "load_state_dict", None)):

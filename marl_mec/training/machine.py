@@ -57,7 +57,7 @@ def speed(repeats: int = 3) -> dict[str, float]:
     from marl_mec.envs import MecEnv
 
     env = MecEnv(num_users=15)
-    actions = np.random.default_rng(0).random((200, env.action_space.shape[0]))
+    actions = np.random.default_rng(0).random((200, env.parallel.core.action_dim))
     env_rates = []
     for _ in range(repeats):
         env.reset(seed=0)

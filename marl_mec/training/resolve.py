@@ -42,7 +42,9 @@ def make_collector(cfg: Config, members: Sequence[Config] | None = None) -> Core
         if algo_spec(run.algo).solves_slots:
             from marl_mec.algos.reference import ReferencePolicy
 
-            solvers = {}  # one solver per distinct scenario (a population's members may differ in row values)
+            solvers: dict[
+                str, ReferencePolicy
+            ] = {}  # one solver per distinct scenario (a population's members may differ in row values)
             for m in members:
                 solvers.setdefault(repr(m.scenario), ReferencePolicy(m.scenario, m.run.reference))
             per_row = [m for m in members for _ in range(run.num_envs)]
@@ -87,10 +89,10 @@ def resolve_run(cfg: Config) -> Config:
     The run's ``config.yaml`` records this one."""
     device = resolve_device(cfg.run.device)
     learner_section = algo_spec(cfg.run.algo).section
-    sections = {}
+    sections: dict[str, Any] = {}
     for f in fields(cfg.run):  # every learner section that has a precision
         section = getattr(cfg.run, f.name)
-        if is_dataclass(section) and hasattr(section, "precision"):
+        if is_dataclass(section) and not isinstance(section, type) and hasattr(section, "precision"):
             sections[f.name] = replace(section, precision=resolve_precision(section.precision, device))
         if f.name == learner_section and getattr(section, "compile", False) and (why := compile_blocker(device)):
             raise ConfigError(f"run.{f.name}.compile: true, but {why}; set it false")

@@ -100,7 +100,7 @@ def train_population(
     cfgs: Sequence[Config],
     run_dirs: Sequence[str | Path],
     population_dir: str | Path,
-    resume: bool | str | Path = False,
+    resume: bool | str | Path | None = False,
 ) -> list[dict[str, Any]]:
     """Train P same-shaped off-policy runs in one process (``Trainer``); ``population_dir`` holds the population's
     checkpoints and ``population.json`` (its members' run directories and seeds). ``resume``: continue from its
