@@ -79,6 +79,34 @@ def test_plan_classifies_finished_interrupted_and_conflicting_runs(tmp_path):
     assert abs(result["wall_s"] - result["core_s"]) < 1e-9 and result["core_s"] > 0
 
 
+def test_plan_costs_a_shape_from_its_finished_runs_made_on_a_machine_like_this_one(tmp_path):
+    """A finished solo run's own CPU-seconds per updating step cost the runs of its shape still to train, where its
+    summary's machine reads like this one; from another machine, the shape is measured on the spot."""
+    from marl_mec.studies.plan import StepCosts, format_total
+
+    out = tmp_path / "batch"
+    jobs, dirs = compare_jobs(["algorithms"], "smoke", None, out, None)
+    redq0, redq1 = Path(dirs["redq", 0]), Path(dirs["redq", 1])
+    train(job_config(jobs[str(redq0)]), redq0)
+    summary = json.loads((redq0 / "summary.json").read_text())
+    planted = 1e6  # far above what the smoke run took: its cost can only come from here
+    (redq0 / "summary.json").write_text(json.dumps(summary | {"cpu_s": planted}))
+    costs = StepCosts()
+    result = plan_batch(list(jobs.values()), out, 1, 1, costs)
+    cost = {Path(r.job.run_dir): r.cost_s for r in result["jobs"]}
+    assert abs(cost[redq1] - planted) < 1e-6 * planted  # the same budget: the same seconds
+    assert sorted(v for v in result["sources"].values() if v != "measured") == [1]
+    assert "from the CPU-seconds of 1 finished runs" in format_total([result])
+    # another machine's seconds are not this one's
+    other = summary | {"cpu_s": planted, "machine": summary["machine"] | {"cpu": "another CPU"}}
+    (redq0 / "summary.json").write_text(json.dumps(other))
+    result = plan_batch(list(jobs.values()), out, 1, 1)
+    cost = {Path(r.job.run_dir): r.cost_s for r in result["jobs"]}
+    assert 0 < cost[redq1] < planted / 100
+    assert set(result["sources"].values()) == {"measured"}
+    assert "finished runs" not in format_total([result])
+
+
 def test_plan_of_reproduce_smoke_lists_the_sweep_and_the_figures(tmp_path, capsys):
     out = tmp_path / "rep"
     assert main(["reproduce", "users", "--profile", "smoke", "--out", str(out), "--plan"]) == 0

@@ -445,12 +445,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _print_plan(batches: list[tuple[str, list[Any]]], out: Path, args: argparse.Namespace) -> int:
     """``--plan``: each batch's runs, units and projected cost (``marl_mec.studies.plan``); nothing is trained or
     written."""
-    from marl_mec.studies.plan import format_plan, format_total, plan_batch
+    from marl_mec.studies.plan import StepCosts, format_plan, format_total, plan_batch
 
-    cache: dict[str, float] = {}
+    costs = StepCosts()
     results = []
     for title, jobs in batches:
-        result = plan_batch(jobs, out, args.workers, args.population, cache)
+        result = plan_batch(jobs, out, args.workers, args.population, costs)
         results.append(result)
         print(format_plan(title, result, out))
     print(format_total(results))

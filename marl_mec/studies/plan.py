@@ -13,6 +13,11 @@ measured on the spot on this machine, one torch thread, once per shape of run:
   whole and scaled to the job's steps (startup and evaluation included, so the projection errs high);
 - the reference: one evaluation episode timed and scaled to the job's episodes.
 
+Where the batch already holds finished solo runs of a shape, trained on a machine that reads like this one (their
+``summary.json``'s ``machine``: CPU model, flags, cores, torch), their own CPU-seconds per updating step replace the
+measurement: that cost includes what a one-step timing leaves out (evaluations, checkpoints, the warm-up, and two
+workers sharing the machine's caches and memory), which on a 2-core AVX2 machine is about an eighth more.
+
 A population of P members is costed as P solo runs (on CPUs whose update is bound by arithmetic, packing buys
 little, ``marl-mec bench redq``). The projected wall time schedules the units in the batch's order on
 ``workers`` processes.
@@ -26,7 +31,7 @@ import statistics
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +40,18 @@ from marl_mec.studies.units import Job, Unit, finished, job_config, plan, releva
 STATUSES = ("reuse", "resume", "train", "conflict")
 MEASURE_STEPS = 2048  # the SB3 learners' timed run
 MEASURE_UPDATES = 5  # the off-policy learners' timed steps (after one warm-up)
+
+
+MACHINE_KEYS = ("cpu", "flags", "cores", "torch")  # what must read alike for a run's seconds to cost another's
+
+
+@dataclass
+class StepCosts:
+    """Seconds per unit of work (an updating step, or an evaluation episode), by shape of run, and where each
+    came from: ``"measured"`` on the spot, or the number of finished runs it is the median of."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+    source: dict[str, str | int] = field(default_factory=dict)
 
 
 @dataclass
@@ -129,16 +146,51 @@ def _run_s(job: Job, extra: Sequence[str]) -> float:
         return time.perf_counter() - t0
 
 
-def step_cost(job: Job, cache: dict[str, float]) -> tuple[str, float]:
-    """(unit, seconds): what one unit of ``job``'s work costs on this machine: an environment step of a learner,
-    or an evaluation episode of the reference. Measured once per shape of run (``cache``)."""
+def finished_costs(jobs: Sequence[Job], here: dict[str, Any], costs: StepCosts) -> None:
+    """Into ``costs``: for each shape of the learners' runs, the median CPU-seconds per updating step of the
+    ``jobs``' finished solo runs made on a machine like ``here`` (the module's description)."""
+    from marl_mec.algos.registry import algo_spec
+    from marl_mec.training.resolve import resolve_run
+
+    per: dict[str, list[float]] = {}
+    for j in jobs:
+        if not finished(j):
+            continue
+        try:
+            facts = json.loads((Path(j.run_dir) / "summary.json").read_text())
+        except (OSError, ValueError):
+            continue
+        theirs = facts.get("machine") or {}
+        cfg = resolve_run(job_config(j))
+        cpu_s, steps = facts.get("cpu_s"), _costed_steps(cfg, cfg.run.total_steps)
+        if (
+            algo_spec(cfg.run.algo).kind == "planner"  # an episode's cost: measured, it is cheap
+            or facts.get("population", 1) != 1
+            or cfg.run.time_budget_s  # ended by its seconds, not its steps
+            or any(theirs.get(k) != here.get(k) for k in MACHINE_KEYS)
+            or not isinstance(cpu_s, int | float)
+            or not cpu_s > 0  # also NaN: a run that predates the clock
+            or steps <= 0
+        ):
+            continue
+        per.setdefault(_shape(cfg), []).append(cpu_s / steps)
+    for key, values in per.items():
+        costs.seconds[key], costs.source[key] = statistics.median(values), len(values)
+
+
+def step_cost(job: Job, costs: StepCosts) -> tuple[str, float, str]:
+    """(unit, seconds, shape): what one unit of ``job``'s work costs on this machine: an environment step of a
+    learner, or an evaluation episode of the reference. From ``costs`` where it has the job's shape, else measured
+    once per shape and kept there."""
     from marl_mec.algos.registry import algo_spec
     from marl_mec.training.resolve import resolve_run
 
     cfg = resolve_run(job_config(job))
     kind = algo_spec(cfg.run.algo).kind
     key = _shape(cfg)
+    cache = costs.seconds
     if key not in cache:
+        costs.source[key] = "measured"
         import torch
 
         threads = torch.get_num_threads()
@@ -160,7 +212,7 @@ def step_cost(job: Job, cache: dict[str, float]) -> tuple[str, float]:
                 )
         finally:
             torch.set_num_threads(threads)
-    return ("episode" if kind == "planner" else "step"), cache[key]
+    return ("episode" if kind == "planner" else "step"), cache[key], key
 
 
 def _costed_steps(cfg: Any, left: int) -> int:
@@ -175,14 +227,20 @@ def _costed_steps(cfg: Any, left: int) -> int:
 
 
 def plan_batch(
-    jobs: Sequence[Job], root: Path, workers: int | None, population: int | None, cache: dict[str, float] | None = None
+    jobs: Sequence[Job], root: Path, workers: int | None, population: int | None, costs: StepCosts | None = None
 ) -> dict[str, Any]:
-    """The batch's jobs classified, packed into units and costed (see the module's description); trains nothing."""
-    cache = {} if cache is None else cache
+    """The batch's jobs classified, packed into units and costed (see the module's description); trains nothing.
+    ``costs``: shared by the batches of one plan, so that a shape is measured once and finished runs of one batch
+    cost the same shape in the others."""
+    from marl_mec.training.machine import machine
+
+    costs = StepCosts() if costs is None else costs
+    finished_costs(jobs, machine(), costs)
     workers = workers or max(1, os.cpu_count() or 1)
     units = plan(jobs, root, workers, population)
     unit_of = {j: u for u in units for j in u.jobs}
     rows: list[PlannedJob] = []
+    used: set[str] = set()  # the shapes costing a run still to train
     for j in jobs:
         cfg = job_config(j)
         u = unit_of[j]
@@ -197,7 +255,8 @@ def plan_batch(
             status, left = "train", cfg.run.total_steps
         cost = 0.0
         if status != "reuse":
-            what, per = step_cost(j, cache)
+            what, per, shape = step_cost(j, costs)
+            used.add(shape)
             cost = per * (cfg.run.eval_episodes if what == "episode" else _costed_steps(cfg, left))
             if cfg.run.time_budget_s:  # a run at equal compute ends once its seconds are spent, whatever its steps
                 cost = min(cost, max(0.0, cfg.run.time_budget_s - (spent if status == "resume" else 0.0)))
@@ -208,6 +267,7 @@ def plan_batch(
         "workers": workers,
         "core_s": sum(r.cost_s for r in rows),
         "wall_s": _schedule(units, {r.job: r.cost_s for r in rows}, workers),
+        "sources": {key: costs.source[key] for key in used},
     }
 
 
@@ -252,7 +312,15 @@ def format_total(results: Sequence[dict[str, Any]]) -> str:
     core = sum(r["core_s"] for r in results)
     wall = sum(r["wall_s"] for r in results)
     workers = results[0]["workers"] if results else 1
+    sources = {k: v for r in results for k, v in r["sources"].items()}
+    from_runs = [v for v in sources.values() if v != "measured"]
+    how = [f"{len(sources) - len(from_runs)} measured just now on this machine, one thread"]
+    if from_runs:
+        how.insert(
+            0,
+            f"{len(from_runs)} from the CPU-seconds of {sum(int(v) for v in from_runs)} finished runs made on a machine like this one",
+        )
     return (
         f"projected: {core / 3600:.2f} core-hours, about {wall / 3600:.2f} h on {workers} worker(s) "
-        "(costs per step measured just now on this machine, one thread; nothing was trained)"
+        f"(costs per step of {len(sources)} shape(s) of run: {'; '.join(how)}; nothing was trained)"
     )
