@@ -16,7 +16,8 @@ measured on the spot on this machine, one torch thread, once per shape of run:
 Where the batch already holds finished solo runs of a shape, trained on a machine that reads like this one (their
 ``summary.json``'s ``machine``: CPU model, flags, cores, torch), their own CPU-seconds per updating step replace the
 measurement: that cost includes what a one-step timing leaves out (evaluations, checkpoints, the warm-up, and two
-workers sharing the machine's caches and memory), which on a 2-core AVX2 machine is about an eighth more.
+workers sharing the machine's caches and memory): on a 2-core AVX2 machine 44.3 core-minutes a K = 15 REDQ run (the
+median of six) where the timing on the spot, the machine idle, read 40.5.
 
 A population of P members is costed as P solo runs (on CPUs whose update is bound by arithmetic, packing buys
 little, ``marl-mec bench redq``). The projected wall time schedules the units in the batch's order on
