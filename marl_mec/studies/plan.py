@@ -4,7 +4,7 @@ Every job is classified as its batch would classify it (``marl_mec.studies.units
 job's settings), resumed (its unit has a checkpoint), trained from step 0, or in conflict (made with other
 settings: the batch would refuse, or move it aside with ``--supersede``). Jobs are packed into units exactly as
 the batch packs them. The cost of each job still to run is its remaining environment steps times a cost per step
-measured on the spot on this machine, one torch thread, once per shape of run:
+measured on the spot on this machine (this process's CPU-seconds), one torch thread, once per shape of run:
 
 - off-policy learners (REDQ, MA-REDQ): the run's own loop is built (collector, learner, buffer) and one step of it
   timed (the collector's step and the learner's update, median of a few), with the buffer filled with random
@@ -17,7 +17,7 @@ Where the batch already holds finished solo runs of a shape, trained on a machin
 ``summary.json``'s ``machine``: CPU model, flags, cores, torch), their own CPU-seconds per updating step replace the
 measurement: that cost includes what a one-step timing leaves out (evaluations, checkpoints, the warm-up, and two
 workers sharing the machine's caches and memory): on a 2-core AVX2 machine 44.3 core-minutes a K = 15 REDQ run (the
-median of six) where the timing on the spot, the machine idle, read 40.5.
+median of six) where the timing on the spot read 40.5.
 
 A population of P members is costed as P solo runs (on CPUs whose update is bound by arithmetic, packing buys
 little, ``marl-mec bench redq``). The projected wall time schedules the units in the batch's order on
@@ -124,11 +124,11 @@ def _off_policy_step_s(cfg: Any) -> float:
         times = []
         try:
             for i in range(MEASURE_UPDATES + 1):
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 obs = loop.collector.step(loop.actions(obs)).obs
                 loop.learner.update(loop.buffer)
                 if i:
-                    times.append(time.perf_counter() - t0)
+                    times.append(time.process_time() - t0)
         finally:
             if flush:
                 torch.set_flush_denormal(False)
@@ -142,9 +142,9 @@ def _run_s(job: Job, extra: Sequence[str]) -> float:
 
     with tempfile.TemporaryDirectory() as tmp:
         cfg = load_config(job.base, [*job.overrides, "run.progress=false", "run.threads=1", *extra])
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         train(cfg, Path(tmp) / "run")
-        return time.perf_counter() - t0
+        return time.process_time() - t0
 
 
 def finished_costs(jobs: Sequence[Job], here: dict[str, Any], costs: StepCosts) -> None:
