@@ -17,7 +17,7 @@ from marl_mec.type_aliases import Array, Operand
 def _time(work: Operand, speed: Operand) -> Array:
     """work / speed with 0/0 = 0 and x/0 = inf for x > 0 (no warning)."""
     if speed.all() if isinstance(speed, np.ndarray) else speed != 0:
-        return np.divide(work, speed)
+        return work / speed  # type: ignore[return-value]  # an array wherever an input is one
     w = np.asarray(work, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         return np.where(w == 0.0, 0.0, w / speed)
