@@ -157,6 +157,40 @@ def test_the_claims_over_every_k_are_judged_on_the_points_they_need_and_point_by
     assert worse["holds"] and worse["significant"] and worse["diff"] == pytest.approx(12.1 - 15.1)
 
 
+def test_the_schemes_claims_wait_for_their_points_and_name_the_missing_ones():
+    """A claim over K or over the jitter with a point not finished says so in words (no "nan" in the table) and is
+    not judged, even where the finished points alone give a slope: a missing point is not a "yes" or a "no"."""
+    from types import SimpleNamespace
+
+    from marl_mec.studies.headline import scheme_claims
+
+    nan = float("nan")
+    energy = {("redq", 9): 5.0, ("redq", 11): 6.0, ("redq", 13): 7.0, ("no_compression", 9): 6.0}
+    energy[("no_compression", 11)] = 7.5
+    outage = {("redq", 0.5): 0.01, ("untreated", 0.5): 0.02, ("untreated", 1.0): 0.05}
+
+    def at(method, users, jitter=2.0, task=None):
+        return {
+            "energy_J_mean": energy.get((method, users), nan),
+            "outage_rate": outage.get((method, jitter), nan),
+        }
+
+    p = SimpleNamespace(users=[9, 11, 13], default_users=9, jitters=[0.5, 1.0], tasks=[])
+    rows = {}
+    scheme_claims(
+        p, {"users": None, "jitter": None}, at, "REDQ", lambda t, _, ours, holds: rows.update({t: (ours, holds)})
+    )
+    ours, holds = rows["compression saves more as K grows"]
+    assert holds is None and "nan" not in ours
+    assert "K=9: 1.00 J, K=11: 1.50 J, K=13: not finished; slope 0.250 J/user" in ours  # K = 9 and 11 give a slope
+    ours, holds = rows["proposed outage < 10% at every eps0"]
+    assert holds is None and ours == "0.5 m: 1.0%, 1 m: not finished"
+    assert rows["untreated outage rises with eps0"][1] is True  # both points in: judged
+    energy[("no_compression", 13)] = 9.0
+    scheme_claims(p, {"users": None}, at, "REDQ", lambda t, _, ours, holds: rows.update({t: (ours, holds)}))
+    assert rows["compression saves more as K grows"][1] is True
+
+
 # ------------------------------------------------------------------------------ pinned by exact distributions
 # A resample of n values of which m are 1 and the rest 0 holds Binomial(n, m / n) ones, so the bootstrap
 # distribution of its mean is known exactly. For n = 10 and m = 3, the CDF of the count k of ones is

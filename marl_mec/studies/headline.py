@@ -12,7 +12,7 @@ import numpy as np
 from marl_mec.config import load_config
 from marl_mec.evaluation import significance
 from marl_mec.studies.files import Figure, ReproduceProfile
-from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_name
+from marl_mec.studies.points import DEFAULT_JITTER, Batch, Point, figure_points, method_name, task_label
 from marl_mec.studies.tables import per_seed, summaries
 
 # The task sizes (bits) of the paper's task-size percentages.
@@ -37,8 +37,19 @@ def _slope(xs: Sequence[float], ys: Sequence[float]) -> float:
     return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
 
 
+def _num(x: float, spec: str, unit: str = "") -> str:
+    """``x`` in ``spec`` with its unit, or "not finished" where its point is missing (NaN)."""
+    return f"{x:{spec}}{unit}" if x == x else "not finished"
+
+
+def _once_finished(values: Sequence[float], holds: bool) -> bool | None:
+    """A claim over several points judged only once each is in (None while one is missing: not a "no")."""
+    return holds if all(v == v for v in values) else None
+
+
 def _claims_into(lines: list[str]) -> Claim:
-    """A claim's table row appended to ``lines``: "n/a" where a point is missing (its numbers read nan)."""
+    """A claim's table row appended to ``lines``: "n/a" where a point is missing (``holds`` None, or a number that
+    reads nan)."""
 
     def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
         verdict = "n/a" if "nan" in ours or holds is None else ("yes" if holds else "**no**")
@@ -245,9 +256,9 @@ def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, propo
             "compression saves more as K grows",
             "grows",
             f"saving (no compression - {proposed}): "
-            + ", ".join(f"K={k}: {g:.2f} J" for k, g in zip(ks, gaps, strict=True))
-            + f"; slope {slope:.3f} J/user",
-            slope > 0,
+            + ", ".join(f"K={k}: {_num(g, '.2f', ' J')}" for k, g in zip(ks, gaps, strict=True))
+            + f"; slope {_num(slope, '.3f', ' J/user')}",
+            _once_finished(gaps, slope > 0),
         )
     if "task-size" in figures:
         below = [
@@ -262,26 +273,28 @@ def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, propo
         claim(
             "conventional (no jitter) slightly below proposed in energy",
             "slightly below",
-            "conventional below by " + ", ".join(f"{b:.1f}%" for b in below),
-            all(b > 0 for b in below),
+            "conventional below by "
+            + ", ".join(f"D {task_label(d)} Mbit: {_num(b, '.1f', '%')}" for d, b in zip(p.tasks, below, strict=True)),
+            _once_finished(below, all(b > 0 for b in below)),
         )
     if "jitter" in figures:
         eps = list(p.jitters)
         prop = [at("redq", k0, e) for e in eps]
         untr = [at("untreated", k0, e) for e in eps]
+        prop_out, untr_out = [r["outage_rate"] for r in prop], [r["outage_rate"] for r in untr]
         claim(
             "proposed outage < 10% at every eps0",
             "< 10%",
-            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, prop, strict=True)),
-            all(r["outage_rate"] < 0.10 for r in prop),
+            ", ".join(f"{e:g} m: {_num(100 * o, '.1f', '%')}" for e, o in zip(eps, prop_out, strict=True)),
+            _once_finished(prop_out, all(o < 0.10 for o in prop_out)),
         )
-        rise = _slope(eps, [r["outage_rate"] for r in untr])
+        rise = _slope(eps, untr_out)
         claim(
             "untreated outage rises with eps0",
             "rises",
-            ", ".join(f"{e:g} m: {100 * r['outage_rate']:.1f}%" for e, r in zip(eps, untr, strict=True))
-            + f"; slope {100 * rise:.2f} %/m",
-            rise > 0,
+            ", ".join(f"{e:g} m: {_num(100 * o, '.1f', '%')}" for e, o in zip(eps, untr_out, strict=True))
+            + f"; slope {_num(100 * rise, '.2f', ' %/m')}",
+            _once_finished(untr_out, rise > 0),
         )
 
 
