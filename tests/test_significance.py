@@ -153,13 +153,18 @@ def test_the_claims_over_every_k_are_judged_on_the_points_they_need_and_point_by
     assert _count(at_k, every, held) == "0 of 0 K finished (of 3)"
     at_k[9]["random_move"] = row(15.0, 15.1, 15.2)
     assert _count(at_k, every, held) == "1 of 1 K finished (of 3)"
+    at_k[11]["random_move"] = row(15.0) | {"seeds": 1, "missing": 2}  # one seed of three in: not yet finished
+    assert _count(at_k, every, held) == "1 of 1 K finished (of 3)" and "random_move at K = 11" in _not_finished(
+        at_k, every
+    )
     worse = every_k_orderings(at_k[9])[2]  # against the next worst there: A2C (12.1 J), not no compression (4.1 J)
     assert worse["holds"] and worse["significant"] and worse["diff"] == pytest.approx(12.1 - 15.1)
 
 
-def test_the_schemes_claims_wait_for_their_points_and_name_the_missing_ones():
-    """A claim over K or over the jitter with a point not finished says so in words (no "nan" in the table) and is
-    not judged, even where the finished points alone give a slope: a missing point is not a "yes" or a "no"."""
+def test_the_schemes_claims_wait_for_every_seed_of_their_points_and_say_what_is_missing():
+    """A claim over K or over the jitter with a point not finished says so in words (no "nan" in the table), a
+    point with only some of its seeds says how many, and the claim is not judged until every point has all its
+    seeds, even where the finished points alone give a slope: a missing point is not a "yes" or a "no"."""
     from types import SimpleNamespace
 
     from marl_mec.studies.headline import scheme_claims
@@ -167,28 +172,36 @@ def test_the_schemes_claims_wait_for_their_points_and_name_the_missing_ones():
     nan = float("nan")
     energy = {("redq", 9): 5.0, ("redq", 11): 6.0, ("redq", 13): 7.0, ("no_compression", 9): 6.0}
     energy[("no_compression", 11)] = 7.5
+    seeds = {("no_compression", 11): 2}  # of 3: one still to train
     outage = {("redq", 0.5): 0.01, ("untreated", 0.5): 0.02, ("untreated", 1.0): 0.05}
 
     def at(method, users, jitter=2.0, task=None):
-        return {
-            "energy_J_mean": energy.get((method, users), nan),
-            "outage_rate": outage.get((method, jitter), nan),
-        }
+        e = energy.get((method, users), nan) if jitter == 2.0 else (0.0 if (method, jitter) in outage else nan)
+        n = 0 if e != e else seeds.get((method, users), 3)
+        return {"energy_J_mean": e, "seeds": n, "missing": 3 - n, "outage_rate": outage.get((method, jitter), nan)}
 
     p = SimpleNamespace(users=[9, 11, 13], default_users=9, jitters=[0.5, 1.0], tasks=[])
     rows = {}
-    scheme_claims(
-        p, {"users": None, "jitter": None}, at, "REDQ", lambda t, _, ours, holds: rows.update({t: (ours, holds)})
-    )
+
+    def claim(text, paper, ours, holds):
+        rows[text] = (ours, holds)
+
+    scheme_claims(p, {"users": None, "jitter": None}, at, "REDQ", claim)
     ours, holds = rows["compression saves more as K grows"]
     assert holds is None and "nan" not in ours
-    assert "K=9: 1.00 J, K=11: 1.50 J, K=13: not finished; slope 0.250 J/user" in ours  # K = 9 and 11 give a slope
+    assert "K=9: 1.00 J, K=11: 1.50 J (2 of 3 seeds), K=13: not finished; slope 0.250 J/user" in ours
     ours, holds = rows["proposed outage < 10% at every eps0"]
     assert holds is None and ours == "0.5 m: 1.0%, 1 m: not finished"
-    assert rows["untreated outage rises with eps0"][1] is True  # both points in: judged
+    assert rows["untreated outage rises with eps0"][1] is True  # both points in, every seed: judged
     energy[("no_compression", 13)] = 9.0
-    scheme_claims(p, {"users": None}, at, "REDQ", lambda t, _, ours, holds: rows.update({t: (ours, holds)}))
-    assert rows["compression saves more as K grows"][1] is True
+    scheme_claims(p, {"users": None}, at, "REDQ", claim)
+    assert rows["compression saves more as K grows"][1] is None  # every point has a value, K = 11 not every seed
+    seeds.clear()
+    scheme_claims(p, {"users": None}, at, "REDQ", claim)
+    assert rows["compression saves more as K grows"] == (
+        "saving (no compression - REDQ): K=9: 1.00 J, K=11: 1.50 J, K=13: 2.00 J; slope 0.250 J/user",
+        True,
+    )
 
 
 # ------------------------------------------------------------------------------ pinned by exact distributions

@@ -42,9 +42,22 @@ def _num(x: float, spec: str, unit: str = "") -> str:
     return f"{x:{spec}}{unit}" if x == x else "not finished"
 
 
-def _once_finished(values: Sequence[float], holds: bool) -> bool | None:
-    """A claim over several points judged only once each is in (None while one is missing: not a "no")."""
-    return holds if all(v == v for v in values) else None
+def _complete(*rows: dict[str, Any]) -> bool:
+    """Whether each row's point has every seed asked for (a point with none yet, or only some, is not)."""
+    return all(r["energy_J_mean"] == r["energy_J_mean"] and not r.get("missing", 0) for r in rows)
+
+
+def _at_point(x: float, spec: str, unit: str, *rows: dict[str, Any]) -> str:
+    """A claim's number at one point, from ``rows``: "not finished" while it has no seed, and how many seeds it
+    has so far while it has only some ("1.79 J (2 of 3 seeds)")."""
+    partial = [r for r in rows if r.get("missing", 0) and r.get("seeds", 0)]
+    some = f" ({partial[0]['seeds']} of {partial[0]['seeds'] + partial[0]['missing']} seeds)" if partial else ""
+    return _num(x, spec, unit) + (some if x == x else "")
+
+
+def _once_complete(rows: Sequence[dict[str, Any]], holds: bool) -> bool | None:
+    """A claim over several points judged only once each has all its seeds (None until then: not a "no")."""
+    return holds if _complete(*rows) else None
 
 
 def _claims_into(lines: list[str]) -> Claim:
@@ -67,9 +80,7 @@ def every_k_orderings(r: dict[str, dict[str, Any]]) -> tuple[dict[str, Any], dic
 
 
 def _unfinished(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str]) -> list[str]:
-    return [
-        f"{m} at K = {k}" for k, r in at_k.items() for m in methods if r[m]["energy_J_mean"] != r[m]["energy_J_mean"]
-    ]
+    return [f"{m} at K = {k}" for k, r in at_k.items() for m in methods if not _complete(r[m])]
 
 
 def _not_finished(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str]) -> str:
@@ -250,32 +261,29 @@ def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, propo
     k0 = p.default_users
     if "users" in figures:
         ks = list(p.users)
-        gaps = [at("no_compression", k)["energy_J_mean"] - at("redq", k)["energy_J_mean"] for k in ks]
+        pairs = [(at("no_compression", k), at("redq", k)) for k in ks]
+        gaps = [a["energy_J_mean"] - b["energy_J_mean"] for a, b in pairs]
         slope = _slope(ks, gaps)
         claim(
             "compression saves more as K grows",
             "grows",
             f"saving (no compression - {proposed}): "
-            + ", ".join(f"K={k}: {_num(g, '.2f', ' J')}" for k, g in zip(ks, gaps, strict=True))
+            + ", ".join(f"K={k}: {_at_point(g, '.2f', ' J', *ab)}" for k, g, ab in zip(ks, gaps, pairs, strict=True))
             + f"; slope {_num(slope, '.3f', ' J/user')}",
-            _once_finished(gaps, slope > 0),
+            _once_complete([r for ab in pairs for r in ab], slope > 0),
         )
     if "task-size" in figures:
-        below = [
-            100.0
-            * (
-                1.0
-                - at("conventional", k0, DEFAULT_JITTER, d)["energy_J_mean"]
-                / at("redq", k0, DEFAULT_JITTER, d)["energy_J_mean"]
-            )
-            for d in p.tasks
-        ]
+        pairs = [(at("conventional", k0, DEFAULT_JITTER, d), at("redq", k0, DEFAULT_JITTER, d)) for d in p.tasks]
+        below = [100.0 * (1.0 - a["energy_J_mean"] / b["energy_J_mean"]) for a, b in pairs]
         claim(
             "conventional (no jitter) slightly below proposed in energy",
             "slightly below",
             "conventional below by "
-            + ", ".join(f"D {task_label(d)} Mbit: {_num(b, '.1f', '%')}" for d, b in zip(p.tasks, below, strict=True)),
-            _once_finished(below, all(b > 0 for b in below)),
+            + ", ".join(
+                f"D {task_label(d)} Mbit: {_at_point(b, '.1f', '%', *ab)}"
+                for d, b, ab in zip(p.tasks, below, pairs, strict=True)
+            ),
+            _once_complete([r for ab in pairs for r in ab], all(b > 0 for b in below)),
         )
     if "jitter" in figures:
         eps = list(p.jitters)
@@ -285,16 +293,20 @@ def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, propo
         claim(
             "proposed outage < 10% at every eps0",
             "< 10%",
-            ", ".join(f"{e:g} m: {_num(100 * o, '.1f', '%')}" for e, o in zip(eps, prop_out, strict=True)),
-            _once_finished(prop_out, all(o < 0.10 for o in prop_out)),
+            ", ".join(
+                f"{e:g} m: {_at_point(100 * r['outage_rate'], '.1f', '%', r)}" for e, r in zip(eps, prop, strict=True)
+            ),
+            _once_complete(prop, all(o < 0.10 for o in prop_out)),
         )
         rise = _slope(eps, untr_out)
         claim(
             "untreated outage rises with eps0",
             "rises",
-            ", ".join(f"{e:g} m: {_num(100 * o, '.1f', '%')}" for e, o in zip(eps, untr_out, strict=True))
+            ", ".join(
+                f"{e:g} m: {_at_point(100 * r['outage_rate'], '.1f', '%', r)}" for e, r in zip(eps, untr, strict=True)
+            )
             + f"; slope {_num(100 * rise, '.2f', ' %/m')}",
-            _once_finished(untr_out, rise > 0),
+            _once_complete(untr, rise > 0),
         )
 
 
