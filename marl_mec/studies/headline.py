@@ -100,7 +100,7 @@ def _count(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str], h
 
 def _judged(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str], held: dict[int, bool]) -> bool | None:
     """A claim over every K, judged only once every point it needs is in (a missing point is not a "no")."""
-    return None if _unfinished(at_k, methods) else all(held.values())
+    return _once_complete([r[m] for r in at_k.values() for m in methods], all(held.values()))
 
 
 def _fmt(r: dict[str, Any]) -> str:
