@@ -36,7 +36,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from marl_mec.studies.units import Job, Unit, finished, job_config, plan, relevant, resumable, settings_diff
+from marl_mec.studies.units import (
+    Job,
+    Unit,
+    finished,
+    finished_summary,
+    job_config,
+    plan,
+    relevant,
+    resumable,
+    settings_diff,
+)
 
 STATUSES = ("reuse", "resume", "train", "conflict")
 MEASURE_STEPS = 2048  # the SB3 learners' timed run
@@ -155,11 +165,8 @@ def finished_costs(jobs: Sequence[Job], here: dict[str, Any], costs: StepCosts) 
 
     per: dict[str, list[float]] = {}
     for j in jobs:
-        if not finished(j):
-            continue
-        try:
-            facts = json.loads((Path(j.run_dir) / "summary.json").read_text())
-        except (OSError, ValueError):
+        facts = finished_summary(j)
+        if facts is None:
             continue
         theirs = facts.get("machine") or {}
         cfg = resolve_run(job_config(j))

@@ -79,27 +79,34 @@ def settings_diff(job: Job) -> list[str] | None:
     return sorted(k for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k))
 
 
-def finished(job: Job) -> bool:
-    """The run has its ``summary.json``, was made with this job's configuration and trained the job's whole budget
-    (a run of a smaller budget is not finished: it resumes from its last checkpoint and is extended)."""
+def finished_summary(job: Job) -> dict[str, Any] | None:
+    """The run's ``summary.json`` if the run is finished: made with this job's configuration and trained the job's
+    whole budget (a run of a smaller budget is not finished: it resumes from its last checkpoint and is extended);
+    None otherwise."""
     summary = Path(job.run_dir) / "summary.json"
     if not summary.is_file() or settings_diff(job) != []:
-        return False
+        return None
     try:
         facts = json.loads(summary.read_text())
     except (OSError, ValueError):
-        return False
+        return None
     steps = facts.get("steps")
     cfg = job_config(job)
     from marl_mec.algos.registry import algo_spec
 
     # the reference trains nothing (its steps are 0): its budget is its evaluation; a run of a time budget ends when
     # the budget is spent, whatever its steps
-    return (
+    done = (
         algo_spec(cfg.run.algo).kind == "planner"
         or bool(facts.get("out_of_time"))
         or (steps is not None and steps >= cfg.run.total_steps)
     )
+    return facts if done else None
+
+
+def finished(job: Job) -> bool:
+    """The run is finished (:func:`finished_summary`)."""
+    return finished_summary(job) is not None
 
 
 def has_files(d: Path) -> bool:
