@@ -127,6 +127,9 @@ def test_variants_that_differ_only_in_their_budget_are_different_runs_and_a_shor
     long = jobs[str(dirs[("long", 0)])]._replace(run_dir=short.run_dir)  # the longer budget, in the shorter's folder
     train(job_config(short), short.run_dir)
     assert finished(short) and not finished(long)  # the shorter run would be extended, not reused
+    # and the plan says so: the longer job resumes the shorter run for the 100 steps it lacks
+    (row,) = plan_batch([long], out, 1, 1)["jobs"]
+    assert (row.status, row.steps_left) == ("resume", 100) and row.cost_s > 0
 
 
 def test_a_shorter_run_copied_into_the_longer_variant_is_extended_to_the_same_numbers(tmp_path, capsys):

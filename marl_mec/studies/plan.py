@@ -39,7 +39,6 @@ from typing import Any
 from marl_mec.studies.units import (
     Job,
     Unit,
-    finished,
     finished_summary,
     job_config,
     plan,
@@ -157,15 +156,15 @@ def _run_s(job: Job, extra: Sequence[str]) -> float:
         return time.process_time() - t0
 
 
-def finished_costs(jobs: Sequence[Job], here: dict[str, Any], costs: StepCosts) -> None:
+def finished_costs(summaries: dict[Job, dict[str, Any] | None], here: dict[str, Any], costs: StepCosts) -> None:
     """Into ``costs``: for each shape of the learners' runs, the median CPU-seconds per updating step of the
-    ``jobs``' finished solo runs made on a machine like ``here`` (the module's description)."""
+    finished solo runs made on a machine like ``here`` (the module's description). ``summaries``: each job's
+    :func:`finished_summary` (None: not finished)."""
     from marl_mec.algos.registry import algo_spec
     from marl_mec.training.resolve import resolve_run
 
     per: dict[str, list[float]] = {}
-    for j in jobs:
-        facts = finished_summary(j)
+    for j, facts in summaries.items():
         if facts is None:
             continue
         theirs = facts.get("machine") or {}
@@ -243,7 +242,8 @@ def plan_batch(
     from marl_mec.training.machine import machine
 
     costs = StepCosts() if costs is None else costs
-    finished_costs(jobs, machine(), costs)
+    summaries = {j: finished_summary(j) for j in jobs}  # each finished run's settings compared once a plan
+    finished_costs(summaries, machine(), costs)
     workers = workers or max(1, os.cpu_count() or 1)
     units = plan(jobs, root, workers, population)
     unit_of = {j: u for u in units for j in u.jobs}
@@ -252,7 +252,7 @@ def plan_batch(
     for j in jobs:
         cfg = job_config(j)
         u = unit_of[j]
-        if finished(j):
+        if summaries[j] is not None:
             status, left = "reuse", 0
         elif settings_diff(j):
             status, left = "conflict", cfg.run.total_steps
