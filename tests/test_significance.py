@@ -196,6 +196,9 @@ def test_the_schemes_claims_wait_for_every_seed_of_their_points_and_say_what_is_
     energy[("no_compression", 13)] = 9.0
     scheme_claims(p, {"users": None}, at, "REDQ", claim)
     assert rows["compression saves more as K grows"][1] is None  # every point has a value, K = 11 not every seed
+    seeds[("redq", 11)] = 1  # both rows of the pair partial: each one's count, in the pair's order
+    scheme_claims(p, {"users": None}, at, "REDQ", claim)
+    assert "K=11: 1.50 J (2 of 3 and 1 of 3 seeds)," in rows["compression saves more as K grows"][0]
     seeds.clear()
     scheme_claims(p, {"users": None}, at, "REDQ", claim)
     assert rows["compression saves more as K grows"] == (

@@ -49,9 +49,12 @@ def _complete(*rows: dict[str, Any]) -> bool:
 
 def _at_point(x: float, spec: str, unit: str, *rows: dict[str, Any]) -> str:
     """A claim's number at one point, from ``rows``: "not finished" while it has no seed, and how many seeds it
-    has so far while it has only some ("1.79 J (2 of 3 seeds)")."""
-    partial = [r for r in rows if r.get("missing", 0) and r.get("seeds", 0)]
-    some = f" ({partial[0]['seeds']} of {partial[0]['seeds'] + partial[0]['missing']} seeds)" if partial else ""
+    has so far while it has only some ("1.79 J (2 of 3 seeds)"; each partial row's, in the order of ``rows``, where
+    more than one is: "(2 of 3 and 1 of 3 seeds)")."""
+    partial = [
+        f"{r['seeds']} of {r['seeds'] + r['missing']}" for r in rows if r.get("missing", 0) and r.get("seeds", 0)
+    ]
+    some = f" ({' and '.join(partial)} seeds)" if partial else ""
     return _num(x, spec, unit) + (some if x == x else "")
 
 
