@@ -240,6 +240,7 @@ def test_resume_equals_uninterrupted(tmp_path):
 
 def test_sigkill_then_resume_finishes(tmp_path):
     run = tmp_path / "killed"
+    total = 1000  # the kill lands near step 200 (the second checkpoint), so most of the run is the resumed part
     args = [
         sys.executable,
         "-m",
@@ -250,7 +251,7 @@ def test_sigkill_then_resume_finishes(tmp_path):
         str(run),
         "--no-progress",
         "--total-steps",
-        "3000",
+        str(total),
         "--set",
         "run.checkpoint_every=100",
         "--set",
@@ -266,7 +267,7 @@ def test_sigkill_then_resume_finishes(tmp_path):
     p.wait()
     assert ck.exists()
     step_at_kill = load_checkpoint(run)["loop"]["step"]
-    assert 0 < step_at_kill < 3000
+    assert 0 < step_at_kill < total
     r = subprocess.run(
         [sys.executable, "-m", "marl_mec.cli", "train", "--resume", str(run), "--no-progress"],
         env=env,
@@ -275,7 +276,7 @@ def test_sigkill_then_resume_finishes(tmp_path):
         timeout=600,
     )
     assert r.returncode == 0, r.stderr
-    assert json.loads((run / "summary.json").read_text())["steps"] == 3000
+    assert json.loads((run / "summary.json").read_text())["steps"] == total
 
 
 def test_sigterm_writes_checkpoint_and_exits_clearly(tmp_path):
