@@ -150,7 +150,7 @@ def _ci(r: dict[str, Any], key: str, fmt: str = ".2f", scale: float = 1.0) -> st
 
 
 def _diff(r: dict[str, Any], key: str) -> str:
-    if r["seeds"] == 0 or r[f"{key}_diff"] != r[f"{key}_diff"]:
+    if r["seeds"] == 0 or math.isnan(r[f"{key}_diff"]):
         return "—"
     return (
         f"{r[f'{key}_diff']:+.2f} [{r[f'{key}_diff_lo']:+.2f}, {r[f'{key}_diff_hi']:+.2f}], "
@@ -180,7 +180,7 @@ def _markdown(rows: Sequence[dict[str, Any]], result: dict[str, Any], cal: Any, 
             if r["variant"] == cal.against
             else ("—" if r.get("qualifies") is None else "yes" if r["qualifies"] else "no")
         )
-        flat = "—" if r["flat"] is None or r["slope_mean"] != r["slope_mean"] else "yes" if r["flat"] else "no"
+        flat = "—" if r["flat"] is None or math.isnan(r["slope_mean"]) else "yes" if r["flat"] else "no"
         upd = "—" if r["seeds"] == 0 else f"{r['critic_updates']:,.0f}"
         core = "—" if r["seeds"] == 0 else f"{r['core_s']:,.0f}"
         d = {k: "—" if r["variant"] == cal.against else _diff(r, k) for k in ("final", "last3")}

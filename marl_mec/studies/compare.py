@@ -225,11 +225,11 @@ def table(
             continue
         seeds = "—" if floor_row else f"{r['seeds']}" + (f" (**{r['missing']} missing**)" if r["missing"] else "")
         ci = f"[{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}]" + (" (over episodes)" if floor_row else "")
-        iqm = "—" if r["energy_J_iqm"] != r["energy_J_iqm"] else f"{r['energy_J_iqm']:.2f}"
-        upd = "—" if floor_row or r["critic_updates"] != r["critic_updates"] else f"{r['critic_updates']:,.0f}"
+        iqm = "—" if math.isnan(r["energy_J_iqm"]) else f"{r['energy_J_iqm']:.2f}"
+        upd = "—" if floor_row or math.isnan(r["critic_updates"]) else f"{r['critic_updates']:,.0f}"
         core, wall_s = r.get("core_s_per_member", r["wall_s_mean"]), r["wall_s_mean"]
         reach = r.get("steps_to_2pct_of_final", math.nan)
-        to_final = "—" if floor_row or reach != reach else f"{reach:,.0f}"
+        to_final = "—" if floor_row or math.isnan(reach) else f"{reach:,.0f}"
         # a population's members share one process's seconds; a run sharing its cores waits beyond its CPU time
         wall = (
             "—"

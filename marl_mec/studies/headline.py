@@ -4,6 +4,7 @@ to the optimisation reference at every point of the figures."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -39,12 +40,12 @@ def _slope(xs: Sequence[float], ys: Sequence[float]) -> float:
 
 def _num(x: float, spec: str, unit: str = "") -> str:
     """``x`` in ``spec`` with its unit, or "not finished" where its point is missing (NaN)."""
-    return f"{x:{spec}}{unit}" if x == x else "not finished"
+    return f"{x:{spec}}{unit}" if not math.isnan(x) else "not finished"
 
 
 def _complete(*rows: dict[str, Any]) -> bool:
     """Whether each row's point has every seed asked for (a point with none yet, or only some, is not)."""
-    return all(r["energy_J_mean"] == r["energy_J_mean"] and not r.get("missing", 0) for r in rows)
+    return all(not math.isnan(r["energy_J_mean"]) and not r.get("missing", 0) for r in rows)
 
 
 def _at_point(x: float, spec: str, unit: str, *rows: dict[str, Any]) -> str:
@@ -55,7 +56,7 @@ def _at_point(x: float, spec: str, unit: str, *rows: dict[str, Any]) -> str:
         f"{r['seeds']} of {r['seeds'] + r['missing']}" for r in rows if r.get("missing", 0) and r.get("seeds", 0)
     ]
     some = f" ({' and '.join(partial)} seeds)" if partial else ""
-    return _num(x, spec, unit) + (some if x == x else "")
+    return _num(x, spec, unit) + ("" if math.isnan(x) else some)
 
 
 def _once_complete(rows: Sequence[dict[str, Any]], holds: bool) -> bool | None:
@@ -77,7 +78,7 @@ def _claims_into(lines: list[str]) -> Claim:
 def every_k_orderings(r: dict[str, dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """The orderings behind the claims over K at one K, from the rows of its methods: REDQ < PPO, PPO < A2C, and
     the next worst (the method other than random move with the most energy, among those finished) < random move."""
-    others = [m for m in r if m != "random_move" and r[m]["energy_J_mean"] == r[m]["energy_J_mean"]]
+    others = [m for m in r if m != "random_move" and not math.isnan(r[m]["energy_J_mean"])]
     next_worst = max(others, key=lambda m: r[m]["energy_J_mean"]) if others else "redq"
     return _less(r["redq"], r["ppo"]), _less(r["ppo"], r["a2c"]), _less(r[next_worst], r["random_move"])
 
@@ -246,7 +247,7 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         pts = figure_points(spec, p)
         for m in dict.fromkeys(pt.method for pt in pts):
             rows = [row(pt) for pt in pts if pt.method == m]
-            rows = [r for r in rows if r["ratio_to_reference"] == r["ratio_to_reference"]]
+            rows = [r for r in rows if not math.isnan(r["ratio_to_reference"])]
             if rows:
                 lines.append(
                     f"| {fig} | {method_name(m)} | {len(rows)} | {spread([r['ratio_to_reference'] for r in rows])} "

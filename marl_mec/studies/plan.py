@@ -27,6 +27,7 @@ little, ``marl-mec bench redq``). The projected wall time schedules the units in
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import tempfile
@@ -85,7 +86,7 @@ def _done(run_dir: Path, clock: str) -> tuple[int, float]:
     if not rows:
         return 0, 0.0
     seconds = rows[-1].get("cpu_s" if clock == "cpu" else "wall_s", 0.0)
-    return int(rows[-1]["step"]), 0.0 if seconds != seconds else float(seconds)  # NaN: a run that predates the clock
+    return int(rows[-1]["step"]), 0.0 if math.isnan(seconds) else float(seconds)  # NaN: a run that predates the clock
 
 
 def _shape(cfg: Any) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +45,7 @@ def plot_run(run_dir: str | Path) -> list[Path]:
     energy = [r["energy_J_mean"] for r in rows]
     half = [r["energy_J_ci95"] for r in rows]
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
-    if all(e == e for e in energy):  # energy is NaN for envs other than the scenario
+    if not any(math.isnan(e) for e in energy):  # energy is NaN for envs other than the scenario
         ax.plot(steps, energy, "o-", label=f"{_algo(run_dir)} (deterministic eval)")
         ax.fill_between(steps, [e - h for e, h in zip(energy, half)], [e + h for e, h in zip(energy, half)], alpha=0.25)
         ax.set_ylabel("total user energy per episode (J)")
