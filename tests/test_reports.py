@@ -5,11 +5,13 @@ anew, and the tables made from the committed runs would not be the ones the comm
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
 
 import marl_mec.algos.precision as precision
+from marl_mec.cli import main
 from marl_mec.studies.compare import compare_jobs
 from marl_mec.studies.paper import paper_plan_jobs
 from marl_mec.studies.units import finished, settings_diff
@@ -24,6 +26,13 @@ COMPARISONS = {
     "benchmarl": (["benchmarl"], "converged"),
     "hybrid_uavs": (["hybrid_uavs"], "converged"),
     "hybrid_residual": (["hybrid_residual"], "converged"),
+}
+# the report folders whose runs a comparison reuses, as its README copies them into the study folder
+SOURCES = {
+    "hybrid": ["converged"],
+    "compute": ["converged"],
+    "benchmarl": ["converged"],
+    "hybrid_residual": ["hybrid", "converged"],
 }
 
 
@@ -51,3 +60,54 @@ def test_every_committed_run_of_a_comparison_is_reused_by_its_command(report, ma
 def test_every_committed_run_of_the_figures_is_reused_by_their_command(machine):
     jobs = [j for _, batch in paper_plan_jobs("all", "figures", None, REPORTS / "figures") for j in batch]
     assert _unreused(jobs) == []
+
+
+def _tables(folder: Path) -> dict[Path, int]:
+    """A report folder's tables (CSV, Markdown) and their modification times, less its README and its runs' files."""
+    return {
+        p.relative_to(folder): p.stat().st_mtime_ns
+        for p in folder.rglob("*")
+        if p.suffix in {".csv", ".md"} and p.name != "README.md" and not (p.parent / "config.yaml").is_file()
+    }
+
+
+def _stale(committed: Path, staged: Path, command: list[str]) -> list[str]:
+    """Run ``command`` (``--no-train``) on ``staged``, a copy of ``committed`` with the runs it reuses, and name the
+    committed tables that differ from what it writes."""
+    before = _tables(staged)
+    assert main(command) == 0
+    written = [rel for rel, mtime in _tables(staged).items() if before.get(rel) != mtime]
+    assert any(rel.name in {"table.md", "headline.md"} for rel in written), written
+    return [
+        str(rel) for rel in written if rel in before and (committed / rel).read_text() != (staged / rel).read_text()
+    ]
+
+
+@pytest.mark.parametrize("report", sorted(COMPARISONS))
+def test_every_committed_table_of_a_comparison_is_what_its_command_writes(report, tmp_path):
+    """The tables under ``reports/`` are those the README's ``--no-train`` command writes from the committed runs
+    (and the runs it reuses from other reports), not ones left from an older version of the code."""
+    names, profile = COMPARISONS[report]
+    staged = tmp_path / report
+    shutil.copytree(REPORTS / report, staged)
+    jobs, _ = compare_jobs(names, profile, None, staged, None)
+    for run in (Path(j.run_dir) for j in jobs.values()):
+        source = next(
+            (
+                REPORTS / s / run.name
+                for s in SOURCES.get(report, [])
+                if (REPORTS / s / run.name / "summary.json").is_file()
+            ),
+            None,
+        )
+        if source is not None and not (run / "summary.json").is_file():
+            shutil.copytree(source, run, dirs_exist_ok=True)
+    command = ["compare", *names, "--profile", profile, "--out", str(staged), "--no-train"]
+    assert _stale(REPORTS / report, staged, command) == []
+
+
+def test_every_committed_table_of_the_figures_is_what_their_command_writes(tmp_path):
+    staged = tmp_path / "figures"
+    shutil.copytree(REPORTS / "figures", staged)
+    command = ["reproduce", "all", "--profile", "figures", "--out", str(staged), "--no-train"]
+    assert _stale(REPORTS / "figures", staged, command) == []
