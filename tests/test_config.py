@@ -126,3 +126,22 @@ def test_scenario_show_prints_units(capsys):
 
 def test_configerror_is_a_valueerror():
     assert issubclass(ConfigError, ValueError)
+
+
+def test_a_run_config_yaml_trains_again_as_it_is(tmp_path):
+    """A run directory's config.yaml (the resolved settings, then its provenance block) is a config file: the loader
+    reads it to the run's settings, with overrides on top, as ``marl-mec train RUN/config.yaml --seed 3`` needs."""
+    from marl_mec.config import dump_config
+    from marl_mec.training.recorder import read_run_config
+
+    run = Path(__file__).resolve().parents[1] / "reports" / "figures" / "runs" / "a2c_K17_eps2_Ddefault_seed1"
+    committed = load_config(run / "config.yaml")
+    assert committed == read_run_config(run) and committed.scenario.num_users == 17 and committed.run.algo == "a2c"
+    assert load_config(run / "config.yaml", ["run.seed=3"]).run.seed == 3
+    cfg = load_config(None, ["scenario.num_users=9"])
+    path = tmp_path / "config.yaml"
+    path.write_text(dump_config(cfg, {"version": "0.0.0", "git_revision": "abc"}))
+    assert "meta:" in path.read_text() and load_config(path) == cfg
+    path.write_text(dump_config(cfg) + "metadata: {}\n")  # only the provenance block is skipped
+    with pytest.raises(ConfigError, match="metadata"):
+        load_config(path)

@@ -19,6 +19,7 @@ from marl_mec.config.learners import (
     ReferenceConfig,
 )
 from marl_mec.config.loader import (
+    RUN_META,
     Config,
     config_from_dict,
     configs_dir,
@@ -34,6 +35,7 @@ from marl_mec.config.schema import ConfigError, config_to_dict, describe_fields,
 
 __all__ = [
     "ConfigError",
+    "RUN_META",
     "ScenarioConfig",
     "RedqConfig",
     "MaRedqConfig",

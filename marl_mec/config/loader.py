@@ -101,6 +101,9 @@ def _apply_overrides(data: dict[str, Any], overrides: Sequence[str] | Mapping[st
         node[path[-1]] = value  # unknown leaf keys are reported by validation with close matches
 
 
+RUN_META = "meta"  # the key of config.yaml's provenance block (dump_config)
+
+
 def load_config(path: str | Path | None = None, overrides: Sequence[str] | Mapping[str, Any] = ()) -> Config:
     """Read a YAML config (``None``: the paper defaults), apply dotted overrides, validate."""
     data: dict[str, Any] = {}
@@ -116,7 +119,8 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] | Mappi
             loaded = {}
         if not isinstance(loaded, dict):
             raise ConfigError(f"config {str(p)!r}: expected a mapping with keys 'scenario' and 'run'")
-        data = loaded
+        # a run's config.yaml trains again as it is: its provenance block is a record, not a setting
+        data = {k: v for k, v in loaded.items() if k != RUN_META}
     base = config_to_dict(config_from_dict(data))
     _apply_overrides(base, overrides)
     return config_from_dict(base)
@@ -158,5 +162,8 @@ def configs_dir(name: str) -> Path:
     return here if here.is_dir() else Path.cwd() / "configs" / name
 
 
-def dump_config(cfg: Config) -> str:
-    return yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+def dump_config(cfg: Config, meta: Mapping[str, Any] | None = None) -> str:
+    """``cfg`` as YAML, with the provenance block ``meta`` (package version, git revision) after it when given; the
+    loaders skip that block, so a run's ``config.yaml`` is a config to train from."""
+    text = yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+    return text + (yaml.safe_dump({RUN_META: dict(meta)}, sort_keys=False) if meta is not None else "")

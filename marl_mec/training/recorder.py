@@ -15,7 +15,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-import yaml
 
 from marl_mec import __version__
 from marl_mec.algos.base import Stats, Times
@@ -73,7 +72,7 @@ class Recorder:
         self.cfg, self.run_dir = cfg, run_dir
         run_dir.mkdir(parents=True, exist_ok=True)
         meta = {"version": __version__, "git_revision": git_revision()}
-        atomic_write(run_dir / "config.yaml", dump_config(cfg) + yaml.safe_dump({"meta": meta}, sort_keys=False))
+        atomic_write(run_dir / "config.yaml", dump_config(cfg, meta))
         self.writer = SummaryWriter(str(run_dir), purge_step=purge_step)
         if purge_step is None:
             self.writer.add_text("hyperparameters", hyperparameter_table(cfg))
@@ -155,13 +154,13 @@ def read_run_config(run_dir: str | Path) -> Config:
 
     :raises ConfigError: when there is none or it does not validate.
     """
-    from marl_mec.config import yaml_load
+    from marl_mec.config import RUN_META, yaml_load
 
     path = Path(run_dir) / "config.yaml"
     if not path.is_file():
         raise ConfigError(f"{run_dir}: no config.yaml; is this a run directory?")
     data = yaml_load(path.read_text())
-    data.pop("meta", None)
+    data.pop(RUN_META, None)
     return config_from_dict(data)
 
 
