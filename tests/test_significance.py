@@ -157,6 +157,8 @@ def test_the_claims_over_every_k_are_judged_on_the_points_they_need_and_point_by
     assert _count(at_k, every, held) == "1 of 1 K finished (of 3)" and "random_move at K = 11" in _not_finished(
         at_k, every
     )
+    at_k[13]["random_move"] = row(15.0, 15.1, 15.2)
+    assert _not_finished(at_k, every) == " (1 point not finished, e.g. random_move at K = 11)"
     worse = every_k_orderings(at_k[9])[2]  # against the next worst there: A2C (12.1 J), not no compression (4.1 J)
     assert worse["holds"] and worse["significant"] and worse["diff"] == pytest.approx(12.1 - 15.1)
 

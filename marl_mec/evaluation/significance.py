@@ -171,9 +171,14 @@ def ordering(a: Samples, b: Samples, confidence: float = CONFIDENCE, fixed_b: bo
     }
 
 
+def counted(n: int, noun: str) -> str:
+    """A count in words: "1 seed", "3 seeds"."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def seed_count(n: int) -> str:
     """A count of training seeds in words: "1 seed", "3 seeds"."""
-    return f"{n} seed" if n == 1 else f"{n} seeds"
+    return counted(n, "seed")
 
 
 def _sides(o: dict[str, Any]) -> str:

@@ -90,7 +90,7 @@ def _unfinished(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[st
 def _not_finished(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str]) -> str:
     """The claim's points not finished, said in its row ("" when every one is in)."""
     missing = _unfinished(at_k, methods)
-    return f" ({len(missing)} points not finished, e.g. {missing[0]})" if missing else ""
+    return f" ({significance.counted(len(missing), 'point')} not finished, e.g. {missing[0]})" if missing else ""
 
 
 def _count(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str], held: dict[int, bool]) -> str:
