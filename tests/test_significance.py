@@ -280,3 +280,33 @@ def test_steps_to_final_is_the_first_evaluation_from_which_the_mean_curve_stays_
     assert steps_to_final([a, b], tolerance=0.05) == 2000.0  # 10.5 is within 5%
     assert steps_to_final([run("c", [3.0])]) == 1000.0
     assert steps_to_final([tmp_path / "none"]) != steps_to_final([tmp_path / "none"])  # NaN: no finished run
+
+
+def test_beating_uniform_random_is_judged_at_every_k_with_the_closest_point_and_the_seeds_above_it():
+    """The floor over K: below random by the mean at each finished point, the smallest saving named, and every seed
+    that ends at or above random named with its energy (a baseline there is something to look at); "n/a" until
+    every point is in."""
+    from marl_mec.studies.headline import below_random
+
+    def row(*energies, missing=0):
+        return {
+            "energy_J_mean": float(np.mean(energies)) if energies else float("nan"),
+            "energy_J_per_seed": " ".join(str(e) for e in energies),
+            "seeds": len(energies),
+            "missing": missing,
+        }
+
+    floors = {9: 10.0, 11: 20.0}
+    at_k = {9: {"redq": row(5.0, 5.0), "a2c": row(8.0, 10.5)}, 11: {"redq": row(10.0, 10.0), "a2c": row(19.0, 19.4)}}
+    text, holds = below_random(at_k, floors, ["redq", "a2c"])
+    assert holds is True
+    assert "below random at 4 of 4 points by the mean" in text
+    assert "closest: A2C at K = 11, 19.20 J against random's 20.00 J (4.0% below)" in text
+    assert text.endswith("seeds at or above random: A2C at K = 9 (10.50 J)")
+    at_k[11]["a2c"] = row(21.0, 20.0)  # one seed exactly at random counts as at or above it
+    text, holds = below_random(at_k, floors, ["redq", "a2c"])
+    assert holds is False and "3 of 4 points" in text and "(2.5% above)" in text
+    assert "A2C at K = 11 (21.00 J), A2C at K = 11 (20.00 J)" in text
+    at_k[11]["redq"] = row(10.0, missing=1)
+    text, holds = below_random(at_k, floors, ["redq", "a2c"])
+    assert holds is None and "2 of 3 points" in text and text.endswith("(1 point not finished, e.g. redq at K = 11)")

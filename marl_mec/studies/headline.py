@@ -107,6 +107,31 @@ def _judged(at_k: dict[int, dict[str, dict[str, Any]]], methods: Sequence[str], 
     return _once_complete([r[m] for r in at_k.values() for m in methods], all(held.values()))
 
 
+def below_random(
+    at_k: dict[int, dict[str, dict[str, Any]]], floors: dict[int, float], methods: Sequence[str]
+) -> tuple[str, bool | None]:
+    """ "Every learner beats uniform random actions at every K", by the mean, from the rows of ``methods`` at each K
+    and uniform random's energy there (``floors``): at how many finished points it holds, the closest one, and every
+    seed that ends at or above random (a baseline there is a bug to look for, or a weakness to say)."""
+    done = [(k, m) for k in at_k for m in methods if _complete(at_k[k][m])]
+    if not done:
+        return "no point finished" + _not_finished(at_k, methods), None
+    saving = {(k, m): 100 * (1 - at_k[k][m]["energy_J_mean"] / floors[k]) for k, m in done}
+    k, m = min(saving, key=lambda km: saving[km])
+    seeds = [
+        f"{method_name(b)} at K = {j} ({e:.2f} J)" for j, b in done for e in per_seed(at_k[j][b]) if e >= floors[j]
+    ]
+    text = (
+        f"below random at {sum(s > 0 for s in saving.values())} of {len(done)} points by the mean; closest: "
+        f"{method_name(m)} at K = {k}, {at_k[k][m]['energy_J_mean']:.2f} J against random's {floors[k]:.2f} J "
+        f"({abs(saving[k, m]):.1f}% {'below' if saving[k, m] > 0 else 'above'}); seeds at or above random: "
+        + (", ".join(seeds) if seeds else "none")
+        + _not_finished(at_k, methods)
+    )
+    held = {j: all(at_k[j][b]["energy_J_mean"] < floors[j] for b in methods) for j in at_k}
+    return text, _judged(at_k, methods, held)
+
+
 def _fmt(r: dict[str, Any]) -> str:
     return f"{r['energy_J_mean']:.2f} J [{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}], {r['seeds']} seeds"
 
@@ -208,6 +233,16 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         + ", ".join(f"{method_name(m)} {_fmt(r)}" for m, r in beat.items()),
         all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None,
     )
+    if "users" in figures and learners:
+        floors = {
+            k: random_reference(load_config(None, Point("redq", k).overrides(p, 0, {})))["energy_J_mean"]
+            for k in p.users
+        }
+        claim(
+            "every learner beats uniform random actions at every K",
+            "(not stated)",
+            *below_random({k: {m: row(Point(m, k)) for m in learners} for k in p.users}, floors, learners),
+        )
     if "users" in figures:
         lines += [
             "",
