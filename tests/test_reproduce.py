@@ -193,6 +193,8 @@ def test_no_train_draws_the_finished_runs_and_trains_nothing(tmp_path, capsys):
     (out / "users.csv").unlink()
     assert main(["reproduce", "users", "--profile", "smoke", "--out", str(out), "--no-train"]) == 0
     assert sorted(p.name for p in (out / "runs").iterdir()) == runs and not (out / "sweep").exists()
+    said = capsys.readouterr().err.splitlines()[-1]  # names only what it wrote: no sweep ran, so no sweep.csv
+    assert said.startswith("figures (PNG, PDF), their CSVs and headline.md") and not (out / "sweep.csv").exists()
     rows = {r["method"]: r for r in csv.DictReader((out / "users.csv").open())}
     assert float(rows["reference"]["energy_J_mean"]) > 0
     assert int(rows["redq"]["seeds"]) == 0 and int(rows["ppo"]["seeds"]) == 0  # drawn as missing, not trained

@@ -520,5 +520,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     result = reproduce_paper(args.what, args.profile, only=args.only, train=args.train, **batch)
     print(result["headline"])
-    print(f"figures (PNG, PDF), their CSVs, sweep.csv and headline.md in {out}", file=sys.stderr)
+    sweep_csv = ", sweep.csv" if result["swept"] else ""  # the sweep runs only when training
+    print(f"figures (PNG, PDF), their CSVs{sweep_csv} and headline.md in {out}", file=sys.stderr)
     return _report_failed(result["failed"])

@@ -218,7 +218,13 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
     # The floor: no tuned baseline may lose to uniform random actions on the same seeds.
     from marl_mec.evaluation.evaluate import random_reference
 
-    random = random_reference(cfg)
+    # Uniform random at K = k0 and at every K of the users figure, each computed once.
+    def config_at(k: int) -> Any:
+        return cfg if k == k0 else load_config(None, Point("redq", k).overrides(p, 0, {}))
+
+    ks_floor = dict.fromkeys([k0, *(p.users if "users" in figures else ())])
+    floors = {k: random_reference(config_at(k))["energy_J_mean"] for k in ks_floor}
+    random = floors[k0]
     ref0 = row(Point("reference", k0))
     ref_runs = summaries([batch.run_dir(Point("reference", k0), 0)])
     ref_ci = ref_runs[0]["energy_J_ci95"] if ref_runs else float("nan")  # Student-t over evaluation episodes
@@ -229,15 +235,11 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
     claim(
         f"every learner beats uniform random actions, K = {k0}",
         "(not stated)",
-        f"random {random['energy_J_mean']:.2f} J ({random['energy_J_mean'] / ref0['energy_J_mean']:.2f}x reference); "
+        f"random {random:.2f} J ({random / ref0['energy_J_mean']:.2f}x reference); "
         + ", ".join(f"{method_name(m)} {_fmt(r)}" for m, r in beat.items()),
-        all(r["energy_J_mean"] < random["energy_J_mean"] for r in beat.values()) if beat else None,
+        all(r["energy_J_mean"] < random for r in beat.values()) if beat else None,
     )
     if "users" in figures and learners:
-        floors = {
-            k: random_reference(load_config(None, Point("redq", k).overrides(p, 0, {})))["energy_J_mean"]
-            for k in p.users
-        }
         claim(
             "every learner beats uniform random actions at every K",
             "(not stated)",

@@ -181,5 +181,6 @@ def reproduce_paper(
         "runs": len(jobs),
         "failed": [j.run_dir for j in failed],
         "headline": text,
+        "swept": list(swept),
         "rows": {f: len(r) for f, r in results.items()},
     }
