@@ -205,7 +205,9 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
             label=method_label(m, [v["seeds"] for v in r]),
         )
     if panel.reference:
-        ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2, label=method_name("reference"))
+        ax.plot(x, [r["energy_J_mean"] for r in refs], "k_", ms=30, mew=2)
+        # its legend entry a line as long as the handle: the 30-point mark would run into the label's text
+        ax.plot([], [], "k-", lw=2, label=method_name("reference"))
     for m, pts in own.items():  # a scheme's optimum marked on its method's bar
         i = methods.index(m)
         ax.plot(
