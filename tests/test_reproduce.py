@@ -199,5 +199,8 @@ def test_no_train_draws_the_finished_runs_and_trains_nothing(tmp_path, capsys):
     assert float(rows["reference"]["energy_J_mean"]) > 0
     assert int(rows["redq"]["seeds"]) == 0 and int(rows["ppo"]["seeds"]) == 0  # drawn as missing, not trained
     assert "n/a" in (out / "headline.md").read_text()
+    capsys.readouterr()
     assert main(["reproduce", "uavs", "--profile", "smoke", "--out", str(tmp_path / "uavs"), "--no-train"]) == 0
+    printed = capsys.readouterr().out
+    assert "], 1 seed  " in printed and "1 seeds" not in printed  # the references: one run each
     assert not (tmp_path / "uavs" / "uavs").exists() and (tmp_path / "uavs" / "uavs.csv").is_file()

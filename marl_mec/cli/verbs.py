@@ -505,13 +505,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         "supersede": args.supersede,
     }
     if args.what == "uavs":
+        from marl_mec.evaluation.significance import seed_count
         from marl_mec.studies.uavs import reproduce_uavs
 
         result = reproduce_uavs(args.profile, train=args.train, **batch)
         for r in result["rows"]:
             print(
                 f"{r['method']:<8} M = {r['num_uavs']}  {r['energy_J_mean']:8.3f} J [{r['energy_J_ci_lo']:.3f}, "
-                f"{r['energy_J_ci_hi']:.3f}], {r['seeds']} seeds  deadline violations "
+                f"{r['energy_J_ci_hi']:.3f}], {seed_count(r['seeds'])}  deadline violations "
                 f"{100 * r['deadline_violation_rate']:.1f}%  outage {100 * r['outage_rate']:.1f}%"
             )
         print(f"uavs.csv, uavs.png, uavs.pdf in {out}", file=sys.stderr)
