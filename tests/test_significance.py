@@ -310,3 +310,11 @@ def test_beating_uniform_random_is_judged_at_every_k_with_the_closest_point_and_
     at_k[11]["redq"] = row(10.0, missing=1)
     text, holds = below_random(at_k, floors, ["redq", "a2c"])
     assert holds is None and "2 of 3 points" in text and text.endswith("(1 point not finished, e.g. redq at K = 11)")
+
+
+def test_a_headline_point_counts_its_seeds_in_words():
+    from marl_mec.studies.headline import _fmt
+
+    row = {"energy_J_mean": 9.35, "energy_J_ci_lo": 9.31, "energy_J_ci_hi": 9.39}
+    assert _fmt(row | {"seeds": 1}) == "9.35 J [9.31, 9.39], 1 seed"
+    assert _fmt(row | {"seeds": 5}).endswith("], 5 seeds")

@@ -133,7 +133,7 @@ def below_random(
 
 
 def _fmt(r: dict[str, Any]) -> str:
-    return f"{r['energy_J_mean']:.2f} J [{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}], {r['seeds']} seeds"
+    return f"{r['energy_J_mean']:.2f} J [{r['energy_J_ci_lo']:.2f}, {r['energy_J_ci_hi']:.2f}], {significance.seed_count(r['seeds'])}"
 
 
 def headline(batch: Batch, figures: dict[str, Figure]) -> str:
