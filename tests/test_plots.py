@@ -4,6 +4,7 @@ curve."""
 from __future__ import annotations
 
 import matplotlib
+import pytest
 
 matplotlib.use("Agg")
 
@@ -61,3 +62,17 @@ def test_a_figure_redrawn_from_the_same_data_is_the_same_file(tmp_path):
     time.sleep(1.1)  # past the PDF date's one-second resolution
     second = [p.read_bytes() for p in _figure(3, tmp_path / "b")[0]]
     assert first == second
+
+
+def test_series_at_the_same_x_are_drawn_apart_centred_on_it():
+    """Two learners at one jitter (or five at one K) would hide one another's intervals: each is shifted by the same
+    gap, in its order, and their middle stays on the true x."""
+    from marl_mec.studies.plots import DODGE_SHARE, dodged
+
+    xs = [0.5, 1.0, 2.0]
+    two = [dodged(xs, i, 2, span=4.5) for i in range(2)]
+    gap = DODGE_SHARE * 4.5
+    assert two[0] == pytest.approx([x - gap / 2 for x in xs]) and two[1] == pytest.approx([x + gap / 2 for x in xs])
+    five = [dodged([9.0], i, 5, span=8.0)[0] for i in range(5)]
+    assert five == pytest.approx([9.0 + (i - 2) * DODGE_SHARE * 8.0 for i in range(5)])
+    assert dodged(xs, 0, 1, span=4.5) == xs  # a single series keeps its x

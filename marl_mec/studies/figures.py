@@ -10,7 +10,7 @@ import numpy as np
 
 from marl_mec.config import load_config
 from marl_mec.studies.files import Figure
-from marl_mec.studies.plots import save_figure
+from marl_mec.studies.plots import dodged, save_figure
 from marl_mec.studies.points import (
     DEFAULT_JITTER,
     Batch,
@@ -97,8 +97,9 @@ def _lines(
     ylabel: str = "total user energy per episode (J)",
     reference: bool = True,
 ) -> list[dict[str, Any]]:
-    """One line per method over the points' x, with 95% intervals over seeds (the reference dashed, the optimiser
-    of each other scheme dotted in its method's colour)."""
+    """One line per method over the points' x, with 95% intervals over seeds, the methods drawn a little apart
+    (``dodged``) where they share an x (the reference dashed, the optimiser of each other scheme dotted in its
+    method's colour, at the true x)."""
     plt = _plt()
     column = f"{y}_mean" if y == "energy_J" else y  # the metric's column in a row
     rows = [batch.row(pt) for pt in points]
@@ -109,10 +110,11 @@ def _lines(
     own_rows = {m: [batch.row(r) for r in sorted(pts, key=x_of)] for m, pts in own.items()}
     write_csv(batch.out / f"{name}.csv", rows + ref_rows + [r for rs in own_rows.values() for r in rs])
     fig, ax = plt.subplots(figsize=(6.0, 4.0), dpi=120)
+    span = max(map(x_of, points)) - min(map(x_of, points))
     for i, m in enumerate(methods):
         pts = [(x_of(pt), r) for pt, r in zip(points, rows, strict=True) if pt.method == m]
         ax.errorbar(
-            [x for x, _ in pts],
+            dodged([x for x, _ in pts], i, len(methods), span),
             [r[column] for _, r in pts],
             yerr=error_bars([r for _, r in pts], y),
             fmt="o-",
@@ -138,6 +140,8 @@ def _lines(
             color=f"C{methods.index(m)}",
             label=method_name(scheme_pts[0].method),
         )
+    ticks = sorted({x_of(pt) for pt in points})
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])  # a tick at each point: the dodged markers sit around it
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.set_title(f"{title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3)

@@ -72,6 +72,17 @@ def series_style(i: int) -> dict[str, str]:
     return {"color": f"C{i % 10}", "linestyle": ("-", "--", ":")[(i // 10) % 3]}
 
 
+#: the gap between neighbouring series drawn at the same x, as a share of the axis' span
+DODGE_SHARE = 0.015
+
+
+def dodged(xs: list[float], i: int, n: int, span: float) -> list[float]:
+    """The x at which to draw the ``i``-th of ``n`` series with intervals at the same points: shifted apart by
+    ``DODGE_SHARE`` of the axis' ``span``, centred on the true x, so that no marker or interval hides another's (the
+    CSVs keep the true x)."""
+    return [x + (i - (n - 1) / 2) * DODGE_SHARE * span for x in xs]
+
+
 #: above this many legend entries the legend moves beside the axes, where it hides no curve
 LEGEND_INSIDE_MAX = 8
 

@@ -107,15 +107,17 @@ def _plot_uavs(out: Path, rows: list[dict[str, Any]], n: int, profile: str | Pat
     import matplotlib.pyplot as plt
 
     from marl_mec.evaluation.significance import seed_count
-    from marl_mec.studies.plots import save_figure
+    from marl_mec.studies.plots import dodged, save_figure
 
     fig, ax = plt.subplots(figsize=(5.6, 4.0), dpi=120)
     p = _profile(profile)
+    span = max(p.uav_counts) - min(p.uav_counts)
     for i, m in enumerate((*p.methods, *FLOORS)):
         r = [x for x in rows if x["method"] == m]
         label = LABELS[m] if m in FLOORS else f"{LABELS[m]} ({seed_count(n)})"
+        xs = [x["num_uavs"] for x in r]
         ax.errorbar(
-            [x["num_uavs"] for x in r],
+            xs if m in FLOORS else dodged(xs, i, len(p.methods), span),  # the learners apart, the floors at M
             [x["energy_J_mean"] for x in r],
             yerr=error_bars(r),
             fmt="s--" if m in FLOORS else "o-",
