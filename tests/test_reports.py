@@ -5,6 +5,8 @@ anew, and the tables made from the committed runs would not be the ones the comm
 
 from __future__ import annotations
 
+import csv
+import math
 import shutil
 from pathlib import Path
 
@@ -78,9 +80,30 @@ def _stale(committed: Path, staged: Path, command: list[str]) -> list[str]:
     assert main(command) == 0
     written = [rel for rel, mtime in _tables(staged).items() if before.get(rel) != mtime]
     assert any(rel.name in {"table.md", "headline.md"} for rel in written), written
-    return [
-        str(rel) for rel in written if rel in before and (committed / rel).read_text() != (staged / rel).read_text()
-    ]
+    return [str(rel) for rel in written if rel in before and not _same_table(committed / rel, staged / rel)]
+
+
+def _same_table(a: Path, b: Path) -> bool:
+    """The same table: a Markdown one character for character; a CSV one cell for cell, its numbers to 1e-12
+    relative. The floors (random actions, the optimisation reference) are computed again whenever a table is
+    written, and numpy's sums take another order on another SIMD width (AVX2, AVX-512), so a recomputed value may
+    differ from the committed one in its last bits; a value from an older version of the code differs by far more."""
+    if a.suffix != ".csv":
+        return a.read_text() == b.read_text()
+    rows_a, rows_b = (list(csv.reader(p.open(newline=""))) for p in (a, b))
+    if [len(r) for r in rows_a] != [len(r) for r in rows_b]:
+        return False
+    return all(_same_cell(x, y) for ra, rb in zip(rows_a, rows_b, strict=True) for x, y in zip(ra, rb, strict=True))
+
+
+def _same_cell(x: str, y: str) -> bool:
+    if x == y:
+        return True
+    try:
+        fx, fy = float(x), float(y)
+    except ValueError:
+        return False
+    return math.isclose(fx, fy, rel_tol=1e-12, abs_tol=1e-12)
 
 
 @pytest.mark.parametrize("report", sorted(COMPARISONS))
