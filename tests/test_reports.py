@@ -90,7 +90,7 @@ def _same_table(a: Path, b: Path) -> bool:
     differ from the committed one in its last bits; a value from an older version of the code differs by far more."""
     if a.suffix != ".csv":
         return a.read_text() == b.read_text()
-    rows_a, rows_b = (list(csv.reader(p.open(newline=""))) for p in (a, b))
+    rows_a, rows_b = (list(csv.reader(p.read_text().splitlines())) for p in (a, b))
     if [len(r) for r in rows_a] != [len(r) for r in rows_b]:
         return False
     return all(_same_cell(x, y) for ra, rb in zip(rows_a, rows_b, strict=True) for x, y in zip(ra, rb, strict=True))
