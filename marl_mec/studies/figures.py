@@ -104,10 +104,11 @@ def _lines(
     column = f"{y}_mean" if y == "energy_J" else y  # the metric's column in a row
     rows = [batch.row(pt) for pt in points]
     methods = list(dict.fromkeys(pt.method for pt in points))
-    refs = {pt.reference() for pt in points}
-    ref_rows = [batch.row(r) for r in sorted(refs, key=lambda p: x_of(p))] if reference else []
-    own = scheme_references(points) if reference else {}
-    own_rows = {m: [batch.row(r) for r in sorted(pts, key=x_of)] for m, pts in own.items()}
+    # each optimiser's points sorted by x once: their rows and their line's x come from the same list
+    refs = sorted({pt.reference() for pt in points}, key=x_of) if reference else []
+    ref_rows = [batch.row(r) for r in refs]
+    own = {m: sorted(pts, key=x_of) for m, pts in scheme_references(points).items()} if reference else {}
+    own_rows = {m: [batch.row(r) for r in pts] for m, pts in own.items()}
     write_csv(batch.out / f"{name}.csv", rows + ref_rows + [r for rs in own_rows.values() for r in rs])
     fig, ax = plt.subplots(figsize=(6.0, 4.0), dpi=120)
     span = max(map(x_of, points)) - min(map(x_of, points))
@@ -123,9 +124,8 @@ def _lines(
             label=method_label(m, [r["seeds"] for _, r in pts]),
         )
     if ref_rows:
-        refs_sorted = sorted(refs, key=lambda p: x_of(p))
         ax.plot(
-            [x_of(p) for p in refs_sorted],
+            [x_of(p) for p in refs],
             [r[column] for r in ref_rows],
             "k--",
             lw=1,
@@ -133,7 +133,7 @@ def _lines(
         )
     for m, scheme_pts in own.items():
         ax.plot(
-            [x_of(p) for p in sorted(scheme_pts, key=x_of)],
+            [x_of(p) for p in scheme_pts],
             [r[column] for r in own_rows[m]],
             ":",
             lw=1.2,
