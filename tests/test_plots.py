@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.image import imread  # noqa: E402
 
-from marl_mec.studies.plots import LEGEND_INSIDE_MAX, finish_figure, series_style  # noqa: E402
+from marl_mec.studies.plots import LEGEND_INSIDE_MAX, finish_figure, legend_below, save_figure, series_style  # noqa: E402
 
 
 def test_no_two_of_thirty_series_share_a_colour_and_line_style():
@@ -76,3 +76,24 @@ def test_series_at_the_same_x_are_drawn_apart_centred_on_it():
     five = [dodged([9.0], i, 5, span=8.0)[0] for i in range(5)]
     assert five == pytest.approx([9.0 + (i - 2) * DODGE_SHARE * 8.0 for i in range(5)])
     assert dodged(xs, 0, 1, span=4.5) == xs  # a single series keeps its x
+
+
+def test_a_legend_below_the_axes_covers_neither_the_data_nor_the_x_label_and_is_saved_whole(tmp_path):
+    """Intervals at every height (the jitter figure) leave no spot inside the axes: the legend goes under them, below
+    the tick labels and the x label, however tall the figure, and the saved image holds all of it."""
+    heights = {}
+    for figsize in [(6.0, 2.5), (7.0, 4.5)]:  # short axes: a fixed fraction below them would reach the label
+        fig, ax = plt.subplots(figsize=figsize, dpi=50)
+        for i in range(6):
+            ax.errorbar([0, 1, 2], [i, i + 1, i], yerr=[3, 3, 3], label=f"a method with a long name {i}")
+        ax.set_xlabel("jitter std eps0 (m)")
+        legend = legend_below(ax)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        box = legend.get_window_extent(renderer)
+        assert box.y1 < ax.xaxis.label.get_window_extent(renderer).y0  # under the x label, so under the axes too
+        assert box.y1 < ax.get_window_extent(renderer).y0
+        paths = save_figure(fig, tmp_path / f"below{figsize[0]}", bbox_inches="tight", bbox_extra_artists=[legend])
+        heights[figsize] = imread(paths[0]).shape[0]
+    # the saved image is taller than the axes' figure alone: the legend under them was kept, not cut off
+    assert heights[(6.0, 2.5)] > 2.5 * 50

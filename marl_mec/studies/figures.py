@@ -10,7 +10,7 @@ import numpy as np
 
 from marl_mec.config import load_config
 from marl_mec.studies.files import Figure
-from marl_mec.studies.plots import dodged, save_figure
+from marl_mec.studies.plots import dodged, legend_below, save_figure
 from marl_mec.studies.points import (
     DEFAULT_JITTER,
     Batch,
@@ -145,8 +145,8 @@ def _lines(
     ax.set(xlabel=xlabel, ylabel=ylabel)
     ax.set_title(f"{title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    _save(fig, batch.out / name)
+    legend = legend_below(ax)  # intervals reach every height: inside, the legend covered the 1 m jitter point's
+    _save(fig, batch.out / name, bbox_inches="tight", bbox_extra_artists=[legend])
     return rows + ref_rows
 
 
@@ -229,9 +229,8 @@ def plot_bars(batch: Batch, spec: Figure, name: str) -> list[dict[str, Any]]:
     ax.set(xlabel=spec.xlabel, ylabel=panel.ylabel)
     ax.set_title(f"{panel.title} (mean, 95% bootstrap interval over seeds; profile {batch.profile})", fontsize=9)
     ax.grid(alpha=0.3, axis="y")
-    # below the axes: the tallest bars reach the top, where a legend inside would cover them
-    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.16), borderaxespad=0.0)
-    _save(fig, batch.out / panel.name, bbox_inches="tight")
+    legend = legend_below(ax, fontsize=7, ncol=3)  # the tallest bars reach the top
+    _save(fig, batch.out / panel.name, bbox_inches="tight", bbox_extra_artists=[legend])
     return rows + refs
 
 

@@ -87,6 +87,21 @@ def dodged(xs: list[float], i: int, n: int, span: float) -> list[float]:
 LEGEND_INSIDE_MAX = 8
 
 
+def legend_below(ax: Any, fontsize: int = 8, ncol: int = 2) -> Any:
+    """The legend centred under the axes, below their tick labels and x label, for where the data fill the axes
+    (bars reaching the top, intervals at every height) and any spot inside would cover some of them. It is laid
+    out after the figure and left out of later layouts; save with ``bbox_inches="tight"`` and
+    ``bbox_extra_artists=[legend]``, which this returns."""
+
+    fig = ax.figure
+    fig.tight_layout()
+    below = ax.get_tightbbox(fig.canvas.get_renderer()).y0  # display units: the lowest of ticks and x label
+    top = ax.transAxes.inverted().transform((0.0, below))[1] - 0.02
+    legend = ax.legend(fontsize=fontsize, ncol=ncol, loc="upper center", bbox_to_anchor=(0.5, top), borderaxespad=0.0)
+    legend.set_in_layout(False)
+    return legend
+
+
 def finish_figure(fig: Any, ax: Any, stem: Path, legend_size: int = 8, xlabel: str = "environment steps") -> list[Path]:
     """Grid, legend (beside the axes when it has more than ``LEGEND_INSIDE_MAX`` entries), tight layout; saved as
     ``stem.png`` and ``stem.pdf``, then closed."""
