@@ -97,7 +97,7 @@ def test_over_seeds_rows_carry_the_statistics_and_the_missing_seeds():
     row = over_seeds(runs, expected=6)
     assert row["seeds"] == 5 and row["missing"] == 1 and row["energy_J_mean"] == 3.0
     assert row["energy_J_ci_lo"] < 3.0 < row["energy_J_ci_hi"] and row["energy_J_iqm"] == pytest.approx(3.0)
-    assert per_seed(row) == [1.0, 2.0, 3.0, 4.0, 5.0]
+    assert per_seed(row) == [1.0, 2.0, 3.0, 4.0, 5.0] and per_seed(row, "outage_rate") == [0.01] * 5
     (below,), (above,) = error_bars([row])
     assert below == pytest.approx(3.0 - row["energy_J_ci_lo"]) and above == pytest.approx(row["energy_J_ci_hi"] - 3.0)
     empty = over_seeds([], expected=3)
@@ -180,12 +180,13 @@ def test_the_schemes_claims_wait_for_every_seed_of_their_points_and_say_what_is_
     def at(method, users, jitter=2.0, task=None):
         e = energy.get((method, users), nan) if jitter == 2.0 else (0.0 if (method, jitter) in outage else nan)
         n = 0 if e != e else seeds.get((method, users), 3)
-        return {"energy_J_mean": e, "seeds": n, "missing": 3 - n, "outage_rate": outage.get((method, jitter), nan)}
+        o = outage.get((method, jitter), nan)
+        return {"energy_J_mean": e, "seeds": n, "missing": 3 - n, "outage_rate": o, "outage_rate_ci_hi": o}
 
     p = SimpleNamespace(users=[9, 11, 13], default_users=9, jitters=[0.5, 1.0], tasks=[])
     rows = {}
 
-    def claim(text, paper, ours, holds):
+    def claim(text, paper, ours, holds, significant=None):
         rows[text] = (ours, holds)
 
     scheme_claims(p, {"users": None, "jitter": None}, at, "REDQ", claim)
@@ -193,7 +194,7 @@ def test_the_schemes_claims_wait_for_every_seed_of_their_points_and_say_what_is_
     assert holds is None and "nan" not in ours
     assert "K=9: 1.00 J, K=11: 1.50 J (2 of 3 seeds), K=13: not finished; slope 0.250 J/user" in ours
     ours, holds = rows["proposed outage < 10% at every eps0"]
-    assert holds is None and ours == "0.5 m: 1.0%, 1 m: not finished"
+    assert holds is None and ours == "0.5 m: 1.0%, 1 m: not finished; the intervals' highest end 1.0% (0.5 m)"
     assert rows["untreated outage rises with eps0"][1] is True  # both points in, every seed: judged
     energy[("no_compression", 13)] = 9.0
     scheme_claims(p, {"users": None}, at, "REDQ", claim)
@@ -207,6 +208,100 @@ def test_the_schemes_claims_wait_for_every_seed_of_their_points_and_say_what_is_
         "saving (no compression - REDQ): K=9: 1.00 J, K=11: 1.50 J, K=13: 2.00 J; slope 0.250 J/user",
         True,
     )
+
+
+def test_the_schemes_claims_over_seeds_give_the_trends_interval_and_the_bounds_and_orderings_significance():
+    """Over training seeds a trend is judged by its slope's interval, the outage bound by every point's interval and
+    the conventional scheme's saving by each point's ordering; on the optimiser's rows (one run a point) the same
+    claims are judged by the value alone, with no interval printed."""
+    from types import SimpleNamespace
+
+    from marl_mec.studies.headline import _claims_into, scheme_claims
+
+    def row(energies, outages=None, hi=0.02):
+        outages = outages or [0.0] * len(energies)
+        return {
+            "energy_J_mean": float(np.mean(energies)),
+            "energy_J_per_seed": " ".join(map(str, energies)),
+            "seeds": len(energies),
+            "missing": 0,
+            "outage_rate": float(np.mean(outages)),
+            "outage_rate_per_seed": " ".join(map(str, outages)),
+            "outage_rate_ci_hi": hi,
+        }
+
+    # the saving 1, 3, 5 J at K = 9, 11, 13 (1 J a user), each point's seeds 0.1 J apart: a resampled gap moves
+    # by at most 0.2 J, so the slope, (gap at 13 - gap at 9) / 4 over three equally spaced K, by at most 0.1 J/user
+    users = {9: row([5.0, 5.1, 5.2]), 11: row([6.0, 6.1, 6.2]), 13: row([7.0, 7.1, 7.2])}
+    bare = {k: row([e + (k - 9) + 1.0 for e in per_seed(r)]) for k, r in users.items()}
+    # outage 2%, 4%, 6% a point, 1 point of spread: rising significantly; the proposed one's highest end 9.5% (1 m)
+    untreated = {0.5: row([1.0] * 3, [0.01, 0.02, 0.03]), 1.0: row([1.0] * 3, [0.03, 0.04, 0.05])}
+    untreated[2.0] = row([1.0] * 3, [0.05, 0.06, 0.07])
+    proposed = {0.5: row([1.0] * 3, hi=0.02), 1.0: row([1.0] * 3, hi=0.095), 2.0: row([1.0] * 3, hi=0.03)}
+    tasks = {(1e6, 1.25e6): (row([4.0, 4.1, 4.2]), row([4.5, 4.6, 4.7])), (1.25e6, 1.5e6): (row([5.0]), row([5.0]))}
+    tasks[(1.25e6, 1.5e6)] = (row([5.0, 5.3, 5.6]), row([5.1, 5.4, 5.7]))  # below by the mean, not significantly
+
+    def at(method, users_, jitter=2.0, task=None):
+        if task is not None:
+            return tasks[task][0 if method == "conventional" else 1]
+        if method == "untreated":
+            return untreated[jitter]
+        if jitter != 2.0 or method == "redq" and users_ == 15:
+            return proposed[jitter]
+        return bare[users_] if method == "no_compression" else users[users_]
+
+    p = SimpleNamespace(users=[9, 11, 13], default_users=15, jitters=[0.5, 1.0, 2.0], tasks=list(tasks))
+    lines: list[str] = []
+    scheme_claims(p, {"users": None, "jitter": None, "task-size": None}, at, "REDQ", _claims_into(lines))
+    table = {line.split(" | ")[0][2:]: line for line in lines}
+    grows = table["compression saves more as K grows"]
+    assert "K=9: 1.00 J, K=11: 3.00 J, K=13: 5.00 J; slope 1.000 J/user [" in grows, grows
+    lo, hi = (float(v) for v in grows.split("[")[1].split("]")[0].split(", "))
+    assert 0.9 <= lo < 1.0 < hi <= 1.1 and grows.endswith("| yes, significant |")
+    rises = table["untreated outage rises with eps0"]
+    assert "0.5 m: 2.0%, 1 m: 4.0%, 2 m: 6.0%; slope 2.57 %/m [" in rises and rises.endswith("| yes, significant |")
+    bound = table["proposed outage < 10% at every eps0"]
+    assert "; the intervals' highest end 9.5% (1 m) | yes, significant |" in bound, bound
+    proposed[1.0]["outage_rate_ci_hi"] = 0.105  # the mean under 10%, the interval not
+    lines.clear()
+    scheme_claims(p, {"jitter": None}, at, "REDQ", _claims_into(lines))
+    assert lines[0].endswith("highest end 10.5% (1 m) | yes (not significant) |"), lines[0]
+    conventional = next(line for line in table.values() if line.startswith("| conventional"))
+    assert "; significantly at 1 of 2 finished D | yes (not significant) |" in conventional, conventional
+
+    # the optimiser: one run a point, no interval to print, judged by the value
+    one = {k: row([float(np.mean(per_seed(r)))]) for k, r in users.items()}
+    one_bare = {k: row([float(np.mean(per_seed(r)))]) for k, r in bare.items()}
+    lines.clear()
+    scheme_claims(
+        p,
+        {"users": None},
+        lambda m, k, *_: one_bare[k] if m == "no_compression" else one[k],
+        "reference",
+        _claims_into(lines),
+    )
+    assert lines[0].endswith("; slope 1.000 J/user | yes |"), lines[0]
+
+
+def test_a_trends_slope_is_the_least_squares_one_of_the_means_and_of_a_gap():
+    t = sig.trend([1.0, 2.0, 4.0], [[1.0, 1.2], [2.0], [3.9, 4.3]])  # means 1.1, 2.0, 4.1 at uneven x
+    assert t["slope"] == pytest.approx(np.polyfit([1.0, 2.0, 4.0], [1.1, 2.0, 4.1], 1)[0])
+    # a gap: (6.1 - 2.0) - (3.1 - 1.0) over two users = 1.0 J a user
+    gap = sig.trend([9, 11], [[3.0, 3.2], [6.0, 6.2]], minus=[[1.0], [2.0]])
+    assert gap["slope"] == pytest.approx(1.0)
+    missing = sig.trend([1, 2, 3], [[1.0, 1.0], [], [3.0, 3.0]])  # a point not finished is left out
+    assert missing["slope"] == pytest.approx(1.0) and missing["points"] == 2 and missing["fixed"]
+    assert math.isnan(sig.trend([1, 2], [[1.0], []])["slope"])
+
+
+def test_a_trend_holds_a_point_of_one_seed_fixed_and_is_significant_only_with_three_seeds_at_every_point():
+    # the first point one value (held), the second's resampled means 0, 0.5, 1: the slope runs from -1 to 0
+    t = sig.trend([0.0, 1.0], [[1.0], [0.0, 1.0]])
+    assert t["slope"] == pytest.approx(-0.5) and (t["lo"], t["hi"]) == (-1.0, 0.0) and not t["significant"]
+    rising = [[0.0, 0.1, 0.2], [1.0, 1.1, 1.2], [2.0, 2.1, 2.2]]
+    assert sig.trend([0, 1, 2], rising)["significant"]
+    assert not sig.trend([0, 1, 2], [*rising[:2], [2.0, 2.1]])["significant"]  # 2 seeds at one point
+    assert sig.trend([0, 1, 2], [*rising[:2], [2.0, 2.1]])["lo"] > 0
 
 
 # ------------------------------------------------------------------------------ pinned by exact distributions
@@ -252,6 +347,15 @@ def test_both_sides_resampled_give_the_interval_of_the_convolution():
     o = sig.ordering(THREE_OF_TEN, [0.0] * 3 + [1.0] * 7)
     assert o["diff"] == pytest.approx(-0.4) and (o["diff_lo"], o["diff_hi"]) == pytest.approx((-0.8, 0.0))
     assert not o["significant"]  # the upper end touches 0
+
+
+def test_a_trends_interval_is_pinned_by_the_convolution_of_its_points():
+    # x = 0, 2 with A (3 of 10 ones) and B (7 of 10) resampled apart: slope* = (k_B - k_A) / 20 = (10 - S) / 20 with
+    # S = k_A + (10 - k_B) ~ Bin(20, 0.3), whose 2.5% and 97.5% points are 2 and 10 (above): the slope runs from
+    # 0.0 to 0.4, its value (0.7 - 0.3) / 2 = 0.2
+    t = sig.trend([0.0, 2.0], [THREE_OF_TEN, [0.0] * 3 + [1.0] * 7])
+    assert t["slope"] == pytest.approx(0.2) and (t["lo"], t["hi"]) == pytest.approx((0.0, 0.4))
+    assert not t["significant"]  # the lower end touches 0
 
 
 def test_the_iqm_trims_a_quarter_from_each_end():

@@ -18,6 +18,7 @@ the number of seeds beside every figure so that the reader can weigh that.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -100,29 +101,37 @@ def _beside(fixed: np.ndarray, resampled: np.ndarray, axis: int) -> np.ndarray:
     return np.moveaxis(np.broadcast_to(fixed, shape), -1, axis)
 
 
-def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: float) -> tuple[float, float]:
-    """The percentile-bootstrap interval of ``statistic(a, b)``, the two samples resampled independently; a sample
-    of one value (or of no spread) is held fixed, since there is nothing to resample in it."""
-    fixed_a, fixed_b = a.size < 2 or np.ptp(a) == 0, b.size < 2 or np.ptp(b) == 0
-    if fixed_a and fixed_b:
-        v = float(statistic(a, b))
+def _independent_ci(samples: Sequence[np.ndarray], statistic: Any, confidence: float) -> tuple[float, float]:
+    """The percentile-bootstrap interval of ``statistic(*samples, axis=-1)``, each sample resampled on its own
+    (separate runs: no pairing); a sample of one value (or of no spread) is held fixed, since there is nothing to
+    resample in it."""
+    free = [i for i, s in enumerate(samples) if s.size >= 2 and np.ptp(s) > 0]
+    if not free:
+        v = float(statistic(*samples, axis=-1))
         return v, v
-    rng = np.random.default_rng(SEED)
-    # vectorized: ``statistic`` takes ``axis`` and sees all resamples at once (the held sample broadcast to them)
-    kw = {
-        "confidence_level": confidence,
-        "n_resamples": RESAMPLES,
-        "method": "percentile",
-        "random_state": rng,
-        "vectorized": True,
-    }
-    if fixed_a:
-        res = stats.bootstrap((b,), lambda v, axis=-1: statistic(_beside(a, v, axis), v, axis=axis), **kw)
-    elif fixed_b:
-        res = stats.bootstrap((a,), lambda u, axis=-1: statistic(u, _beside(b, u, axis), axis=axis), **kw)
-    else:
-        res = stats.bootstrap((a, b), statistic, paired=False, **kw)
+
+    def resampled(*drawn: np.ndarray, axis: int = -1) -> np.ndarray:
+        # vectorized: the drawn samples hold all resamples at once, the held ones are broadcast beside them
+        by_index = dict(zip(free, drawn, strict=True))
+        full = [by_index[i] if i in by_index else _beside(s, drawn[0], axis) for i, s in enumerate(samples)]
+        return statistic(*full, axis=axis)
+
+    res = stats.bootstrap(
+        tuple(samples[i] for i in free),
+        resampled,
+        paired=False,
+        confidence_level=confidence,
+        n_resamples=RESAMPLES,
+        method="percentile",
+        random_state=np.random.default_rng(SEED),
+        vectorized=True,
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _two_sample_ci(a: np.ndarray, b: np.ndarray, statistic: Any, confidence: float) -> tuple[float, float]:
+    """The percentile-bootstrap interval of ``statistic(a, b)``, the two samples resampled independently."""
+    return _independent_ci((a, b), statistic, confidence)
 
 
 def ordering(a: Samples, b: Samples, confidence: float = CONFIDENCE, fixed_b: bool = False) -> dict[str, Any]:
@@ -168,6 +177,71 @@ def ordering(a: Samples, b: Samples, confidence: float = CONFIDENCE, fixed_b: bo
         "seeds_a": int(x.size),
         "seeds_b": int(y.size),
         "fixed_b": fixed_b,
+    }
+
+
+def least_squares_slope(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """The least-squares slope of ``ys`` on ``xs`` along ys's last axis (one slope per leading index)."""
+    dx = xs - xs.mean()
+    return ((ys - ys.mean(axis=-1, keepdims=True)) * dx).sum(axis=-1) / (dx * dx).sum()
+
+
+def _slope_of_means(xs: np.ndarray, n_minus: int) -> Any:
+    """The statistic of ``trend``: the least-squares slope over ``xs`` of each point's mean (less the mean of its
+    second sample where ``n_minus`` points have one), for every resample at once."""
+
+    def statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        means = [np.mean(s, axis=axis) for s in samples]
+        ys = np.stack(means[: xs.size], axis=-1)
+        if n_minus:
+            ys = ys - np.stack(means[xs.size :], axis=-1)
+        return least_squares_slope(xs, ys)
+
+    return statistic
+
+
+def trend(
+    xs: Sequence[float],
+    samples: Sequence[Samples],
+    minus: Sequence[Samples] | None = None,
+    confidence: float = CONFIDENCE,
+) -> dict[str, Any]:
+    """A claim that something grows over a figure's x: the least-squares slope of the points' means over ``xs``
+    (each point's mean less that of ``minus`` at the same point, for a gap between two methods), with its
+    percentile-bootstrap interval, every point's seeds resampled on their own (each point is its own runs). It is
+    "significant" only where the interval excludes 0 with at least ``SIGNIFICANCE_MIN_SEEDS`` seeds at every point.
+    A point with no value (a run not finished) is left out; fewer than two points give NaNs. ``fixed``: no point has
+    a spread to resample (the optimisation reference, one run a point), so the interval is the slope itself."""
+    pts = [
+        (float(x), _clean(a), _clean(b) if minus is not None else None)
+        for x, a, b in zip(xs, samples, minus if minus is not None else [()] * len(samples), strict=True)
+    ]
+    pts = [(x, a, b) for x, a, b in pts if np.isfinite(x) and a.size and (b is None or b.size)]
+    groups = [a for _, a, _ in pts] + ([b for _, _, b in pts] if minus is not None else [])
+    seeds = min((g.size for g in groups), default=0)
+    if len(pts) < 2:
+        nan = math.nan
+        return {
+            "slope": nan,
+            "lo": nan,
+            "hi": nan,
+            "points": len(pts),
+            "seeds": seeds,
+            "significant": False,
+            "fixed": True,
+        }
+    x = np.array([x for x, _, _ in pts])
+    statistic = _slope_of_means(x, len(pts) if minus is not None else 0)
+    slope = float(statistic(*groups, axis=-1))
+    lo, hi = _independent_ci(groups, statistic, confidence)
+    return {
+        "slope": slope,
+        "lo": lo,
+        "hi": hi,
+        "points": len(pts),
+        "seeds": seeds,
+        "significant": bool((lo > 0 or hi < 0) and seeds >= SIGNIFICANCE_MIN_SEEDS),
+        "fixed": all(g.size < 2 or np.ptp(g) == 0 for g in groups),
     }
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -19,8 +19,16 @@ from marl_mec.studies.tables import per_seed, summaries
 # The task sizes (bits) of the paper's task-size percentages.
 MID_TASK = (1.5e6, 1.75e6)
 
-# A claim's row: (the claim, the paper's words, ours, whether it holds: None when a point is missing).
-Claim = Callable[[str, str, str, "bool | None"], None]
+
+class Claim(Protocol):
+    """A claim's row: the claim, the paper's words, ours, whether it holds (None when a point is missing) and, for
+    a claim judged over training seeds, whether it holds significantly (None: judged by the value alone)."""
+
+    def __call__(
+        self, text: str, paper: str, ours: str, holds: bool | None, significant: bool | None = None
+    ) -> None: ...
+
+
 # A point's row of ``Batch.row`` by (method, users[, jitter[, task]]).
 At = Callable[..., dict[str, Any]]
 
@@ -35,7 +43,7 @@ def _slope(xs: Sequence[float], ys: Sequence[float]) -> float:
     """The least-squares slope of ys on xs over their finite points (NaN with fewer than two: a run failed)."""
     x, y = np.asarray(xs, float), np.asarray(ys, float)
     ok = np.isfinite(x) & np.isfinite(y)
-    return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
+    return float(significance.least_squares_slope(x[ok], y[ok])) if ok.sum() >= 2 else float("nan")
 
 
 def _num(x: float, spec: str, unit: str = "") -> str:
@@ -66,10 +74,12 @@ def _once_complete(rows: Sequence[dict[str, Any]], holds: bool) -> bool | None:
 
 def _claims_into(lines: list[str]) -> Claim:
     """A claim's table row appended to ``lines``: "n/a" where a point is missing (``holds`` None, or a number that
-    reads nan)."""
+    reads nan); a claim that holds says whether significantly where it was judged over training seeds."""
 
-    def claim(text: str, paper: str, ours: str, holds: bool | None) -> None:
+    def claim(text: str, paper: str, ours: str, holds: bool | None, significant: bool | None = None) -> None:
         verdict = "n/a" if "nan" in ours or holds is None else ("yes" if holds else "**no**")
+        if verdict == "yes" and significant is not None:
+            verdict = "yes, significant" if significant else "yes (not significant)"
         lines.append(f"| {text} | {paper} | {ours} | {verdict} |")
 
     return claim
@@ -154,8 +164,11 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
         f"evaluated on the same {cfg.run.eval_episodes} evaluation seeds; [lo, hi] is the 95% percentile bootstrap "
         "interval over training seeds. An ordering A < B gives the saving, the difference of means with its "
         'bootstrap interval and the probability of improvement P(A < B); it is "significant" only where the '
-        "interval of the difference excludes 0. Other claims hold or not by the mean. PPO and A2C use the sweep's "
-        "choice (`sweep.csv`).",
+        "interval of the difference excludes 0. A trend (grows, rises) gives the least-squares slope of the means "
+        "over the x of its figure with the slope's bootstrap interval, every point's seeds resampled on their own; "
+        "it is significant where that interval lies above 0. A bound (outage < 10%) is significant where every "
+        "point's interval lies under it. Other claims hold or not by the mean. PPO and A2C use the sweep's choice "
+        "(`sweep.csv`).",
         "",
         "| claim | paper | ours | holds? |",
         "|---|---|---|---|",
@@ -295,27 +308,48 @@ def headline(batch: Batch, figures: dict[str, Figure]) -> str:
     return text
 
 
+def _over_seeds(rows: Sequence[dict[str, Any]]) -> bool:
+    """Whether the rows come from several training seeds, so that a claim on them has an interval to be judged by
+    (the optimiser's rows are one run a point: judged by the value alone)."""
+    return any(r.get("seeds", 0) > 1 for r in rows)
+
+
+def _trend_text(t: dict[str, Any], slope: float, scale: float, spec: str, unit: str) -> str:
+    """A trend's slope (``slope``, of the rows' means) in words, with its bootstrap interval where it has one."""
+    if math.isnan(slope) or t["fixed"]:
+        return f"slope {_num(scale * slope, spec, unit)}"
+    return f"slope {scale * slope:{spec}}{unit} [{scale * t['lo']:{spec}}, {scale * t['hi']:{spec}}]"
+
+
 def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, proposed: str, claim: Claim) -> None:
     """The paper's claims about its schemes (compression over K, conventional against proposed, the outage over the
     jitter) on the rows ``at(method, users, jitter, task)`` gives: the learners' or the optimiser's under each
-    scheme. ``proposed`` names the robust method in the text."""
+    scheme. ``proposed`` names the robust method in the text. Over training seeds, a trend gives its slope's
+    bootstrap interval (``significance.trend``), the conventional scheme's saving each point's ordering, and the
+    outage bound whether every point's interval lies under it."""
     k0 = p.default_users
     if "users" in figures:
         ks = list(p.users)
         pairs = [(at("no_compression", k), at("redq", k)) for k in ks]
         gaps = [a["energy_J_mean"] - b["energy_J_mean"] for a, b in pairs]
         slope = _slope(ks, gaps)
+        t = significance.trend(ks, [per_seed(a) for a, _ in pairs], [per_seed(b) for _, b in pairs])
         claim(
             "compression saves more as K grows",
             "grows",
             f"saving (no compression - {proposed}): "
             + ", ".join(f"K={k}: {_at_point(g, '.2f', ' J', *ab)}" for k, g, ab in zip(ks, gaps, pairs, strict=True))
-            + f"; slope {_num(slope, '.3f', ' J/user')}",
+            + "; "
+            + _trend_text(t, slope, 1.0, ".3f", " J/user"),
             _once_complete([r for ab in pairs for r in ab], slope > 0),
+            None if t["fixed"] else t["significant"] and t["lo"] > 0,
         )
     if "task-size" in figures:
         pairs = [(at("conventional", k0, DEFAULT_JITTER, d), at("redq", k0, DEFAULT_JITTER, d)) for d in p.tasks]
         below = [100.0 * (1.0 - a["energy_J_mean"] / b["energy_J_mean"]) for a, b in pairs]
+        seeded = _over_seeds([r for ab in pairs for r in ab])
+        orders = [_less(a, b) for a, b in pairs]
+        done = [o for o, ab in zip(orders, pairs, strict=True) if _complete(*ab)]
         claim(
             "conventional (no jitter) slightly below proposed in energy",
             "slightly below",
@@ -323,31 +357,44 @@ def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, propo
             + ", ".join(
                 f"D {task_label(d)} Mbit: {_at_point(b, '.1f', '%', *ab)}"
                 for d, b, ab in zip(p.tasks, below, pairs, strict=True)
+            )
+            + (
+                f"; significantly at {sum(o['significant'] for o in done)} of {len(done)} finished D"
+                if seeded and done
+                else ""
             ),
             _once_complete([r for ab in pairs for r in ab], all(b > 0 for b in below)),
+            all(o["significant"] for o in orders) if seeded else None,
         )
     if "jitter" in figures:
         eps = list(p.jitters)
         prop = [at("redq", k0, e) for e in eps]
         untr = [at("untreated", k0, e) for e in eps]
         prop_out, untr_out = [r["outage_rate"] for r in prop], [r["outage_rate"] for r in untr]
+        seeded = _over_seeds(prop)
+        top = max(((r["outage_rate_ci_hi"], e) for e, r in zip(eps, prop, strict=True) if _complete(r)), default=None)
         claim(
             "proposed outage < 10% at every eps0",
             "< 10%",
             ", ".join(
                 f"{e:g} m: {_at_point(100 * r['outage_rate'], '.1f', '%', r)}" for e, r in zip(eps, prop, strict=True)
-            ),
+            )
+            + (f"; the intervals' highest end {100 * top[0]:.1f}% ({top[1]:g} m)" if seeded and top else ""),
             _once_complete(prop, all(o < 0.10 for o in prop_out)),
+            all(r["outage_rate_ci_hi"] < 0.10 for r in prop) if seeded else None,
         )
         rise = _slope(eps, untr_out)
+        t = significance.trend(eps, [per_seed(r, "outage_rate") for r in untr])
         claim(
             "untreated outage rises with eps0",
             "rises",
             ", ".join(
                 f"{e:g} m: {_at_point(100 * r['outage_rate'], '.1f', '%', r)}" for e, r in zip(eps, untr, strict=True)
             )
-            + f"; slope {_num(100 * rise, '.2f', ' %/m')}",
+            + "; "
+            + _trend_text(t, rise, 100.0, ".2f", " %/m"),
             _once_complete(untr, rise > 0),
+            None if t["fixed"] else t["significant"] and t["lo"] > 0,
         )
 
 

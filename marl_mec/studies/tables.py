@@ -151,6 +151,7 @@ def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> d
         "outage_rate": o["mean"],
         "outage_rate_ci_lo": o["ci_lo"],
         "outage_rate_ci_hi": o["ci_hi"],
+        "outage_rate_per_seed": " ".join(f"{s['outage_rate_mean']:.6f}" for s in runs),
         "return_mean": mean("return_mean"),
         "wall_s_mean": mean("wall_s"),
         # a population's members share its process: each run's share is its process time over the members
@@ -161,9 +162,10 @@ def over_seeds(runs: Sequence[dict[str, Any]], expected: int | None = None) -> d
     }
 
 
-def per_seed(row: dict[str, Any]) -> list[float]:
-    """The per-seed final energies a row of ``over_seeds`` was made from."""
-    return [float(v) for v in str(row.get("energy_J_per_seed", "")).split()]
+def per_seed(row: dict[str, Any], key: str = "energy_J") -> list[float]:
+    """The per-seed final values of ``key`` (``energy_J``, ``outage_rate``) a row of ``over_seeds`` was made
+    from."""
+    return [float(v) for v in str(row.get(f"{key}_per_seed", "")).split()]
 
 
 def reference_row(summary: dict[str, float]) -> dict[str, Any]:
@@ -183,6 +185,7 @@ def reference_row(summary: dict[str, float]) -> dict[str, Any]:
         "outage_rate": o,
         "outage_rate_ci_lo": o - oh,
         "outage_rate_ci_hi": o + oh,
+        "outage_rate_per_seed": f"{o:.6f}",
         "return_mean": summary["return_mean"],
         "wall_s_mean": 0.0,
         "wall_s_per_member": 0.0,
