@@ -101,11 +101,16 @@ def _beside(fixed: np.ndarray, resampled: np.ndarray, axis: int) -> np.ndarray:
     return np.moveaxis(np.broadcast_to(fixed, shape), -1, axis)
 
 
+def _spread(sample: np.ndarray) -> bool:
+    """Whether a sample has anything to resample: two values or more, not all equal."""
+    return bool(sample.size >= 2 and np.ptp(sample) > 0)
+
+
 def _independent_ci(samples: Sequence[np.ndarray], statistic: Any, confidence: float) -> tuple[float, float]:
     """The percentile-bootstrap interval of ``statistic(*samples, axis=-1)``, each sample resampled on its own
     (separate runs: no pairing); a sample of one value (or of no spread) is held fixed, since there is nothing to
     resample in it."""
-    free = [i for i, s in enumerate(samples) if s.size >= 2 and np.ptp(s) > 0]
+    free = [i for i, s in enumerate(samples) if _spread(s)]
     if not free:
         v = float(statistic(*samples, axis=-1))
         return v, v
@@ -244,7 +249,7 @@ def trend(
         "points": len(pts),
         "seeds": seeds,
         "significant": bool((lo > 0 or hi < 0) and seeds >= SIGNIFICANCE_MIN_SEEDS),
-        "fixed": all(g.size < 2 or np.ptp(g) == 0 for g in groups),
+        "fixed": not any(_spread(g) for g in groups),
     }
 
 

@@ -321,6 +321,11 @@ def _trend_text(t: dict[str, Any], slope: float, scale: float, spec: str, unit: 
     return f"slope {scale * slope:{spec}}{unit} [{scale * t['lo']:{spec}}, {scale * t['hi']:{spec}}]"
 
 
+def _rises_significantly(t: dict[str, Any]) -> bool | None:
+    """A rising trend's significance: its slope's interval above 0 (None where there is no interval: one run a point)."""
+    return None if t["fixed"] else t["significant"] and t["lo"] > 0
+
+
 def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, proposed: str, claim: Claim) -> None:
     """The paper's claims about its schemes (compression over K, conventional against proposed, the outage over the
     jitter) on the rows ``at(method, users, jitter, task)`` gives: the learners' or the optimiser's under each
@@ -342,7 +347,7 @@ def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, propo
             + "; "
             + _trend_text(t, slope, 1.0, ".3f", " J/user"),
             _once_complete([r for ab in pairs for r in ab], slope > 0),
-            None if t["fixed"] else t["significant"] and t["lo"] > 0,
+            _rises_significantly(t),
         )
     if "task-size" in figures:
         pairs = [(at("conventional", k0, DEFAULT_JITTER, d), at("redq", k0, DEFAULT_JITTER, d)) for d in p.tasks]
@@ -394,7 +399,7 @@ def scheme_claims(p: ReproduceProfile, figures: dict[str, Figure], at: At, propo
             + "; "
             + _trend_text(t, rise, 100.0, ".2f", " %/m"),
             _once_complete(untr, rise > 0),
-            None if t["fixed"] else t["significant"] and t["lo"] > 0,
+            _rises_significantly(t),
         )
 
 
