@@ -217,7 +217,7 @@ def trend(
     "significant" only where the interval excludes 0 with at least ``SIGNIFICANCE_MIN_SEEDS`` seeds at every point.
     A point with no value (a run not finished) is left out; fewer than two points give NaNs. ``fixed``: no point has
     a spread to resample (the optimisation reference, one run a point), so the interval is the slope itself."""
-    paired = minus is not None
+    gap = minus is not None  # the slope of a difference between two methods, not of one method
     # each point (x, its sample, the one it is less; its own sample again where nothing is subtracted), kept where
     # its x and every sample it needs have values
     pts = [
@@ -225,7 +225,7 @@ def trend(
         for x, a, b in zip(xs, samples, minus if minus is not None else samples, strict=True)
     ]
     pts = [(x, a, b) for x, a, b in pts if np.isfinite(x) and a.size and b.size]
-    groups = [a for _, a, _ in pts] + ([b for _, _, b in pts] if paired else [])
+    groups = [a for _, a, _ in pts] + ([b for _, _, b in pts] if gap else [])
     seeds = min((g.size for g in groups), default=0)
     if len(pts) < 2:
         nan = math.nan
@@ -239,7 +239,7 @@ def trend(
             "fixed": True,
         }
     x = np.array([x for x, _, _ in pts])
-    statistic = _slope_of_means(x, len(pts) if paired else 0)
+    statistic = _slope_of_means(x, len(pts) if gap else 0)
     slope = float(statistic(*groups, axis=-1))
     lo, hi = _independent_ci(groups, statistic, confidence)
     return {
